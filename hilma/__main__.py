@@ -1,0 +1,5 @@
+"""`python -m hilma` is the `hilma` command."""
+
+from hilma.cli import main
+
+main()

@@ -1,0 +1,197 @@
+"""The `hilma` command line: parse, call one function, print. User mistakes exit 2 with one line each."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from hilma.errors import USER_ERROR_EXIT_CODE, HilmaUserError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="HiLMa-Res experiments: validate, compile, run, evaluate, compare.")
+bench_app = typer.Typer(no_args_is_help=True, help="Speed benchmarks (figures go to BENCHMARKS.md).")
+app.add_typer(bench_app, name="bench")
+
+DEFAULT_ARTIFACTS = Path("artifacts")
+SetOpt = typer.Option(None, "--set", help="Override a field: a.b.c=value (list items by index or name).")
+
+
+def _spec_kind(path: Path) -> str:
+    parts = {p.name for p in path.resolve().parents}
+    if "runners" in parts:
+        return "runner"
+    if "suites" in parts:
+        return "suite"
+    return "experiment"
+
+
+def _yaml_files(paths: list[Path]) -> list[Path]:
+    out: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            out += sorted(list(p.rglob("*.yaml")) + list(p.rglob("*.yml")))
+        else:
+            out.append(p)
+    return out
+
+
+@app.command()
+def validate(paths: list[Path] = typer.Argument(..., help="Spec files or folders (specs/, runners/)."),
+             overrides: Optional[list[str]] = SetOpt) -> None:
+    """Validate spec, suite and runner files."""
+    from hilma.spec.catalog import load_experiment, load_runner, load_suite
+
+    problems: list[str] = []
+    files = _yaml_files(paths)
+    for path in files:
+        try:
+            kind = _spec_kind(path)
+            if kind == "runner":
+                load_runner(str(path))
+            elif kind == "suite":
+                load_suite(str(path))
+            else:
+                load_experiment(path, overrides or [])
+            typer.echo(f"ok  {path}")
+        except HilmaUserError as exc:
+            problems += exc.lines
+    if problems:
+        raise HilmaUserError(problems)
+
+
+def _compile(spec: Path, overrides: list[str] | None, smoke: bool):
+    from hilma.compile import compile_experiment
+    from hilma.spec.catalog import load_experiment
+
+    exp, suites = load_experiment(spec, overrides or [])
+    return compile_experiment(exp, suites, smoke=smoke)
+
+
+@app.command("compile")
+def compile_cmd(spec: Path, overrides: Optional[list[str]] = SetOpt,
+                smoke: bool = typer.Option(False, help="Compile with smoke budgets."),
+                as_json: bool = typer.Option(False, "--json", help="Print jobs, graphs and the resolved spec.")) -> None:
+    """Show the job graph (and env/learner graphs) a spec compiles to."""
+    graph = _compile(spec, overrides, smoke)
+    if as_json:
+        typer.echo(json.dumps(graph.to_json(), indent=2))
+    else:
+        typer.echo(graph.describe())
+
+
+@app.command()
+def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
+        smoke: bool = typer.Option(False, help="Least budgets that run every code path (minutes)."),
+        artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root."),
+        runner: Optional[str] = typer.Option(None, help="Runner profile: a name under runners/ or a file."),
+        tracking_uri: Optional[str] = typer.Option(None, help="MLflow tracking URI (default: sqlite in artifacts)."),
+        force: bool = typer.Option(False, help="Rerun jobs even if their hash has a result.")) -> None:
+    """Run an experiment: every job on Ray, logged to MLflow, cached by spec hash."""
+    from hilma.run.scheduler import run_graph
+    from hilma.spec.catalog import load_runner
+
+    graph = _compile(spec, overrides, smoke)
+    profile = load_runner(runner)
+    try:
+        results = run_graph(graph, artifacts, profile, tracking_uri, force=force)
+    except KeyboardInterrupt:
+        raise typer.Exit(130)
+    for name, res in results.items():
+        summary = res.get("summary")
+        if summary:
+            typer.echo(f"{name}: {summary}")
+
+
+@app.command()
+def ls(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root.")) -> None:
+    """Experiments and jobs under an artifacts root, with status and cache state."""
+    from hilma.run.store import ArtifactStore, read_json
+
+    store = ArtifactStore(artifacts)
+    exp_root = artifacts / "experiments"
+    if not exp_root.is_dir():
+        typer.echo(f"no experiments under {artifacts}")
+        return
+    for exp_dir in sorted(exp_root.iterdir()):
+        record = read_json(exp_dir / "last_run.json")
+        if not record:
+            continue
+        typer.echo(f"{record['experiment']}  hash {record['hash']}  last run: {record.get('status', 'running?')}"
+                   f"{'  (smoke)' if record.get('smoke') else ''}")
+        for j in record["jobs"]:
+            typer.echo(f"  {j['name']:<16} {j['kind']:<17} {j['hash']}  {store.status(j['hash'])}")
+
+
+@app.command()
+def ui(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS), port: int = 5000,
+       host: str = typer.Option("127.0.0.1", help="Bind address (loopback unless told otherwise)."),
+       tracking_uri: Optional[str] = None) -> None:
+    """Start the MLflow UI over the same store, to compare runs."""
+    import subprocess
+
+    from hilma.run.tracking import default_tracking_uri
+
+    uri = tracking_uri or default_tracking_uri(artifacts)
+    typer.echo(f"MLflow UI on http://{host}:{port} over {uri}")
+    cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host,
+           "--port", str(port), "--workers", "1"]
+    raise typer.Exit(subprocess.call(cmd))
+
+
+@app.command("eval")
+def eval_cmd(suite: str = typer.Option(..., help="Suite name (specs/suites/) or file."),
+             policy: Optional[list[str]] = typer.Option(None, help="pretrained:NAME, a checkpoint, or a job dir."),
+             artifacts: Path = typer.Option(DEFAULT_ARTIFACTS),
+             as_json: bool = typer.Option(False, "--json"),
+             video: Optional[Path] = typer.Option(None, help="Write an MP4 of the first episode here."),
+             plots: Optional[Path] = typer.Option(None, help="Write plots into this folder."),
+             smoke: bool = typer.Option(False, help="Shrink the suite to one short episode.")) -> None:
+    """Evaluate policies on a suite."""
+    from hilma.eval.cli_eval import evaluate_cli
+
+    out = evaluate_cli(suite, policy or [], artifacts, video=video, plots=plots, smoke=smoke)
+    typer.echo(json.dumps(out, indent=2) if as_json else out.get("table", json.dumps(out, indent=2)))
+
+
+@bench_app.command("env")
+def bench_env(num_envs: int = 128, threads: int = 2, seconds: float = 5.0,
+              as_json: bool = typer.Option(False, "--json")) -> None:
+    """Physics speed: raw mj_step vs the controller env (all overhead), and policy steps/s."""
+    from hilma.eval.bench import bench_env as run
+
+    out = run(num_envs=num_envs, threads=threads, seconds=seconds)
+    typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+
+
+@bench_app.command("learner")
+def bench_learner(num_envs: int = 128, iterations: int = 5, as_json: bool = typer.Option(False, "--json")) -> None:
+    """PPO samples per second with the controller env, collection and update apart."""
+    from hilma.eval.bench import bench_learner as run
+
+    out = run(num_envs=num_envs, iterations=iterations)
+    typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+
+
+def main() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        code = app(standalone_mode=False)
+        sys.exit(code if isinstance(code, int) else 0)
+    except HilmaUserError as exc:
+        for line in exc.lines:
+            print(line, file=sys.stderr)
+        sys.exit(USER_ERROR_EXIT_CODE)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except (typer.Abort, KeyboardInterrupt):
+        sys.exit(130)
+    except Exception as exc:
+        if hasattr(exc, "show") and hasattr(exc, "exit_code"):  # a usage error (typer's vendored click)
+            exc.show()
+            sys.exit(USER_ERROR_EXIT_CODE)
+        raise

@@ -1,0 +1,191 @@
+"""Experiment -> JobGraph: one job per stage, hashed over its own resolved sub-spec and its inputs' hashes."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from hilma.compile import spaces
+from hilma.compile.graph import EnvGraph, Job, JobGraph, LearnerGraph
+from hilma.errors import HilmaUserError
+from hilma.spec.experiment import STAGE_REFERENCES, TRAIN_DOMAIN, Experiment, referenced_suites
+from hilma.spec.load import spec_hash
+from hilma.spec.suite import Suite
+
+# Bump when the meaning of a job's outputs changes for the same spec (invalidates every cache entry).
+CODE_SCHEMA = 1
+
+
+# ---------------------------------------------------------------- smoke budgets
+
+
+def smoke_experiment(exp: Experiment) -> Experiment:
+    """The least budget that still runs every code path: a few iterations, a handful of envs."""
+    stages = []
+    for s in exp.stages:
+        if s.kind == "stand":
+            s = s.model_copy(update={"duration_s": min(s.duration_s, 0.5), "num_envs": min(s.num_envs, 2)})
+        elif s.kind in ("train_controller", "train_baseline"):
+            b = s.budget.model_copy(update={"num_envs": min(s.budget.num_envs, 8), "iterations": 2,
+                                            "checkpoint_every": 1, "max_wall_s": None, "eval_episodes": 1})
+            alg = s.algorithm.model_copy(update={"num_steps_per_env": 8, "num_mini_batches": 2})
+            s = s.model_copy(update={"budget": b, "algorithm": alg})
+        elif s.kind == "train_planner":
+            steps = 48
+            b = s.budget.model_copy(update={"num_envs": 1, "env_steps": steps, "checkpoint_every": 16,
+                                            "max_wall_s": None, "eval_episodes": 1})
+            upd: dict[str, Any] = {"warmup_steps": 16, "batch_size": 16, "utd_ratio": 2, "buffer_size": 1000}
+            if s.algorithm.kind == "rlpd":
+                upd["online_steps"] = steps
+            if s.algorithm.kind == "ppo":
+                upd = {"num_steps_per_env": 8, "num_mini_batches": 2}
+            s = s.model_copy(update={"budget": b, "algorithm": s.algorithm.model_copy(update=upd)})
+        elif s.kind == "collect":
+            s = s.model_copy(update={"transitions": min(s.transitions, 32)})
+        elif s.kind == "evaluate":
+            s = s.model_copy(update={"episodes": 1})
+        stages.append(s)
+    return exp.model_copy(update={"stages": tuple(stages)})
+
+
+def smoke_suite(suite: Suite) -> Suite:
+    if suite.kind == "tracking":
+        return suite.model_copy(update={"episodes": 1, "num_envs": 1, "episode_length_s": 2.0,
+                                        "resample_interval_s": 1.0})
+    return suite.model_copy(update={"goals_relative_to_load_m": suite.goals_relative_to_load_m[:1],
+                                    "attempts_per_goal": 1, "timeout_s": 3.0})
+
+
+# ---------------------------------------------------------------- per-job graphs
+
+
+def _mlp(inputs: int, hidden, outputs: int, activations) -> dict[str, Any]:
+    acts = list(activations) if not isinstance(activations, str) else [activations] * len(hidden)
+    return {"layers": [inputs, *hidden, outputs], "activations": acts}
+
+
+def _physics(sim) -> dict[str, Any]:
+    return {"timestep_s": sim.timestep_s, "substeps": sim.substeps, "policy_hz": round(1 / sim.policy_dt_s, 3),
+            "solver": sim.solver, "cone": sim.cone, "impratio": sim.impratio, "foot_condim": sim.foot_condim}
+
+
+def _space(layout: spaces.Layout) -> dict[str, Any]:
+    return {"size": layout.size, "blocks": [[n, k] for n, k in layout.blocks]}
+
+
+def _controller_graphs(exp: Experiment, stage) -> tuple[EnvGraph, LearnerGraph]:
+    actor = spaces.controller_actor_layout(exp.robot, stage.observation)
+    obs = {"actor": _space(actor)}
+    critic_in = actor.size
+    if stage.observation.privileged_critic:
+        priv = spaces.controller_privileged_layout(exp.robot)
+        obs["privileged"] = _space(priv)
+        critic_in += priv.size
+    action = spaces.controller_action_layout(exp.robot)
+    wrappers = ["cpg_bezier_goal", f"history({stage.observation.history_steps})", "obs_noise"]
+    if stage.randomization.dynamics.enabled:
+        wrappers.append("dynamics_randomization")
+    env = EnvGraph(
+        world=(f"robot:{exp.robot.name}", "floor"),
+        wrappers=tuple(wrappers),
+        observation=obs,
+        action={**_space(action), "scale_rad": exp.robot.action_scale_rad},
+        physics=_physics(exp.sim),
+    )
+    alg = stage.algorithm
+    learner = LearnerGraph(
+        algorithm=alg.kind,
+        networks={
+            "actor": _mlp(actor.size, alg.actor_hidden, action.size, alg.activation),
+            "critic": _mlp(critic_in, alg.critic_hidden, 1, alg.activation),
+        },
+        hyperparameters=alg.model_dump(mode="json", exclude={"kind", "actor_hidden", "critic_hidden"}),
+    )
+    return env, learner
+
+
+def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tuple[EnvGraph, LearnerGraph]:
+    task = stage.task
+    hist = getattr(task, "position_history_steps", 4)
+    obs_layout = spaces.planner_obs_layout(task.kind, stage.observation, hist)
+    obs = {"actor": _space(obs_layout)}
+    if task.kind == "stepostone":
+        d = stage.observation.depth
+        if d is None:
+            raise HilmaUserError(f"stage {stage.name}: a stepostone planner needs observation.depth")
+        obs["depth"] = {"size": d.width_px * d.height_px, "shape": [d.height_px, d.width_px], "blocks": [["depth", 1]]}
+    action = spaces.planner_action_layout()
+    objects = {"navload": "load:box", "dribble": "ball", "stepostone": f"stones:{getattr(task, 'num_stones', 0)}"}
+    domain = suites[stage.domain].sim if stage.domain != TRAIN_DOMAIN else exp.sim
+    env = EnvGraph(
+        world=(f"robot:{exp.robot.name}", "floor", objects[task.kind]),
+        wrappers=("frozen_controller", f"planner_every:{stage.planner_interval}", "action_clip(residual ranges)")
+        + ((f"domain:{stage.domain}",) if stage.domain != TRAIN_DOMAIN else ()),
+        observation=obs,
+        action=_space(action),
+        physics=_physics(domain),
+    )
+    alg = stage.algorithm
+    if alg.kind == "ppo":
+        nets = {"actor": _mlp(obs_layout.size, alg.actor_hidden, action.size, alg.activation),
+                "critic": _mlp(obs_layout.size, alg.critic_hidden, 1, alg.activation)}
+    else:
+        nets = {"actor": _mlp(obs_layout.size, alg.actor_hidden, 2 * action.size, alg.actor_activations)}
+        for q in range(alg.num_qs):
+            nets[f"q{q}"] = _mlp(obs_layout.size + action.size, alg.critic_hidden, 1, "relu")
+            nets[f"q{q}"]["norm"] = "dropout+layernorm" if alg.critic_layer_norm else "dropout"
+    learner = LearnerGraph(algorithm=alg.kind, networks=nets,
+                           hyperparameters=alg.model_dump(mode="json", exclude={"kind"}))
+    return env, learner
+
+
+def _stand_graph(exp: Experiment) -> EnvGraph:
+    return EnvGraph(world=(f"robot:{exp.robot.name}", "floor"), wrappers=("joint_pd(default pose)",),
+                    observation={}, action={"size": 0, "blocks": []}, physics=_physics(exp.sim))
+
+
+# ---------------------------------------------------------------- compile
+
+
+def _needs(stage) -> tuple[str, ...]:
+    out: list[str] = []
+    for field in STAGE_REFERENCES.get(stage.kind, {}):
+        value = getattr(stage, field)
+        for ref in (value,) if isinstance(value, str) else (value or ()):
+            if ref not in out:
+                out.append(ref)
+    return tuple(out)
+
+
+def compile_experiment(exp: Experiment, suites: Mapping[str, Suite], smoke: bool = False) -> JobGraph:
+    """Compile a validated experiment. `suites` maps every referenced suite name to its spec."""
+    missing = [n for n in referenced_suites(exp) if n not in suites]
+    if missing:
+        raise HilmaUserError(f"suites not found: {', '.join(missing)}")
+    if smoke:
+        exp = smoke_experiment(exp)
+        suites = {n: smoke_suite(s) for n, s in suites.items()}
+    shared = {"robot": exp.robot.model_dump(mode="json"), "sim": exp.sim.model_dump(mode="json"),
+              "gait": exp.gait.model_dump(mode="json"), "residual": exp.residual.model_dump(mode="json"),
+              "seed": exp.seed}
+    jobs: list[Job] = []
+    hashes: dict[str, str] = {}
+    for stage in exp.stages:
+        needs = _needs(stage)
+        used_suites = sorted(n for n in referenced_suites(exp.model_copy(update={"stages": (stage,)})))
+        sub = {"schema": CODE_SCHEMA, "kind": stage.kind, "stage": stage.model_dump(mode="json"), **shared,
+               "suites": {n: suites[n].model_dump(mode="json") for n in used_suites},
+               "inputs": {n: hashes[n] for n in needs}, "smoke": smoke}
+        env = learner = None
+        if stage.kind == "stand":
+            env = _stand_graph(exp)
+        elif stage.kind == "train_controller":
+            env, learner = _controller_graphs(exp, stage)
+        elif stage.kind == "train_planner":
+            env, learner = _planner_graphs(exp, stage, suites)
+        h = spec_hash(sub)
+        hashes[stage.name] = h
+        jobs.append(Job(stage.name, stage.kind, needs, sub, h, env, learner))
+    resolved = exp.model_dump(mode="json")
+    resolved["suites"] = {n: s.model_dump(mode="json") for n, s in suites.items()}
+    return JobGraph(experiment=exp.name, hash=spec_hash({"jobs": hashes, "smoke": smoke}), smoke=smoke,
+                    jobs=tuple(jobs), resolved=resolved)

@@ -1,0 +1,118 @@
+"""The compiled job DAG: each job with its kind, inputs (needs), own sub-spec, hash and env/learner graphs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class EnvGraph:
+    """What the MuJoCo world of a job holds, which wrappers act on it, and its spaces."""
+
+    world: tuple[str, ...]
+    wrappers: tuple[str, ...]
+    observation: dict[str, dict[str, Any]]  # group -> {"size": n, "blocks": [[name, n], ...]}
+    action: dict[str, Any]  # {"size": n, "blocks": [...], "low": [...], "high": [...]} (low/high optional)
+    physics: dict[str, Any]
+
+    def describe(self) -> list[str]:
+        lines = [f"world: {', '.join(self.world)}", f"wrappers: {' -> '.join(self.wrappers) or 'none'}"]
+        for group, space in self.observation.items():
+            blocks = ", ".join(f"{n}:{k}" for n, k in space["blocks"])
+            lines.append(f"obs[{group}] ({space['size']}): {blocks}")
+        blocks = ", ".join(f"{n}:{k}" for n, k in self.action["blocks"])
+        lines.append(f"action ({self.action['size']}): {blocks}")
+        lines.append("physics: " + ", ".join(f"{k}={v}" for k, v in self.physics.items()))
+        return lines
+
+
+@dataclass(frozen=True)
+class LearnerGraph:
+    """Networks (with layer sizes) and the algorithm of a job."""
+
+    algorithm: str
+    networks: dict[str, dict[str, Any]]  # name -> {"layers": [in, h1, ..., out], "activations": [...]}
+    hyperparameters: dict[str, Any]
+
+    def describe(self) -> list[str]:
+        lines = [f"algorithm: {self.algorithm}"]
+        for name, net in self.networks.items():
+            acts = net.get("activations")
+            lines.append(f"{name}: {' -> '.join(map(str, net['layers']))}" + (f" ({', '.join(acts)})" if acts else ""))
+        return lines
+
+
+@dataclass(frozen=True)
+class Job:
+    name: str
+    kind: str
+    needs: tuple[str, ...]
+    spec: dict[str, Any]  # the job's resolved sub-spec (what its hash covers)
+    hash: str
+    env: EnvGraph | None = None
+    learner: LearnerGraph | None = None
+
+    @property
+    def key(self) -> str:
+        """Directory name of this job's artifacts."""
+        return f"{self.name}-{self.hash}"
+
+
+@dataclass(frozen=True)
+class JobGraph:
+    experiment: str
+    hash: str
+    smoke: bool
+    jobs: tuple[Job, ...]
+    resolved: dict[str, Any] = field(repr=False, default_factory=dict)
+
+    def job(self, name: str) -> Job:
+        for j in self.jobs:
+            if j.name == name:
+                return j
+        raise KeyError(name)
+
+    def topological(self) -> list[Job]:
+        """Jobs in dependency order (the compiler already emits them so; this checks it)."""
+        done: set[str] = set()
+        order = []
+        for j in self.jobs:
+            missing = [n for n in j.needs if n not in done]
+            if missing:
+                raise ValueError(f"job {j.name} needs {missing} which come later")
+            order.append(j)
+            done.add(j.name)
+        return order
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "experiment": self.experiment,
+            "hash": self.hash,
+            "smoke": self.smoke,
+            "jobs": [{"name": j.name, "kind": j.kind, "needs": list(j.needs), "hash": j.hash} for j in self.jobs],
+            "graphs": {
+                j.name: {
+                    "env": None if j.env is None else {
+                        "world": list(j.env.world), "wrappers": list(j.env.wrappers),
+                        "observation": j.env.observation, "action": j.env.action, "physics": j.env.physics,
+                    },
+                    "learner": None if j.learner is None else {
+                        "algorithm": j.learner.algorithm, "networks": j.learner.networks,
+                        "hyperparameters": j.learner.hyperparameters,
+                    },
+                }
+                for j in self.jobs
+            },
+            "resolved": self.resolved,
+        }
+
+    def describe(self) -> str:
+        lines = [f"experiment {self.experiment}  hash {self.hash}{'  (smoke)' if self.smoke else ''}"]
+        for j in self.jobs:
+            needs = f"  <- {', '.join(j.needs)}" if j.needs else ""
+            lines.append(f"\n[{j.name}] {j.kind}  hash {j.hash}{needs}")
+            for part in (j.env, j.learner):
+                if part is not None:
+                    lines += [f"    {line}" for line in part.describe()]
+        return "\n".join(lines)

@@ -1,0 +1,102 @@
+"""Observation and action layouts per task: the one place that says what each vector holds, in order."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hilma.spec.observation import ObservationSpec
+from hilma.spec.residual import BEZIER_PARAM_NAMES
+from hilma.spec.robot import RobotSpec
+
+NUM_SWING_PAIRS = 2  # trot: two diagonal pairs, each with its own Bezier curve
+COMMAND_NAMES = ("vx_m_s", "vy_m_s", "yaw_rate_rad_s")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """An ordered list of named blocks; `size` is their total length."""
+
+    blocks: tuple[tuple[str, int], ...]
+
+    @property
+    def size(self) -> int:
+        return sum(n for _, n in self.blocks)
+
+    def slices(self) -> dict[str, slice]:
+        out, start = {}, 0
+        for name, n in self.blocks:
+            out[name] = slice(start, start + n)
+            start += n
+        return out
+
+    def names(self) -> list[str]:
+        return [f"{b}[{i}]" if n > 1 else b for b, n in self.blocks for i in range(n)]
+
+
+def proprio_blocks(robot: RobotSpec) -> tuple[tuple[str, int], ...]:
+    nj = len(robot.joint_names)
+    return (("attitude_rpy", 3), ("base_ang_vel", 3), ("joint_pos", nj), ("joint_vel", nj))
+
+
+def goal_blocks() -> tuple[tuple[str, int], ...]:
+    return (("bezier_params", NUM_SWING_PAIRS * len(BEZIER_PARAM_NAMES)), ("command", len(COMMAND_NAMES)))
+
+
+def controller_actor_layout(robot: RobotSpec, obs: ObservationSpec) -> Layout:
+    """Paper Sec. IV-B2/3: proprio o_k..o_{k-H}, actions a_{k-1}..a_{k-H}, (sin, cos) phase, goal."""
+    nj = len(robot.joint_names)
+    per_step = sum(n for _, n in proprio_blocks(robot))
+    blocks = [("proprio_history", per_step * (obs.history_steps + 1))]
+    if obs.history_steps:
+        blocks.append(("action_history", nj * obs.history_steps))
+    if obs.phase:
+        blocks.append(("phase_sin_cos", 2))
+    blocks += list(goal_blocks())
+    return Layout(tuple(blocks))
+
+
+def controller_privileged_layout(robot: RobotSpec) -> Layout:
+    """Simulator state only the critic sees [choice]: helps value estimates, never used by the actor."""
+    nlegs = len(robot.legs)
+    return Layout(
+        (
+            ("base_lin_vel", 3),
+            ("base_height", 1),
+            ("foot_pos_footprint", 3 * nlegs),
+            ("foot_ref_footprint", 3 * nlegs),
+            ("foot_contact", nlegs),
+            ("friction", 1),
+        )
+    )
+
+
+def controller_action_layout(robot: RobotSpec) -> Layout:
+    return Layout((("joint_target_offset", len(robot.joint_names)),))
+
+
+def planner_action_layout() -> Layout:
+    """The task-independent planner action (paper Sec. V-A1): Bezier points of both pairs + CPG command."""
+    return Layout(goal_blocks())
+
+
+def planner_common_blocks(obs: ObservationSpec) -> list[tuple[str, int]]:
+    blocks = [("attitude_rpy", 3), ("base_ang_vel", 3)]
+    if obs.phase:
+        blocks.append(("phase_sin_cos", 2))
+    return blocks
+
+
+def planner_obs_layout(task_kind: str, obs: ObservationSpec, position_history_steps: int = 4) -> Layout:
+    blocks = planner_common_blocks(obs)
+    if task_kind == "navload":
+        # Global frame, no history (Sec. V-A3): robot pose (x, y, sin yaw, cos yaw), load xy, goal xy.
+        blocks += [("robot_pose", 4), ("load_pos", 2), ("goal_pos", 2)]
+    elif task_kind == "dribble":
+        h = position_history_steps
+        blocks += [("ball_rel_pos_history", 2 * h), ("robot_pos_history", 2 * h), ("heading_sin_cos", 2),
+                   ("ball_command", 2)]
+    elif task_kind == "stepostone":
+        blocks += [("command", 3)]
+    else:
+        raise ValueError(f"no planner observation layout for task {task_kind!r}")
+    return Layout(tuple(blocks))

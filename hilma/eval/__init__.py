@@ -1,0 +1,1 @@
+"""Evaluation: suites, metrics, reports (tables, plots, videos), benchmarks."""

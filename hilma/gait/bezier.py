@@ -1,0 +1,75 @@
+"""Quadratic Bezier swing residuals added on top of the nominal CPG foot trajectories."""
+
+import numpy as np
+
+from hilma.gait.cpg import nominal_foot_targets
+from hilma.gait.go1 import LEG_PAIR
+
+NUM_BEZIER_PARAMS = 7  # (P0x, P0y, P1x, P1y, P1z, P2x, P2y); P0z = P2z = 0
+
+
+def bezier_points(params: np.ndarray) -> np.ndarray:
+    """Control points (...,3,3) = [P0, P1, P2] from params (...,7); P0z = P2z = 0."""
+    params = np.asarray(params, dtype=np.float64)
+    zero = np.zeros(params.shape[:-1])
+    p0 = np.stack([params[..., 0], params[..., 1], zero], axis=-1)
+    p1 = params[..., 2:5]
+    p2 = np.stack([params[..., 5], params[..., 6], zero], axis=-1)
+    return np.stack([p0, p1, p2], axis=-2)
+
+
+def bezier_residual(params: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """B(s) = (1-s)^2 P0 + 2s(1-s) P1 + s^2 P2, shape (...,3); z is 0 at s = 0 and 1."""
+    pts = bezier_points(params)
+    s = np.asarray(s, dtype=np.float64)[..., None]
+    return (1.0 - s) ** 2 * pts[..., 0, :] + 2.0 * s * (1.0 - s) * pts[..., 1, :] + s**2 * pts[..., 2, :]
+
+
+def pair_params_to_legs(params: np.ndarray) -> np.ndarray:
+    """Map per-diagonal-pair params (N,2,7) to per-leg params (N,4,7).
+
+    The high-level goal carries 7 Bezier numbers per diagonal pair: pair 0
+    drives FL and RR, pair 1 drives FR and RL. Both legs of a pair get the
+    same params with no left/right mirroring of y.
+    """
+    params = np.asarray(params, dtype=np.float64)
+    return params[..., LEG_PAIR, :]
+
+
+def residual_for_legs(params: np.ndarray, is_swing: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Per-leg residual (N,4,3): Bezier(params (N,4,7), s) in swing, zero in stance.
+
+    Note: a nonzero P0/P2 xy makes the reference jump at lift-off/touchdown,
+    because the residual is zero during stance; only z is guaranteed continuous.
+    """
+    res = bezier_residual(params, s)
+    return np.where(np.asarray(is_swing)[..., None], res, 0.0)
+
+
+def reference_foot_targets(
+    phi: np.ndarray,
+    command: np.ndarray,
+    bezier_params: np.ndarray,
+    *,
+    period_s: float,
+    step_height_m: float,
+    stance_z_m: float = 0.0,
+    neutral_xy: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nominal CPG targets plus the swing-only Bezier residual; returns (pos, is_swing, s)."""
+    pos, is_swing, s = nominal_foot_targets(
+        phi,
+        command,
+        period_s=period_s,
+        step_height_m=step_height_m,
+        stance_z_m=stance_z_m,
+        neutral_xy=neutral_xy,
+    )
+    return pos + residual_for_legs(bezier_params, is_swing, s), is_swing, s
+
+
+def sample_uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray, n: int) -> np.ndarray:
+    """n Bezier parameter vectors (n,7) drawn uniformly in the box [low, high]."""
+    low = np.asarray(low, dtype=np.float64)
+    high = np.asarray(high, dtype=np.float64)
+    return rng.uniform(low, high, size=(n, low.shape[-1]))

@@ -1,0 +1,103 @@
+"""CPG trot clock and nominal (residual-free) foot trajectories in the base footprint frame."""
+
+import numpy as np
+
+from hilma.gait.go1 import NEUTRAL_FOOT_XY, TROT_PHASE_OFFSETS
+
+TWO_PI = 2.0 * np.pi
+
+
+def gait_phase(t: np.ndarray, period_s: float) -> np.ndarray:
+    """Global gait phase phi = 2*pi*t/T_g wrapped to [0, 2pi); t is (N,) seconds."""
+    return np.mod(TWO_PI * np.asarray(t, dtype=np.float64) / period_s, TWO_PI)
+
+
+def leg_phases(phi: np.ndarray) -> np.ndarray:
+    """Per-leg phase (N,4) = (phi + trot offset) mod 2pi, legs FL, FR, RL, RR."""
+    phi = np.asarray(phi, dtype=np.float64)
+    return np.mod(phi[..., None] + TROT_PHASE_OFFSETS, TWO_PI)
+
+
+def swing_mask(leg_phase: np.ndarray) -> np.ndarray:
+    """True where the leg is in swing, i.e. leg phase in [0, pi)."""
+    return np.asarray(leg_phase) < np.pi
+
+
+def swing_time(leg_phase: np.ndarray) -> np.ndarray:
+    """Normalised swing time s = leg_phase/pi (meaningful only in swing)."""
+    return np.asarray(leg_phase, dtype=np.float64) / np.pi
+
+
+def stance_time(leg_phase: np.ndarray) -> np.ndarray:
+    """Normalised stance time (leg_phase - pi)/pi (meaningful only in stance)."""
+    return (np.asarray(leg_phase, dtype=np.float64) - np.pi) / np.pi
+
+
+def segment_time(leg_phase: np.ndarray) -> np.ndarray:
+    """Normalised time in [0,1) within the current swing or stance segment."""
+    leg_phase = np.asarray(leg_phase, dtype=np.float64)
+    return np.where(swing_mask(leg_phase), swing_time(leg_phase), stance_time(leg_phase))
+
+
+def stance_displacement(command: np.ndarray, neutral_xy: np.ndarray, period_s: float) -> np.ndarray:
+    """Foot xy travel d (N,4,2) over one stance: (v + omega x r) * T_g/2.
+
+    The foot moves by -d relative to the base while on the ground, so the
+    base advances by v*T_g/2 (plus the yaw contribution) per stance.
+    """
+    command = np.asarray(command, dtype=np.float64)
+    v = command[..., None, 0:2]  # (N,1,2)
+    yaw_rate = command[..., None, 2]  # (N,1)
+    rx, ry = neutral_xy[:, 0], neutral_xy[:, 1]
+    # omega x r for omega = (0, 0, w) and r = (rx, ry, 0).
+    omega_cross_r = np.stack([-yaw_rate * ry, yaw_rate * rx], axis=-1)  # (N,4,2)
+    return (v + omega_cross_r) * (0.5 * period_s)
+
+
+def quintic_blend(s: np.ndarray) -> np.ndarray:
+    """10s^3 - 15s^4 + 6s^5: 0->1 with zero velocity and acceleration at both ends."""
+    s = np.asarray(s, dtype=np.float64)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+
+
+def swing_height_profile(s: np.ndarray) -> np.ndarray:
+    """64 s^3 (1-s)^3: unit apex at s=0.5, zero height and vertical speed at both ends."""
+    s = np.asarray(s, dtype=np.float64)
+    return 64.0 * s**3 * (1.0 - s) ** 3
+
+
+def nominal_foot_targets(
+    phi: np.ndarray,
+    command: np.ndarray,
+    *,
+    period_s: float,
+    step_height_m: float,
+    stance_z_m: float = 0.0,
+    neutral_xy: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nominal trot foot targets in the footprint frame.
+
+    phi (N,), command (N,3) = (vx, vy, yaw_rate). Returns pos (N,4,3),
+    is_swing (N,4) bool and s (N,4) normalised time within the current
+    swing or stance. Stance runs linearly from touchdown neutral + d/2 to
+    lift-off neutral - d/2; swing goes back with a quintic xy blend and a
+    64 s^3 (1-s)^3 height bump, so the path is continuous at both transitions.
+    """
+    neutral_xy = NEUTRAL_FOOT_XY if neutral_xy is None else np.asarray(neutral_xy, dtype=np.float64)
+    leg_phase = leg_phases(phi)
+    is_swing = swing_mask(leg_phase)
+    s = segment_time(leg_phase)
+    d = stance_displacement(command, neutral_xy, period_s)
+    lift_off = neutral_xy - 0.5 * d
+    touchdown = neutral_xy + 0.5 * d
+
+    swing_xy = lift_off + quintic_blend(s)[..., None] * d
+    swing_z = stance_z_m + step_height_m * swing_height_profile(s)
+    # Constant velocity -d/(T_g/2) relative to the base while on the ground.
+    stance_xy = touchdown - s[..., None] * d
+    stance_z = np.full_like(s, stance_z_m)
+
+    xy = np.where(is_swing[..., None], swing_xy, stance_xy)
+    z = np.where(is_swing, swing_z, stance_z)
+    pos = np.concatenate([xy, z[..., None]], axis=-1)
+    return pos, is_swing, s

@@ -1,0 +1,1 @@
+"""Learners: rsl-rl PPO glue, DroQ, RLPD, replay buffers, exports."""

@@ -1,0 +1,1 @@
+"""The runner: Ray scheduling, cache, checkpoints and resume, MLflow tracking."""

@@ -1,0 +1,58 @@
+"""Job kind -> the function that executes it. Kinds without one fail before anything runs."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from hilma.compile.graph import Job
+from hilma.errors import NotImplementedInHilma
+from hilma.run.context import JobContext
+
+Executor = Callable[[JobContext], dict[str, Any]]
+
+
+def _stand(ctx: JobContext) -> dict[str, Any]:
+    from hilma.eval.stand import run_stand_job
+
+    return run_stand_job(ctx)
+
+
+def _train_controller(ctx: JobContext) -> dict[str, Any]:
+    from hilma.learn.controller_job import run_controller_job
+
+    return run_controller_job(ctx)
+
+
+EXECUTORS: dict[str, Executor] = {
+    "stand": _stand,
+    "train_controller": _train_controller,
+}
+
+# What is not built yet, and which issue builds it.
+NOT_IMPLEMENTED = {
+    "train_planner": "planner training (NavLoad DroQ/RLPD, issue 4)",
+    "collect": "target-domain data collection (issue 4)",
+    "evaluate": "gazebo-like evaluation of planners (issue 4)",
+    "train_baseline": "the Reward Shaping / AMP / Motion Tracking baselines",
+}
+
+
+def executor_for(job: Job) -> Executor:
+    if job.kind in EXECUTORS:
+        return EXECUTORS[job.kind]
+    what = NOT_IMPLEMENTED.get(job.kind, job.kind)
+    raise NotImplementedInHilma(f"job {job.name!r} (kind {job.kind}): not implemented yet: {what}")
+
+
+def check_buildable(jobs: list[Job], cached: set[str]) -> None:
+    """Fail fast, before any job runs, if a job that must run has no executor."""
+    problems = []
+    for job in jobs:
+        if job.name in cached:
+            continue
+        try:
+            executor_for(job)
+        except NotImplementedInHilma as exc:
+            problems += exc.lines
+    if problems:
+        raise NotImplementedInHilma(problems)

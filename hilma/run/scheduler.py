@@ -1,0 +1,171 @@
+"""Runs a JobGraph on Ray: one task per job, started when its inputs finish; cache, retries, MLflow runs."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from hilma.compile.graph import Job, JobGraph
+from hilma.errors import HilmaUserError
+from hilma.run import tracking
+from hilma.run.executors import check_buildable, executor_for
+from hilma.run.store import ArtifactStore, atomic_write_json
+from hilma.spec.runner import RunnerSpec
+
+
+def _job_tags(job: Job, experiment: str, commit: str) -> dict[str, str]:
+    return {"hilma.spec_hash": job.hash, "hilma.job_kind": job.kind, "hilma.job": job.name,
+            "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec["smoke"])}
+
+
+def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, parent_run_id: str | None,
+                num_cpus: float, *input_results: dict) -> dict[str, Any]:
+    """Body of one job (runs inside a Ray worker, or inline)."""
+    import torch
+
+    from hilma.run.context import JobContext
+
+    torch.set_num_threads(max(1, int(num_cpus)))
+    store = ArtifactStore(store_root)
+    job_dir = store.job_dir(job.hash)
+    job_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(job_dir / "spec.json", job.spec)
+    with open(job_dir / "attempts.log", "a") as f:  # one line per attempt: Ray retries show up here
+        f.write(f"{time.time():.3f} pid={os.getpid()}\n")
+    commit = tracking.git_commit()
+    run = tracking.Run.create(tracking_uri, experiment, Path(store_root), job.name,
+                              _job_tags(job, experiment, commit), parent_run_id)
+    run.log_params(tracking.flatten({"stage": job.spec["stage"], "robot": job.spec["robot"],
+                                     "sim": job.spec["sim"], "gait": job.spec["gait"],
+                                     "residual": job.spec["residual"], "seed": job.spec["seed"]}))
+    run.artifact(job_dir / "spec.json")
+    ctx = JobContext(job=job, dir=job_dir, inputs=dict(zip(job.needs, input_results)), run=run,
+                     num_cpus=num_cpus)
+    started = time.time()
+    try:
+        result = executor_for(job)(ctx)
+    except BaseException:
+        run.end("FAILED")
+        raise
+    result.update({"job": job.name, "kind": job.kind, "hash": job.hash, "status": "completed",
+                   "wall_s": round(time.time() - started, 3), "git_commit": commit,
+                   "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "mlflow_run_id": run.run_id})
+    store.write_result(job.hash, result)
+    run.artifact(job_dir / "result.json")
+    for name in result.get("artifacts", []):
+        run.artifact(job_dir / name)
+    run.end()
+    result["dir"] = str(job_dir)
+    return result
+
+
+def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
+    import ray
+
+    if ray.is_initialized():
+        return
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+    if runner.address:
+        try:
+            ray.init(address=runner.address, log_to_driver=True)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise HilmaUserError(f"runner {runner.name}: cannot connect to Ray at {runner.address}: {exc}") from None
+    else:
+        ray.init(num_cpus=runner.num_cpus, include_dashboard=False, log_to_driver=True,
+                 object_store_memory=runner.object_store_memory_mb * 1024 * 1024)
+
+
+def _cause(exc: BaseException) -> BaseException:
+    return getattr(exc, "cause", None) or exc
+
+
+def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri: str | None = None,
+              force: bool = False, log=print) -> dict[str, dict[str, Any]]:
+    """Run every job of `graph` not already completed (by hash), in dependency order, on Ray."""
+    import ray
+
+    store = ArtifactStore(artifacts)
+    tracking_uri = tracking_uri or runner.tracking_uri or tracking.default_tracking_uri(artifacts)
+    artifacts.mkdir(parents=True, exist_ok=True)
+    jobs = graph.topological()
+    cached: dict[str, dict] = {}
+    if not force:
+        for job in jobs:
+            res = store.result(job.hash)
+            if res is not None:
+                cached[job.name] = res
+    check_buildable(jobs, set(cached))
+
+    commit = tracking.git_commit()
+    parent = tracking.Run.create(tracking_uri, graph.experiment, artifacts, f"{graph.experiment}",
+                                 {"hilma.spec_hash": graph.hash, "hilma.git_commit": commit,
+                                  "hilma.smoke": str(graph.smoke), "hilma.job_kind": "experiment"})
+    parent.log_params(tracking.flatten(graph.resolved))
+    exp_dir = store.experiment_dir(graph.experiment)
+    record = {"experiment": graph.experiment, "hash": graph.hash, "smoke": graph.smoke,
+              "mlflow_parent_run_id": parent.run_id, "tracking_uri": tracking_uri, "started": time.time(),
+              "jobs": [{"name": j.name, "kind": j.kind, "hash": j.hash, "needs": list(j.needs)} for j in jobs]}
+    atomic_write_json(exp_dir / "last_run.json", record)
+    atomic_write_json(exp_dir / "graph.json", graph.to_json())
+    parent.artifact(exp_dir / "graph.json")
+
+    for name, res in cached.items():
+        where = f"pretrained:{res['pretrained']}" if res.get("pretrained") else res["dir"]
+        log(f"[cache] {name}: hash {res['hash']} already completed ({where}); not run again")
+    to_run = [j for j in jobs if j.name not in cached]
+    results: dict[str, dict] = dict(cached)
+    if not to_run:
+        parent.set_tags({"hilma.cached_jobs": ",".join(cached)})
+        parent.end()
+        record.update({"finished": time.time(), "status": "FINISHED"})
+        atomic_write_json(exp_dir / "last_run.json", record)
+        log("[run] every job was cached")
+        return results
+
+    _init_ray(runner, artifacts)
+    total_cpus = ray.cluster_resources().get("CPU", 1.0)
+    remote = ray.remote(execute_job)
+    refs: dict[str, Any] = {}
+    pending: dict[Any, Job] = {}
+    for job in to_run:
+        res = runner.resources.get(job.kind)
+        cpus = min(res.num_cpus if res else 1.0, total_cpus)  # never ask for more than the cluster has
+        args = [refs[n] if n in refs else results[n] for n in job.needs]
+        ref = remote.options(num_cpus=cpus, max_retries=runner.max_retries, retry_exceptions=False,
+                             name=f"hilma:{job.name}").remote(
+            job, str(artifacts.resolve()), tracking_uri, graph.experiment, parent.run_id, cpus, *args)
+        refs[job.name] = ref
+        pending[ref] = job
+        log(f"[run] {job.name} ({job.kind}) scheduled, hash {job.hash}, {cpus:g} CPU")
+    started = time.time()
+    status = "FINISHED"
+    try:
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=30.0)
+            if not done:
+                running = ", ".join(j.name for j in pending.values())
+                log(f"[run] {time.time() - started:6.0f} s  waiting on: {running}")
+                continue
+            job = pending.pop(done[0])
+            try:
+                results[job.name] = ray.get(done[0])
+            except Exception as exc:
+                status = "FAILED"
+                cause = _cause(exc)
+                if isinstance(cause, HilmaUserError):
+                    raise cause from None
+                raise
+            log(f"[done] {job.name} in {results[job.name]['wall_s']:.1f} s -> {results[job.name]['dir']}")
+    except KeyboardInterrupt:
+        status = "KILLED"
+        log("[run] interrupted: completed jobs and checkpoints are kept; run again to resume")
+        raise
+    finally:
+        record["finished"] = time.time()
+        record["status"] = status
+        atomic_write_json(exp_dir / "last_run.json", record)
+        parent.set_tags({"hilma.cached_jobs": ",".join(cached)})
+        parent.end(status)
+    return results

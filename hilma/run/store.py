@@ -1,0 +1,120 @@
+"""The artifacts root: job directories named by spec hash, atomic writes, results, shipped pretrained jobs."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from hilma.errors import HilmaUserError
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+PRETRAINED_ROOT = PROJECT_ROOT / "artifacts" / "pretrained"
+RESULT_FILE = "result.json"
+CHECKPOINT_DIR = "checkpoints"
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write then rename, so a killed process never leaves a half-written file under `path`."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n").encode())
+
+
+def atomic_torch_save(obj: Any, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: Path) -> Any:
+    """Checkpoints are untrusted input: tensors and plain containers only."""
+    path = Path(path)
+    if not path.exists():
+        raise HilmaUserError(f"{path}: checkpoint not found")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # a truncated or foreign file
+        raise HilmaUserError(f"{path}: not a readable hilma checkpoint ({type(exc).__name__})") from None
+
+
+def read_json(path: Path) -> Any:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+class ArtifactStore:
+    """`<root>/jobs/<hash>/` per job (shared across experiments), `<root>/experiments/<name>/` per run."""
+
+    def __init__(self, root: Path | str):
+        self.root = Path(root)
+
+    def job_dir(self, job_hash: str) -> Path:
+        return self.root / "jobs" / job_hash
+
+    def experiment_dir(self, name: str) -> Path:
+        return self.root / "experiments" / name
+
+    def result(self, job_hash: str) -> dict | None:
+        """A completed result for this hash: in this root, or a shipped pretrained job with that hash."""
+        res = read_json(self.job_dir(job_hash) / RESULT_FILE)
+        if res and res.get("status") == "completed":
+            res["dir"] = str(self.job_dir(job_hash))
+            return res
+        for pre in pretrained_dirs():
+            res = read_json(pre / RESULT_FILE)
+            if res and res.get("hash") == job_hash and res.get("status") == "completed":
+                res["dir"] = str(pre)
+                res["pretrained"] = pre.name
+                return res
+        return None
+
+    def status(self, job_hash: str) -> str:
+        res = self.result(job_hash)
+        if res is not None:
+            return "pretrained" if res.get("pretrained") else "completed"
+        ckpt = self.job_dir(job_hash) / CHECKPOINT_DIR
+        if ckpt.is_dir() and any(ckpt.iterdir()):
+            return "partial (checkpoint)"
+        return "pending"
+
+    def write_result(self, job_hash: str, result: dict) -> None:
+        atomic_write_json(self.job_dir(job_hash) / RESULT_FILE, result)
+
+
+def pretrained_dirs() -> list[Path]:
+    if not PRETRAINED_ROOT.is_dir():
+        return []
+    return sorted(p for p in PRETRAINED_ROOT.iterdir() if (p / RESULT_FILE).exists())
+
+
+def pretrained_dir(name: str) -> Path:
+    path = PRETRAINED_ROOT / name
+    if not (path / RESULT_FILE).exists():
+        known = ", ".join(p.name for p in pretrained_dirs()) or "none shipped yet"
+        raise HilmaUserError(f"pretrained:{name}: no such pretrained policy (known: {known})")
+    return path

@@ -1,0 +1,369 @@
+"""N MuJoCo envs stepped together by mujoco.rollout's native thread pool, with per-env models for randomisation."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, history, plugin state
+CTRL = mujoco.mjtState.mjSTATE_CTRL.value
+FLOOR_GEOM = "floor"
+MAX_QVEL = 1.0e3  # |qvel| above this (rad/s or m/s) = diverged
+
+
+def _as_ids(env_ids, n: int) -> np.ndarray:
+    ids = np.arange(n) if env_ids is None else np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+    if ids.size and (ids.min() < -n or ids.max() >= n):
+        raise IndexError(f"env ids out of range for {n} envs: {ids}")
+    return ids % n
+
+
+def _per_env(value, k: int, name: str) -> np.ndarray:
+    """Scalar, (k,) or (k, m) -> (k, 1) or (k, m) float array."""
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim == 0:
+        a = np.full(k, float(a))
+    if a.shape[0] != k:
+        raise ValueError(f"{name}: expected {k} values (one per env id), got shape {a.shape}")
+    return a.reshape(k, -1)
+
+
+class BatchedSim:
+    """N independent copies of one scene, stepped together.
+
+    Stepping is one call to a persistent `mujoco.rollout.Rollout` (C++ thread pool, GIL released): it
+    measured faster than a Python thread pool calling mj_step per env on this 2-core machine (see
+    hilma/sim/bench.py and the module notes below). The whole state lives in one (N, nstate) numpy
+    array of MuJoCo's mjSTATE_FULLPHYSICS vectors (time | qpos | qvel | act ...), so there is no
+    Python loop per env in step().
+
+    Thread safety: during step() each worker thread owns one scratch MjData and writes only the rows
+    of the output arrays of the envs it was handed; MjModels are only read. set_model_params(),
+    reset() and data_at() run on the caller's thread between steps and must not be called from
+    another thread while step() runs (BatchedSim is not itself thread-safe; one owner thread).
+
+    Notes:
+    - sensordata after step() is what MuJoCo computed inside the last physics step, i.e. at the
+      state *before* its integration (one physics step, e.g. 5 ms, older than qpos/qvel), exactly as
+      `data.sensordata` after mj_step. reset() refreshes it at the new state with mj_forward.
+    - The solver warmstart starts from zero at each step() call (rollout does not return it); on this
+      model that changes the state by ~1e-16.
+    - MuJoCo's auto-reset on NaN is disabled on the models so that divergence is visible: an env
+      that turns non-finite or faster than `max_qvel` is flagged in `bad`; the caller resets it.
+      Envs that are already non-finite when step() starts are not simulated (a safe state is stepped
+      in their place and thrown away), so MuJoCo does not warn about them again; they stay bad.
+    """
+
+    def __init__(
+        self,
+        models: mujoco.MjModel | Sequence[mujoco.MjModel],
+        num_envs: int | None = None,
+        threads: int = 2,
+        seed: int = 0,
+        *,
+        per_env_models: bool = True,
+        base_body: str = "trunk",
+        max_qvel: float = MAX_QVEL,
+        chunk_size: int | None = None,
+    ):
+        if isinstance(models, mujoco.MjModel):
+            if num_envs is None:
+                raise ValueError("num_envs is required when a single model is given")
+            base = models
+            self.models = [copy.copy(base) for _ in range(num_envs)] if per_env_models else [base] * num_envs
+        else:
+            self.models = list(models)
+            if num_envs is not None and num_envs != len(self.models):
+                raise ValueError(f"num_envs={num_envs} but {len(self.models)} models were given")
+            per_env_models = len({id(m) for m in self.models}) == len(self.models)
+        if not self.models:
+            raise ValueError("BatchedSim needs at least one env")
+        self.num_envs = n = len(self.models)
+        self.per_env_models = per_env_models
+        self.threads = max(1, int(threads))
+        self.rng = np.random.default_rng(seed)
+        self.max_qvel = float(max_qvel)
+        self.chunk_size = chunk_size
+
+        m0 = self.models[0]
+        self.nq, self.nv, self.nu, self.nsensordata = m0.nq, m0.nv, m0.nu, m0.nsensordata
+        self.nstate = mujoco.mj_stateSize(m0, FULL)
+        for m in self.models:
+            if (m.nq, m.nv, m.nu, m.nsensordata, mujoco.mj_stateSize(m, FULL)) != (
+                self.nq, self.nv, self.nu, self.nsensordata, self.nstate,
+            ):
+                raise ValueError("all models of a BatchedSim must have the same sizes (nq, nv, nu, nsensordata)")
+        for m in {id(m): m for m in self.models}.values():
+            m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+
+        # state layout: [time | qpos | qvel | act | ...]
+        self._qpos_sl = slice(1, 1 + self.nq)
+        self._qvel_sl = slice(1 + self.nq, 1 + self.nq + self.nv)
+
+        # indices used by randomisation helpers
+        self.base_body = mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_BODY, base_body)
+        self._root_dof = None
+        if self.base_body >= 0:
+            j = int(m0.body_jntadr[self.base_body])
+            if j >= 0 and m0.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+                self._root_dof = int(m0.jnt_dofadr[j])
+        self._friction_geoms = self._floor_and_robot_geoms(m0, self.base_body)
+        self._pd_actuators = np.flatnonzero(
+            (m0.actuator_gaintype == mujoco.mjtGain.mjGAIN_FIXED) & (m0.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE)
+        )
+        self._nominal = dict(
+            gainprm=m0.actuator_gainprm.copy(),
+            biasprm=m0.actuator_biasprm.copy(),
+            geom_friction=m0.geom_friction.copy(),
+            body_mass=m0.body_mass.copy(),
+            body_inertia=m0.body_inertia.copy(),
+        )
+        # actuated joint qpos address per actuator (for reset's default ctrl)
+        self._act_qpos = np.full(self.nu, -1, dtype=np.int64)
+        for a in range(self.nu):
+            if m0.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
+                self._act_qpos[a] = m0.jnt_qposadr[m0.actuator_trnid[a, 0]]
+
+        # scratch data: one per rollout thread, one for reset/data_at on the caller's thread
+        self._rollout = mj_rollout.Rollout(nthread=self.threads if self.threads > 1 else 0)
+        self._thread_data = [mujoco.MjData(m0) for _ in range(self.threads)]
+        self._scratch = mujoco.MjData(m0)
+
+        # a safe state (home keyframe if the model has one) stands in for non-finite envs
+        if m0.nkey > 0:
+            mujoco.mj_resetDataKeyframe(m0, self._scratch, 0)
+        else:
+            mujoco.mj_resetData(m0, self._scratch)
+        self._safe_state = np.empty(self.nstate)
+        mujoco.mj_getState(m0, self._scratch, self._safe_state, FULL)
+
+        self._state = np.ascontiguousarray(np.tile(self._safe_state, (n, 1)))
+        self._sensordata = np.zeros((n, self.nsensordata))
+        self._ctrl = np.zeros((n, self.nu))
+        self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.bad = np.zeros(n, dtype=bool)
+        self._sensor_slices = {
+            m0.sensor(i).name: slice(int(m0.sensor_adr[i]), int(m0.sensor_adr[i] + m0.sensor_dim[i]))
+            for i in range(m0.nsensor)
+        }
+        self.reset(None, self._state[:, self._qpos_sl].copy())
+
+    # ------------------------------------------------------------------ state views
+    @property
+    def qpos(self) -> np.ndarray:
+        """(N, nq) view into the batch state; write through reset() (direct writes skip mj_forward)."""
+        return self._state[:, self._qpos_sl]
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """(N, nv) view into the batch state."""
+        return self._state[:, self._qvel_sl]
+
+    @property
+    def time(self) -> np.ndarray:
+        """(N,) simulated seconds since each env's last reset."""
+        return self._state[:, 0]
+
+    @property
+    def sensordata(self) -> np.ndarray:
+        """(N, nsensordata), see the class notes for its timing."""
+        return self._sensordata
+
+    @property
+    def ctrl(self) -> np.ndarray:
+        """(N, nu) the controls of the last step() (PD position targets for hilma scenes)."""
+        return self._ctrl
+
+    @property
+    def state(self) -> np.ndarray:
+        """(N, nstate) mjSTATE_FULLPHYSICS rows (time, qpos, qvel, ...), for checkpoints."""
+        return self._state
+
+    def sensor(self, name: str) -> np.ndarray:
+        """(N, dim) view of one named sensor's columns in sensordata."""
+        try:
+            return self._sensordata[:, self._sensor_slices[name]]
+        except KeyError:
+            raise KeyError(f"no sensor named {name!r}; have {sorted(self._sensor_slices)}") from None
+
+    @property
+    def sensor_names(self) -> list[str]:
+        return list(self._sensor_slices)
+
+    # ------------------------------------------------------------------ stepping
+    def _buffers_for(self, nsub: int):
+        buf = self._buffers.get(nsub)
+        if buf is None:
+            n = self.num_envs
+            buf = (np.empty((n, nsub, self.nu)), np.empty((n, nsub, self.nstate)), np.empty((n, nsub, self.nsensordata)))
+            self._buffers[nsub] = buf
+        return buf
+
+    def step(self, ctrl: np.ndarray, nsub: int = 1) -> np.ndarray:
+        """Advance every env nsub physics steps with ctrl (N, nu) held; returns `bad` (N,) bool."""
+        ctrl = np.asarray(ctrl, dtype=np.float64)
+        if ctrl.shape != (self.num_envs, self.nu):
+            raise ValueError(f"ctrl must have shape ({self.num_envs}, {self.nu}), got {ctrl.shape}")
+        nsub = int(nsub)
+        if nsub < 1:
+            raise ValueError("nsub must be >= 1")
+        cbuf, sbuf, dbuf = self._buffers_for(nsub)
+        self._ctrl[:] = ctrl
+        cbuf[:] = ctrl[:, None, :]
+        init = self._state
+        was_bad = ~np.isfinite(init).all(axis=1)
+        if was_bad.any():
+            init = init.copy()
+            init[was_bad] = self._safe_state
+        self._rollout.rollout(
+            self.models, self._thread_data, init, cbuf,
+            control_spec=CTRL, skip_checks=True, nstep=nsub,
+            initial_warmstart=None, state=sbuf, sensordata=dbuf, chunk_size=self.chunk_size,
+        )
+        keep = ~was_bad
+        if was_bad.any():
+            self._state[keep] = sbuf[keep, -1]
+            self._sensordata[keep] = dbuf[keep, -1]
+            self._sensordata[was_bad] = np.nan
+        else:
+            self._state[:] = sbuf[:, -1]
+            self._sensordata[:] = dbuf[:, -1]
+        finite = np.isfinite(self._state).all(axis=1)
+        with np.errstate(invalid="ignore"):
+            fast = (np.abs(self.qvel) > self.max_qvel).any(axis=1)
+        self.bad = was_bad | ~finite | fast
+        return self.bad
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, env_ids, qpos: np.ndarray, qvel: np.ndarray | None = None, ctrl: np.ndarray | None = None) -> None:
+        """Set qpos (k, nq) / qvel (k, nv, default 0) of env_ids (None = all), time 0, and run mj_forward.
+
+        ctrl (k, nu) only matters for the touch sensors of the refreshed sensordata; by default it is
+        each actuated joint's new position (PD exerts no position force).
+        """
+        ids = _as_ids(env_ids, self.num_envs)
+        k = ids.size
+        if k == 0:
+            return
+        qpos = np.broadcast_to(np.asarray(qpos, dtype=np.float64), (k, self.nq))
+        qvel = np.zeros((k, self.nv)) if qvel is None else np.broadcast_to(np.asarray(qvel, np.float64), (k, self.nv))
+        if ctrl is None:
+            ctrl = np.zeros((k, self.nu))
+            has = self._act_qpos >= 0
+            ctrl[:, has] = qpos[:, self._act_qpos[has]]
+        ctrl = np.broadcast_to(np.asarray(ctrl, dtype=np.float64), (k, self.nu))
+        rows = self._state[ids]
+        rows[:] = self._safe_state
+        rows[:, 0] = 0.0
+        rows[:, self._qpos_sl] = qpos
+        rows[:, self._qvel_sl] = qvel
+        self._state[ids] = rows
+        self._ctrl[ids] = ctrl
+        d = self._scratch
+        for j, i in enumerate(ids):
+            self._load(int(i), d, ctrl[j])
+            mujoco.mj_forward(self.models[i], d)
+            self._sensordata[i] = d.sensordata
+        self.bad[ids] = ~np.isfinite(rows).all(axis=1)
+
+    def _load(self, i: int, d: mujoco.MjData, ctrl: np.ndarray) -> None:
+        mujoco.mj_resetData(self.models[i], d)
+        mujoco.mj_setState(self.models[i], d, self._state[i], FULL)
+        d.ctrl[:] = ctrl
+
+    def data_at(self, env_id: int) -> mujoco.MjData:
+        """A scratch MjData holding env_id's current state after mj_forward (contacts, xpos, ...).
+
+        The same object is reused by the next data_at()/reset() call: copy what you keep.
+        """
+        i = int(env_id) % self.num_envs
+        self._load(i, self._scratch, self._ctrl[i])
+        mujoco.mj_forward(self.models[i], self._scratch)
+        return self._scratch
+
+    # ------------------------------------------------------------------ randomisation
+    @staticmethod
+    def _floor_and_robot_geoms(m: mujoco.MjModel, base: int) -> np.ndarray:
+        floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
+        out = [floor] if floor >= 0 else []
+        if base >= 0:
+            for g in range(m.ngeom):
+                b = int(m.geom_bodyid[g])
+                while b > 0 and b != base:
+                    b = int(m.body_parentid[b])
+                if b == base:
+                    out.append(g)
+        return np.asarray(sorted(set(out)), dtype=np.int64)
+
+    def set_model_params(
+        self,
+        env_ids,
+        kp_scale=None,
+        kd_scale=None,
+        friction_scale=None,
+        base_mass_add_kg=None,
+    ) -> None:
+        """Per-env dynamics, relative to the nominal model (calls do not compound).
+
+        kp_scale / kd_scale: factor on the PD (position) actuators' kp / kv, scalar, (k,) or (k, nu).
+        friction_scale: factor on the sliding friction of the floor and robot geoms (a contact uses the
+        max of its pair, so this scales foot-floor friction). base_mass_add_kg: added to the base body
+        (its inertia scaled in proportion); mj_setConst then refreshes the derived constants.
+        Needs per-env models (the default); a None argument leaves that parameter as it is.
+        """
+        if not self.per_env_models:
+            raise RuntimeError("set_model_params needs per-env models (BatchedSim(per_env_models=True))")
+        ids = _as_ids(env_ids, self.num_envs)
+        k = ids.size
+        nom = self._nominal
+        acts = self._pd_actuators
+        kp = None if kp_scale is None else _per_env(kp_scale, k, "kp_scale")
+        kd = None if kd_scale is None else _per_env(kd_scale, k, "kd_scale")
+        fr = None if friction_scale is None else _per_env(friction_scale, k, "friction_scale")
+        dm = None if base_mass_add_kg is None else _per_env(base_mass_add_kg, k, "base_mass_add_kg")[:, 0]
+        if dm is not None and self.base_body < 0:
+            raise ValueError("base_mass_add_kg: the model has no base body of that name")
+        for j, i in enumerate(ids):
+            m = self.models[i]
+            if kp is not None:
+                m.actuator_gainprm[acts, 0] = nom["gainprm"][acts, 0] * kp[j]
+                m.actuator_biasprm[acts, 1] = nom["biasprm"][acts, 1] * kp[j]
+            if kd is not None:
+                m.actuator_biasprm[acts, 2] = nom["biasprm"][acts, 2] * kd[j]
+            if fr is not None:
+                g = self._friction_geoms
+                m.geom_friction[g, 0] = nom["geom_friction"][g, 0] * fr[j, 0]
+            if dm is not None:
+                b = self.base_body
+                m0 = nom["body_mass"][b]
+                new = m0 + dm[j]
+                if new <= 0:
+                    raise ValueError(f"base_mass_add_kg={dm[j]} leaves the base with mass {new} kg")
+                m.body_mass[b] = new
+                m.body_inertia[b] = nom["body_inertia"][b] * (new / m0)
+                mujoco.mj_setConst(m, self._scratch)
+
+    def apply_base_velocity_kick(self, env_ids, dv: np.ndarray) -> None:
+        """Add dv (k, 3) m/s, world frame, to the base's linear velocity (a push)."""
+        if self._root_dof is None:
+            raise ValueError("the model has no free-floating base body of that name")
+        ids = _as_ids(env_ids, self.num_envs)
+        dv = np.broadcast_to(np.asarray(dv, dtype=np.float64), (ids.size, 3))
+        cols = 1 + self.nq + self._root_dof + np.arange(3)
+        self._state[np.ix_(ids, cols)] += dv
+
+    def close(self) -> None:
+        """Stop the rollout thread pool."""
+        if self._rollout is not None and self._rollout.rollout_ is not None:
+            self._rollout.close()
+        self._rollout = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass

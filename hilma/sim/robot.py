@@ -1,0 +1,125 @@
+"""The robot inside a compiled MuJoCo model: where its MJCF is, index arrays for its joints/feet, home pose."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from hilma.errors import HilmaUserError
+from hilma.spec.robot import RobotSpec
+
+ASSETS_DIR = Path(__file__).resolve().parent / "assets"
+BUNDLED_GO1_MJCF = ASSETS_DIR / "go1" / "go1.xml"
+
+
+class RobotMjcfNotFoundError(FileNotFoundError, HilmaUserError):
+    """robot.mjcf names a file that does not exist."""
+
+    def __init__(self, path: Path | str):
+        msg = "robot MJCF not found (robot.mjcf; leave it unset for the bundled Go1)"
+        FileNotFoundError.__init__(self, 2, msg, str(path))
+        self.lines = [f"{path}: {msg}"]
+
+    def __str__(self) -> str:
+        return self.lines[0]
+
+
+class RobotModelError(HilmaUserError):
+    """The MJCF lacks a joint, site or body that the RobotSpec names."""
+
+
+def robot_mjcf_path(robot: RobotSpec) -> Path:
+    """The MJCF file of `robot`: the bundled Go1 when robot.mjcf is None, else that path (must exist)."""
+    if robot.mjcf is None:
+        return BUNDLED_GO1_MJCF
+    path = Path(robot.mjcf).expanduser()
+    if not path.is_file():
+        raise RobotMjcfNotFoundError(path)
+    return path
+
+
+def foot_geom_name(foot_site: str) -> str:
+    """Name convention: the collision sphere of foot site `FL_foot` is geom `FL_foot_geom`."""
+    return f"{foot_site}_geom"
+
+
+def actuator_name(joint_name: str) -> str:
+    """Name of the position actuator the scene builder adds for a joint: FL_hip_joint -> FL_hip_motor."""
+    return joint_name.removesuffix("_joint") + "_motor"
+
+
+@dataclass(frozen=True)
+class RobotIndex:
+    """Integer indices of the robot's parts in one compiled model (all arrays in RobotSpec order)."""
+
+    base_body: int
+    root_qpos: np.ndarray  # (7,) qpos addresses of the free joint: x y z qw qx qy qz
+    root_dof: np.ndarray  # (6,) dof addresses: world linear velocity, body-frame angular velocity
+    joint_ids: np.ndarray  # (nj,)
+    joint_qpos: np.ndarray  # (nj,) qpos address of each joint
+    joint_dof: np.ndarray  # (nj,) dof address of each joint
+    joint_range: np.ndarray  # (nj, 2) rad
+    actuator_ids: np.ndarray  # (nj,) -1 where the model has no actuator of that name (bare robot MJCF)
+    foot_sites: np.ndarray  # (nlegs,)
+    foot_geoms: np.ndarray  # (nlegs,) -1 where absent
+    robot_geoms: np.ndarray  # every geom on the robot's bodies
+
+
+def _id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str) -> int:
+    return mujoco.mj_name2id(model, obj, name)
+
+
+def robot_index(model: mujoco.MjModel, robot: RobotSpec) -> RobotIndex:
+    """Look the RobotSpec's names up in `model`; RobotModelError lists every name that is missing."""
+    missing: list[str] = []
+    base = _id(model, mujoco.mjtObj.mjOBJ_BODY, robot.base_body)
+    if base < 0:
+        missing.append(f"body '{robot.base_body}'")
+    jids = np.array([_id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in robot.joint_names], dtype=np.int64)
+    missing += [f"joint '{n}'" for n, j in zip(robot.joint_names, jids) if j < 0]
+    sids = np.array([_id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites], dtype=np.int64)
+    missing += [f"site '{n}'" for n, s in zip(robot.foot_sites, sids) if s < 0]
+    root_jnt = -1
+    if base >= 0:
+        root_jnt = int(model.body_jntadr[base])
+        if root_jnt < 0 or model.jnt_type[root_jnt] != mujoco.mjtJoint.mjJNT_FREE:
+            missing.append(f"free joint on body '{robot.base_body}'")
+    if missing:
+        raise RobotModelError(f"robot model lacks {', '.join(missing)}")
+    qadr = int(model.jnt_qposadr[root_jnt])
+    dadr = int(model.jnt_dofadr[root_jnt])
+    aids = np.array([_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name(n)) for n in robot.joint_names])
+    gids = np.array([_id(model, mujoco.mjtObj.mjOBJ_GEOM, foot_geom_name(n)) for n in robot.foot_sites])
+    # bodies of the robot = the base body's subtree
+    in_robot = np.zeros(model.nbody, dtype=bool)
+    for b in range(model.nbody):
+        p = b
+        while p > 0 and p != base:
+            p = int(model.body_parentid[p])
+        in_robot[b] = p == base
+    robot_geoms = np.flatnonzero(in_robot[model.geom_bodyid])
+    return RobotIndex(
+        base_body=base,
+        root_qpos=np.arange(qadr, qadr + 7),
+        root_dof=np.arange(dadr, dadr + 6),
+        joint_ids=jids,
+        joint_qpos=model.jnt_qposadr[jids].astype(np.int64),
+        joint_dof=model.jnt_dofadr[jids].astype(np.int64),
+        joint_range=model.jnt_range[jids].copy(),
+        actuator_ids=aids.astype(np.int64),
+        foot_sites=sids,
+        foot_geoms=gids.astype(np.int64),
+        robot_geoms=robot_geoms,
+    )
+
+
+def home_qpos(model: mujoco.MjModel, robot: RobotSpec, index: RobotIndex | None = None) -> np.ndarray:
+    """(nq,) qpos: model.qpos0 with the trunk upright at base_init_height_m and joints at the default pose."""
+    idx = index or robot_index(model, robot)
+    q = model.qpos0.copy()
+    q[idx.root_qpos] = (0.0, 0.0, robot.base_init_height_m, 1.0, 0.0, 0.0, 0.0)
+    q[idx.joint_qpos] = robot.default_joint_pos_rad
+    return q

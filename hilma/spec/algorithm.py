@@ -1,0 +1,105 @@
+"""Learning algorithms: PPO, DroQ, RLPD, and the baselines (reward shaping, AMP, motion tracking)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Probability, Spec, tagged_union
+
+Activation = Literal["elu", "relu", "tanh", "selu", "gelu"]
+
+
+class PPOSpec(Spec):
+    """rsl-rl-lib PPO (legged_gym defaults), network of the paper's controller."""
+
+    kind: Literal["ppo"] = "ppo"
+    actor_hidden: tuple[PositiveInt, ...] = (128, 64, 32)
+    critic_hidden: tuple[PositiveInt, ...] = (128, 64, 32)
+    activation: Activation = "elu"
+    init_noise_std: PositiveFloat = Field(default=0.5, description="[choice] MEASURED.md: start small.")
+    obs_normalization: bool = True
+    num_steps_per_env: PositiveInt = 24
+    learning_rate: PositiveFloat = 1e-3
+    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    desired_kl: PositiveFloat = 0.01
+    num_learning_epochs: PositiveInt = 5
+    num_mini_batches: PositiveInt = 4
+    clip_param: PositiveFloat = 0.2
+    gamma: Probability = 0.99
+    lam: Probability = 0.95
+    value_loss_coef: PositiveFloat = 1.0
+    entropy_coef: NonNegFloat = 0.005
+    max_grad_norm: PositiveFloat = 1.0
+
+
+class DroQSpec(Spec):
+    """DroQ (SAC + dropout/LayerNorm Q ensemble); networks from paper Sec. V-B3, rest from WITP."""
+
+    kind: Literal["droq"] = "droq"
+    actor_hidden: tuple[PositiveInt, ...] = (128, 64)
+    actor_activations: tuple[Activation, ...] = ("relu", "tanh")
+    critic_hidden: tuple[PositiveInt, ...] = (256, 128)
+    critic_dropout: Probability = 0.01
+    critic_layer_norm: bool = True
+    num_qs: PositiveInt = 2
+    num_min_qs: PositiveInt = 2
+    utd_ratio: PositiveInt = 20
+    batch_size: PositiveInt = 256
+    actor_lr: PositiveFloat = 3e-4
+    critic_lr: PositiveFloat = 3e-4
+    temperature_lr: PositiveFloat = 3e-4
+    tau: PositiveFloat = 0.005
+    gamma: Probability = 0.99
+    init_temperature: PositiveFloat = 0.1
+    target_entropy: float | None = Field(default=None, description="None = -dim(A)/2.")
+    warmup_steps: PositiveInt = 1000
+    buffer_size: PositiveInt = 200_000
+
+    @model_validator(mode="after")
+    def _shapes(self):
+        if len(self.actor_activations) != len(self.actor_hidden):
+            raise ValueError("actor_activations needs one activation per actor_hidden layer")
+        if self.num_min_qs > self.num_qs:
+            raise ValueError("num_min_qs must be <= num_qs")
+        return self
+
+
+class RLPDSpec(DroQSpec):
+    """RLPD: a new DroQ agent in the target domain, each batch offline_ratio prior data (paper: 70:30)."""
+
+    kind: Literal["rlpd"] = "rlpd"  # type: ignore[assignment]
+    offline_ratio: Probability = 0.7
+    online_steps: PositiveInt = Field(default=1000, description="Planner steps in the target domain (paper).")
+
+
+class RewardShapingSpec(PPOSpec):
+    """Baseline: end-to-end PPO with legged_gym's reward set plus the task reward (FACTS.md section 1)."""
+
+    kind: Literal["reward_shaping"] = "reward_shaping"  # type: ignore[assignment]
+    only_positive_rewards: bool = False
+
+
+class AMPSpec(PPOSpec):
+    """Baseline: adversarial motion prior (AMP_for_hardware settings, FACTS.md section 2)."""
+
+    kind: Literal["amp"] = "amp"  # type: ignore[assignment]
+    discriminator_hidden: tuple[PositiveInt, ...] = (1024, 512)
+    disc_coef: PositiveFloat = 5.0
+    grad_penalty: PositiveFloat = 10.0
+    amp_reward_coef: PositiveFloat = 2.0
+    task_reward_lerp: Probability = 0.3
+    replay_size: PositiveInt = 1_000_000
+
+
+class MotionTrackingSpec(PPOSpec):
+    """Baseline: the controller without Bezier/CPG commands, trained end to end with the task reward."""
+
+    kind: Literal["motion_tracking"] = "motion_tracking"  # type: ignore[assignment]
+    command_source: Literal["fixed_trot", "toward_load"] = "toward_load"
+
+
+ControllerAlgorithm = tagged_union(PPOSpec, default="ppo")
+PlannerAlgorithm = tagged_union(PPOSpec, DroQSpec, RLPDSpec)
+BaselineAlgorithm = tagged_union(RewardShapingSpec, AMPSpec, MotionTrackingSpec)

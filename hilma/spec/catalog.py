@@ -1,0 +1,66 @@
+"""Finds named files: suites (`specs/suites/<name>.yaml`) and runner profiles (`runners/<name>.yaml`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hilma.errors import HilmaUserError
+from hilma.spec.experiment import Experiment, referenced_suites
+from hilma.spec.load import load_document, load_spec, validate_adapter
+from hilma.spec.runner import RunnerSpec
+from pydantic import TypeAdapter
+
+from hilma.spec.suite import Suite
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+_SUITE_ADAPTER: TypeAdapter = TypeAdapter(Suite)
+
+
+def suite_search_dirs(spec_path: Path | None) -> list[Path]:
+    dirs = []
+    if spec_path is not None:
+        for parent in [spec_path.resolve().parent, *spec_path.resolve().parents]:
+            if (parent / "suites").is_dir():
+                dirs.append(parent / "suites")
+                break
+            if (parent / "specs" / "suites").is_dir():
+                dirs.append(parent / "specs" / "suites")
+                break
+    dirs.append(PROJECT_ROOT / "specs" / "suites")
+    return list(dict.fromkeys(dirs))
+
+
+def load_suite(name_or_path: str, spec_path: Path | None = None) -> Suite:
+    path = Path(name_or_path)
+    if not path.suffix:
+        for d in suite_search_dirs(spec_path):
+            if (d / f"{name_or_path}.yaml").exists():
+                path = d / f"{name_or_path}.yaml"
+                break
+        else:
+            where = ", ".join(str(d) for d in suite_search_dirs(spec_path))
+            raise HilmaUserError(f"suite {name_or_path!r} not found (looked in {where})")
+    data, locations = load_document(path)
+    return validate_adapter(_SUITE_ADAPTER, data, locations, str(path))
+
+
+def load_experiment(path: str | Path, overrides: list[str] | None = None) -> tuple[Experiment, dict[str, Suite]]:
+    """Load an experiment and every suite it names."""
+    exp = load_spec(Experiment, path, overrides)
+    suites = {name: load_suite(name, Path(path)) for name in referenced_suites(exp)}
+    return exp, suites
+
+
+def load_runner(name_or_path: str | None) -> RunnerSpec:
+    if name_or_path is None:
+        name_or_path = "local"
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = PROJECT_ROOT / "runners" / f"{name_or_path}.yaml"
+        if not path.exists():
+            return RunnerSpec(name=name_or_path) if name_or_path == "local" else _missing_runner(name_or_path)
+    return load_spec(RunnerSpec, path)
+
+
+def _missing_runner(name: str):
+    raise HilmaUserError(f"runner profile {name!r} not found under {PROJECT_ROOT / 'runners'}")

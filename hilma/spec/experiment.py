@@ -1,0 +1,173 @@
+"""The experiment: shared robot/physics/gait sections plus a pipeline of stages (jobs) that name each other."""
+
+from __future__ import annotations
+
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from hilma.spec.algorithm import BaselineAlgorithm, ControllerAlgorithm, PlannerAlgorithm, PPOSpec, RLPDSpec
+from hilma.spec.base import FieldPathError, NonNegInt, PositiveFloat, PositiveInt, Spec, tagged_union
+from hilma.spec.budget import Budget
+from hilma.spec.gait import GaitSpec
+from hilma.spec.observation import ObservationSpec
+from hilma.spec.randomization import RandomizationSpec
+from hilma.spec.residual import ResidualSpec
+from hilma.spec.robot import RobotSpec
+from hilma.spec.sim import SimSpec
+from hilma.spec.task import LocomotionTask, NavLoadTask, PlannerTask
+
+NAME_PATTERN = r"^[a-z][a-z0-9_\-]*$"
+TRAIN_DOMAIN = "train"  # the training simulator, as opposed to a suite name
+
+
+class StandStage(Spec):
+    """The cheapest real job: the robot standing under PD for a few seconds (proves the runner)."""
+
+    kind: Literal["stand"] = "stand"
+    name: str = Field(pattern=NAME_PATTERN)
+    duration_s: PositiveFloat = 2.0
+    num_envs: PositiveInt = 4
+
+
+class ControllerStage(Spec):
+    """Train the task-independent locomotion controller with PPO (paper Sec. IV)."""
+
+    kind: Literal["train_controller"] = "train_controller"
+    name: str = Field(pattern=NAME_PATTERN)
+    task: LocomotionTask = LocomotionTask()
+    observation: ObservationSpec = ObservationSpec()
+    algorithm: ControllerAlgorithm = PPOSpec()
+    randomization: RandomizationSpec = RandomizationSpec()
+    budget: Budget = Budget(num_envs=256, iterations=3000, checkpoint_every=50)
+    eval_suite: str | None = Field(default="controller-tracking", description="Suite run after training.")
+
+
+class PlannerStage(Spec):
+    """Train a task planner over a frozen controller (paper Sec. V)."""
+
+    kind: Literal["train_planner"] = "train_planner"
+    name: str = Field(pattern=NAME_PATTERN)
+    controller: str = Field(description="Name of the train_controller stage whose policy is frozen here.")
+    task: PlannerTask = NavLoadTask()
+    observation: ObservationSpec = ObservationSpec(history_steps=0, privileged_critic=False)
+    algorithm: PlannerAlgorithm
+    randomization: RandomizationSpec = RandomizationSpec()
+    budget: Budget = Budget(num_envs=1, env_steps=20_000, checkpoint_every=1000)
+    domain: str = Field(default=TRAIN_DOMAIN, description="'train' or a suite name (the target domain).")
+    prior_data: str | None = Field(default=None, description="A collect stage (RLPD's base-policy data).")
+    planner_interval: Literal["swing_phase", "policy_step"] = Field(
+        default="swing_phase",
+        description="Planner acts once per swing phase (T_g/2): Bezier points are per swing, so a faster "
+        "planner could change a curve mid-swing.",
+    )
+
+    @model_validator(mode="after")
+    def _rlpd_needs_prior(self):
+        if isinstance(self.algorithm, RLPDSpec) and self.prior_data is None:
+            raise ValueError("an rlpd planner needs prior_data: the name of a collect stage")
+        if not isinstance(self.algorithm, RLPDSpec) and self.prior_data is not None:
+            raise ValueError("prior_data is only used by the rlpd algorithm")
+        return self
+
+
+class CollectStage(Spec):
+    """Roll a trained planner out in a domain and keep its transitions (RLPD's prior data)."""
+
+    kind: Literal["collect"] = "collect"
+    name: str = Field(pattern=NAME_PATTERN)
+    policy: str = Field(description="Name of the train_planner stage to roll out.")
+    domain: str = TRAIN_DOMAIN
+    transitions: PositiveInt = 10_000
+
+
+class BaselineStage(Spec):
+    """An end-to-end baseline (Reward Shaping, AMP, Motion Tracking; paper Sec. VI-A1)."""
+
+    kind: Literal["train_baseline"] = "train_baseline"
+    name: str = Field(pattern=NAME_PATTERN)
+    task: PlannerTask = NavLoadTask()
+    observation: ObservationSpec = ObservationSpec()
+    algorithm: BaselineAlgorithm
+    randomization: RandomizationSpec = RandomizationSpec()
+    budget: Budget = Budget(num_envs=256, iterations=1500)
+
+
+class EvaluateStage(Spec):
+    """Evaluate trained policies on suites (or the training sim) and write the comparison table."""
+
+    kind: Literal["evaluate"] = "evaluate"
+    name: str = Field(pattern=NAME_PATTERN)
+    policies: tuple[str, ...] = Field(min_length=1, description="Stage names whose policies are evaluated.")
+    domains: tuple[str, ...] = Field(default=(TRAIN_DOMAIN,), min_length=1)
+    episodes: NonNegInt | None = Field(default=None, description="None = the suite's protocol.")
+
+
+Stage = tagged_union(StandStage, ControllerStage, PlannerStage, CollectStage, BaselineStage, EvaluateStage)
+
+# Which fields of a stage name other stages, and which stage kinds they may name.
+STAGE_REFERENCES: dict[str, dict[str, tuple[str, ...]]] = {
+    "train_planner": {"controller": ("train_controller",), "prior_data": ("collect",)},
+    "collect": {"policy": ("train_planner",)},
+    "evaluate": {"policies": ("train_controller", "train_planner", "train_baseline")},
+}
+
+
+class Experiment(Spec):
+    """A whole experiment. Given the same spec, seed and code, the same numbers come out."""
+
+    name: str = Field(pattern=NAME_PATTERN)
+    description: str = ""
+    seed: NonNegInt = 0
+    robot: RobotSpec = RobotSpec()
+    sim: SimSpec = SimSpec()
+    gait: GaitSpec = GaitSpec()
+    residual: ResidualSpec = ResidualSpec()
+    stages: tuple[Stage, ...] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _references(self):
+        by_name: dict[str, str] = {}
+        for i, stage in enumerate(self.stages):
+            if stage.name in by_name:
+                raise FieldPathError(("stages", i, "name"), f"duplicate stage name {stage.name!r}")
+            refs = STAGE_REFERENCES.get(stage.kind, {})
+            for field, allowed in refs.items():
+                value = getattr(stage, field)
+                for ref in (value,) if isinstance(value, str) else (value or ()):
+                    if ref not in by_name:
+                        raise FieldPathError(
+                            ("stages", i, field),
+                            f"{ref!r} is not an earlier stage "
+                            f"(known: {', '.join(by_name) or 'none'})"
+                        )
+                    if by_name[ref] not in allowed:
+                        raise FieldPathError(
+                            ("stages", i, field),
+                            f"{ref!r} is a {by_name[ref]} stage, expected {' or '.join(allowed)}",
+                        )
+            by_name[stage.name] = stage.kind
+        return self
+
+    def stage(self, name: str):
+        for s in self.stages:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+
+
+def referenced_suites(exp: Experiment) -> list[str]:
+    """Suite names an experiment uses (its domains and evaluation suites), in first-use order."""
+    names: list[str] = []
+    for s in exp.stages:
+        candidates: list[str] = []
+        if s.kind == "train_controller" and s.eval_suite:
+            candidates.append(s.eval_suite)
+        if s.kind in ("train_planner", "collect"):
+            candidates.append(s.domain)
+        if s.kind == "evaluate":
+            candidates += list(s.domains)
+        names += [c for c in candidates if c != TRAIN_DOMAIN and c not in names]
+    return names

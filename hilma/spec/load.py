@@ -1,0 +1,310 @@
+"""YAML -> spec: safe loading with line numbers, `extends:` deep merge, `--set` overrides, error lines, hashes."""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+from pydantic import BaseModel, TypeAdapter, ValidationError
+
+from hilma.errors import HilmaUserError
+from hilma.spec.base import FieldPathError
+
+Located = dict[tuple, tuple[str, int]]  # data path -> (file, line)
+M = TypeVar("M", bound=BaseModel)
+
+SET_SOURCE = "--set"
+
+
+# ---------------------------------------------------------------- YAML with locations
+
+
+def _load_yaml_located(path: Path) -> tuple[Any, Located]:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise HilmaUserError(f"{path}: file not found") from None
+    except OSError as exc:
+        raise HilmaUserError(f"{path}: cannot read: {exc.strerror}") from None
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark else 1
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise HilmaUserError(f"{path}:{line}: <yaml>: malformed YAML: {problem}") from None
+    finally:
+        loader.dispose()
+    locations: Located = {}
+    if node is None:
+        return {}, locations
+    return _construct(node, (), str(path), locations, loader), locations
+
+
+def _construct(node, at: tuple, file: str, locations: Located, loader) -> Any:
+    locations[at] = (file, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        out: dict = {}
+        for key_node, value_node in node.value:
+            key = loader.construct_object(key_node, deep=True)
+            if not isinstance(key, (str, int)):
+                raise HilmaUserError(f"{file}:{key_node.start_mark.line + 1}: <yaml>: keys must be names")
+            if key in out:
+                dotted = ".".join(map(str, at + (key,)))
+                raise HilmaUserError(f"{file}:{key_node.start_mark.line + 1}: {dotted}: duplicate key")
+            out[key] = _construct(value_node, at + (key,), file, locations, loader)
+            locations[at + (key,)] = (file, key_node.start_mark.line + 1)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_construct(v, at + (i,), file, locations, loader) for i, v in enumerate(node.value)]
+    return loader.construct_object(node, deep=True)
+
+
+# ---------------------------------------------------------------- extends + merge
+
+
+def _is_named_list(x: Any) -> bool:
+    return isinstance(x, list) and all(isinstance(i, dict) and "name" in i for i in x)
+
+
+def _merge(base: Any, over: Any, base_loc: Located, over_loc: Located, at: tuple, out_loc: Located) -> Any:
+    """Deep merge `over` onto `base`; dicts merge, lists of named dicts merge by name, the rest replaces."""
+    if isinstance(base, dict) and isinstance(over, dict):
+        merged = {}
+        for key in list(base) + [k for k in over if k not in base]:
+            if key in over and key in base:
+                merged[key] = _merge(base[key], over[key], base_loc, over_loc, at + (key,), out_loc)
+            elif key in over:
+                merged[key] = _relocate(over[key], over_loc, at + (key,), at + (key,), out_loc)
+            else:
+                merged[key] = _relocate(base[key], base_loc, at + (key,), at + (key,), out_loc)
+        _copy_loc(over_loc if at in over_loc else base_loc, at, at, out_loc)
+        return merged
+    if _is_named_list(base) and _is_named_list(over):
+        index = {item["name"]: i for i, item in enumerate(base)}
+        merged_list = []
+        for i, item in enumerate(base):
+            match = next((j for j, o in enumerate(over) if o["name"] == item["name"]), None)
+            if match is None:
+                merged_list.append(_relocate(item, base_loc, at + (i,), at + (len(merged_list),), out_loc))
+            else:
+                sub_over_loc = _shift(over_loc, at + (match,), at + (len(merged_list),))
+                sub_base_loc = _shift(base_loc, at + (i,), at + (len(merged_list),))
+                merged_list.append(
+                    _merge(item, over[match], sub_base_loc, sub_over_loc, at + (len(merged_list),), out_loc)
+                )
+        for j, o in enumerate(over):
+            if o["name"] not in index:
+                merged_list.append(_relocate(o, over_loc, at + (j,), at + (len(merged_list),), out_loc))
+        _copy_loc(over_loc, at, at, out_loc)
+        return merged_list
+    return _relocate(over, over_loc, at, at, out_loc)
+
+
+def _shift(locations: Located, old: tuple, new: tuple) -> Located:
+    n = len(old)
+    return {new + k[n:]: v for k, v in locations.items() if k[:n] == old}
+
+
+def _relocate(value: Any, src_loc: Located, old: tuple, new: tuple, out_loc: Located) -> Any:
+    n = len(old)
+    for k, v in src_loc.items():
+        if k[:n] == old:
+            out_loc[new + k[n:]] = v
+    return value
+
+
+def _copy_loc(src_loc: Located, old: tuple, new: tuple, out_loc: Located) -> None:
+    if old in src_loc:
+        out_loc[new] = src_loc[old]
+
+
+def load_document(path: str | Path, _seen: tuple[Path, ...] = ()) -> tuple[dict, Located]:
+    """Load a YAML file, resolving `extends:` (a path or list of paths relative to the file)."""
+    path = Path(path)
+    resolved = path.resolve()
+    if resolved in _seen:
+        raise HilmaUserError(f"{path}:1: extends: circular extends ({' -> '.join(str(p) for p in _seen)})")
+    data, locations = _load_yaml_located(path)
+    if not isinstance(data, dict):
+        raise HilmaUserError(f"{path}:1: <root>: a spec file must be a mapping of fields")
+    parents = data.pop("extends", None)
+    if parents is None:
+        return data, locations
+    if isinstance(parents, str):
+        parents = [parents]
+    if not isinstance(parents, list) or not all(isinstance(p, str) for p in parents):
+        line = locations.get(("extends",), (str(path), 1))[1]
+        raise HilmaUserError(f"{path}:{line}: extends: must be a file path or a list of file paths")
+    merged: dict = {}
+    merged_loc: Located = {}
+    for parent in parents:
+        parent_path = (path.parent / parent) if not Path(parent).is_absolute() else Path(parent)
+        if not parent_path.exists():
+            line = locations.get(("extends",), (str(path), 1))[1]
+            raise HilmaUserError(f"{path}:{line}: extends: base file {parent} not found")
+        pdata, ploc = load_document(parent_path, _seen + (resolved,))
+        out_loc: Located = {}
+        merged = _merge(merged, pdata, merged_loc, ploc, (), out_loc)
+        merged_loc = out_loc
+    out_loc = {}
+    merged = _merge(merged, data, merged_loc, locations, (), out_loc)
+    return merged, out_loc
+
+
+# ---------------------------------------------------------------- --set overrides
+
+
+def apply_overrides(data: dict, locations: Located, overrides: list[str]) -> dict:
+    """Apply `a.b.c=value` overrides; a list element is addressed by index or by its `name`."""
+    data = copy.deepcopy(data)
+    for text in overrides:
+        if "=" not in text:
+            raise HilmaUserError(f"{SET_SOURCE}: {text}: expected KEY=VALUE")
+        key, raw = text.split("=", 1)
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError:
+            raise HilmaUserError(f"{SET_SOURCE}: {key}: value {raw!r} is not valid YAML") from None
+        parts = [p for p in key.strip().split(".") if p]
+        if not parts:
+            raise HilmaUserError(f"{SET_SOURCE}: {text}: empty key")
+        node: Any = data
+        at: tuple = ()
+        for i, part in enumerate(parts):
+            last = i == len(parts) - 1
+            if isinstance(node, list):
+                idx = _list_index(node, part)
+                if idx is None:
+                    raise HilmaUserError(f"{SET_SOURCE}: {key}: no list item {part!r} at {'.'.join(map(str, at))}")
+                at += (idx,)
+                if last:
+                    node[idx] = value
+                else:
+                    node = node[idx]
+            elif isinstance(node, dict):
+                at += (part,)
+                if last:
+                    node[part] = value
+                else:
+                    node = node.setdefault(part, {})
+            else:
+                raise HilmaUserError(f"{SET_SOURCE}: {key}: {'.'.join(map(str, at))} is not a mapping")
+        for k in [k for k in locations if k[: len(at)] == at]:
+            del locations[k]
+        locations[at] = (SET_SOURCE, 0)
+    return data
+
+
+def _list_index(items: list, part: str) -> int | None:
+    if part.isdigit() and int(part) < len(items):
+        return int(part)
+    for i, item in enumerate(items):
+        if isinstance(item, dict) and item.get("name") == part:
+            return i
+    return None
+
+
+# ---------------------------------------------------------------- validation and error lines
+
+
+def _data_path(data: Any, loc: tuple) -> tuple:
+    """Map a pydantic error location onto the data (dropping union tags pydantic inserts)."""
+    path: tuple = ()
+    node = data
+    for part in loc:
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+            path += (part,)
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node = node[part]
+            path += (part,)
+        elif isinstance(node, dict) and isinstance(part, str) and node.get("kind", part) == part:
+            continue  # a union's tag (explicit, or the default kind when none is written)
+        else:
+            path += (part,)
+            node = None
+    return path
+
+
+def _where(locations: Located, path: tuple, fallback: str) -> str:
+    for n in range(len(path), -1, -1):
+        if path[:n] in locations:
+            file, line = locations[path[:n]]
+            return file if file == SET_SOURCE else f"{file}:{line}"
+    return f"{fallback}:1"
+
+
+def dotted(path: tuple) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out or "<root>"
+
+
+def validation_lines(exc: ValidationError, data: Any, locations: Located, source: str) -> list[str]:
+    lines = []
+    errors = exc.errors()
+    for err in errors:
+        loc = tuple(err["loc"])
+        if err["type"] == "too_short" and any(
+            len(o["loc"]) > len(loc) and tuple(o["loc"][: len(loc)]) == loc for o in errors
+        ):
+            continue  # pydantic also reports a sequence whose items failed as too short
+        inner = (err.get("ctx") or {}).get("error")
+        if isinstance(inner, FieldPathError):
+            loc = loc + inner.path
+        path = _data_path(data, loc)
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown field"
+        elif msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        elif err["type"] == "union_tag_invalid":
+            msg = f"unknown kind {err['ctx']['tag']!r}: expected one of {err['ctx']['expected_tags']}"
+        elif err["type"] == "union_tag_not_found":
+            msg = "needs a `kind` field to say which one it is"
+        lines.append(f"{_where(locations, path, source)}: {dotted(path)}: {msg}")
+    return lines
+
+
+def validate(model: type[M], data: Any, locations: Located, source: str) -> M:
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise HilmaUserError(validation_lines(exc, data, locations, source)) from None
+
+
+def validate_adapter(adapter: TypeAdapter, data: Any, locations: Located, source: str) -> Any:
+    """Like `validate`, for a union type (e.g. Suite) behind a pydantic TypeAdapter."""
+    try:
+        return adapter.validate_python(data)
+    except ValidationError as exc:
+        raise HilmaUserError(validation_lines(exc, data, locations, source)) from None
+
+
+def load_spec(model: type[M], path: str | Path, overrides: list[str] | None = None) -> M:
+    """Load and validate one spec file (with extends and overrides) into `model`."""
+    data, locations = load_document(path)
+    if overrides:
+        data = apply_overrides(data, locations, overrides)
+    return validate(model, data, locations, str(path))
+
+
+# ---------------------------------------------------------------- hashing
+
+
+def canonical_json(obj: Any) -> str:
+    if isinstance(obj, BaseModel):
+        obj = obj.model_dump(mode="json")
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def spec_hash(obj: Any, length: int = 12) -> str:
+    """sha256 of the canonical JSON of a resolved spec (defaults filled in, keys sorted)."""
+    return hashlib.sha256(canonical_json(obj).encode()).hexdigest()[:length]

@@ -1,0 +1,44 @@
+"""What a policy sees: proprioceptive history, phase, privileged critic inputs, noise, depth images."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from hilma.spec.base import NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Spec
+
+
+class DepthSpec(Spec):
+    """Ego depth by ray casting (mj_multiRay), downsampled size from the paper (43 x 29)."""
+
+    width_px: PositiveInt = 43
+    height_px: PositiveInt = 29
+    fovy_deg: PositiveFloat = 58.0
+    fovx_deg: PositiveFloat = 87.0
+    near_m: PositiveFloat = 0.1
+    far_m: PositiveFloat = 3.0
+    camera_pos_m: tuple[float, float, float] = (0.28, 0.0, 0.05)
+    camera_pitch_down_deg: float = 40.0
+
+
+class NoiseSpec(Spec):
+    """Uniform observation noise half-widths [choice]."""
+
+    attitude_rad: NonNegFloat = 0.02
+    ang_vel_rad_s: NonNegFloat = 0.1
+    joint_pos_rad: NonNegFloat = 0.01
+    joint_vel_rad_s: NonNegFloat = 0.5
+
+
+class ObservationSpec(Spec):
+    """Observation layout. Task-specific parts (load, ball, goal) are fixed by the task kind."""
+
+    history_steps: NonNegInt = Field(
+        default=4, description="Past steps kept: (o_k..o_{k-H}, a_{k-1}..a_{k-H}) (Sec. IV-B2)."
+    )
+    phase: bool = True
+    privileged_critic: bool = Field(
+        default=True,
+        description="[choice] The critic also sees simulator state (base velocity, height, feet, contacts).",
+    )
+    noise: NoiseSpec = NoiseSpec()
+    depth: DepthSpec | None = None

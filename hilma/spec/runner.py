@@ -1,0 +1,33 @@
+"""Where jobs run: an embedded local Ray (default) or an existing cluster, and the tracking store."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from hilma.spec.base import NonNegInt, PositiveFloat, PositiveInt, Spec
+
+
+class JobResources(Spec):
+    num_cpus: PositiveFloat = 1.0
+    num_gpus: float = Field(default=0.0, ge=0)
+
+
+class RunnerSpec(Spec):
+    """A runner profile (`runners/*.yaml`)."""
+
+    name: str = "local"
+    address: str | None = Field(default=None, description="None = start an embedded Ray; else connect here.")
+    num_cpus: PositiveInt | None = Field(default=None, description="CPUs of the embedded Ray (None = all).")
+    tracking_uri: str | None = Field(default=None, description="None = sqlite:///<artifacts>/mlflow.db.")
+    max_retries: NonNegInt = Field(default=2, description="Ray retries of a job whose worker died.")
+    resources: dict[str, JobResources] = Field(
+        default_factory=lambda: {
+            "stand": JobResources(num_cpus=1),
+            "train_controller": JobResources(num_cpus=2),
+            "train_planner": JobResources(num_cpus=2),
+            "collect": JobResources(num_cpus=1),
+            "train_baseline": JobResources(num_cpus=2),
+            "evaluate": JobResources(num_cpus=1),
+        }
+    )
+    object_store_memory_mb: PositiveInt = 512

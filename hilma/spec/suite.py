@@ -1,0 +1,67 @@
+"""Evaluation suites: controller tracking, and the gazebo-like sim-to-sim NavLoad protocol (Table I)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from hilma.spec.base import NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Spec, tagged_union
+from hilma.spec.sim import SimSpec
+
+
+class TrackingSuite(Spec):
+    """Controller tracking: goals sampled from the paper's ranges with fixed seeds, 80 s episodes."""
+
+    kind: Literal["tracking"] = "tracking"
+    name: str
+    episodes: PositiveInt = 8
+    episode_length_s: PositiveFloat = 80.0
+    resample_interval_s: PositiveFloat = 10.0
+    seed: NonNegInt = 12345
+    num_envs: PositiveInt = 8
+    sim: SimSpec | None = Field(default=None, description="None = the training simulator.")
+    dynamics_randomization: bool = False
+
+
+class PositionNoise(Spec):
+    """UWB-like load position noise: std grows as the robot gets near the load (body occludes the tag)."""
+
+    far_std_m: NonNegFloat = 0.02
+    near_std_m: NonNegFloat = 0.08
+    near_radius_m: PositiveFloat = 0.6
+
+
+class MotorModel(Spec):
+    """Torque-speed limit: available torque falls linearly from the stall torque to 0 at max speed."""
+
+    enabled: bool = True
+    stall_torque_scale: PositiveFloat = 1.0
+    zero_torque_speed_rad_s: tuple[PositiveFloat, ...] = (30.1, 30.1, 20.06) * 4
+
+
+class NavLoadSuite(Spec):
+    """Table I's protocol in a physics that differs from training in the ways that matter."""
+
+    kind: Literal["navload"] = "navload"
+    name: str
+    sim: SimSpec = SimSpec(
+        timestep_s=0.001, substeps=20, cone="elliptic", impratio=10.0, foot_condim=6,
+        iterations=50, floor_friction=0.8,
+    )
+    load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.34, 0.28, 0.24)
+    load_mass_kg: PositiveFloat = 2.0
+    load_friction: PositiveFloat = 0.65
+    load_chamfer: bool = Field(default=True, description="Not a perfect cube: bevelled edges (a mesh-free hull).")
+    position_noise: PositionNoise = PositionNoise()
+    action_latency_s: NonNegFloat = 0.02
+    motor: MotorModel = MotorModel()
+    goals_relative_to_load_m: tuple[tuple[float, float], ...] = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
+    attempts_per_goal: PositiveInt = 2
+    robot_start_behind_load_m: PositiveFloat = 1.0
+    timeout_s: PositiveFloat = 60.0
+    success_radius_m: PositiveFloat = 0.6
+    seed: NonNegInt = 2024
+
+
+Suite = tagged_union(TrackingSuite, NavLoadSuite)

@@ -1,0 +1,107 @@
+"""Tasks: a discriminated union (locomotion, navload, dribble, stepostone), each with its reward terms."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Range, Spec, rng, tagged_union
+from hilma.spec.reward import RewardTerm, term
+
+
+class LocomotionTask(Spec):
+    """The controller's task (paper Sec. IV-B): track CPG + Bezier swing-foot references and base commands."""
+
+    kind: Literal["locomotion"] = "locomotion"
+    episode_length_s: PositiveFloat = Field(default=80.0, description="4000 steps at 50 Hz (Sec. IV-C).")
+    rewards: dict[str, RewardTerm] = Field(
+        default_factory=lambda: {
+            # Dominant term: exp(-sigma_e * ||x_e - (xi_n + xi_r)||), mean over the four feet; stance
+            # feet are compared with the point where they touched down (they should not move).
+            "foot_tracking": term(2.0, sigma_per_m=15.0),
+            # [choice] Base-command and yaw-position tracking; the paper names yaw tracking only.
+            "base_velocity_tracking": term(0.5, sigma_m2_s2=0.25),
+            "yaw_tracking": term(0.3, sigma_rad=0.3),
+            "yaw_rate_tracking": term(0.3, sigma_rad2_s2=0.25),
+            "ang_vel_xy": term(-0.05),
+            "lin_vel_z": term(-1.0),
+            # [choice] MEASURED.md: without height/orientation terms PPO learns a crouched gait.
+            "orientation": term(-1.0),
+            "base_height": term(-20.0, target_m=0.285),
+            "action_rate": term(-0.005),
+            "torques": term(-1e-5),
+        }
+    )
+    terminations: dict[str, dict[str, float]] = Field(
+        default_factory=lambda: {
+            "base_contact": {},
+            "tilt": {"max_rad": 1.0},
+            "base_too_low": {"min_height_m": 0.12},
+        }
+    )
+
+
+class NavLoadTask(Spec):
+    """Push a load (a box) into a goal disc (paper Sec. V-A)."""
+
+    kind: Literal["navload"] = "navload"
+    episode_length_s: PositiveFloat = 30.0
+    # [choice] A box a Go1 can push with its front legs and body: knee-high, light enough to slide.
+    load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.30, 0.30, 0.25)
+    load_mass_kg: PositiveFloat = 1.5
+    load_friction: PositiveFloat = 0.5
+    robot_start_behind_load_m: PositiveFloat = 1.0
+    goal_distance_m: Range = rng(0.8, 1.2)
+    success_radius_m: PositiveFloat = 0.6
+    rewards: dict[str, RewardTerm] = Field(
+        default_factory=lambda: {
+            "move_load": term(10.0),  # d_{k-1} - d_k, metres per planner step
+            "close_load": term(0.1, sigma_per_m=1.0),  # exp(-sigma_load * d_robot_load)
+        }
+    )
+
+
+class DribbleTask(Spec):
+    """Dribble a ball at a commanded speed and direction (paper Sec. V; DribbleBot, FACTS.md section 4)."""
+
+    kind: Literal["dribble"] = "dribble"
+    episode_length_s: PositiveFloat = 40.0
+    ball_radius_m: PositiveFloat = 0.0889
+    ball_mass_kg: PositiveFloat = 0.318
+    ball_mass_scale: Range = rng(0.5, 0.8)
+    drag_coefficient: Range = rng(0.1, 0.8)
+    speed_m_s: Range = rng(0.0, 1.0)
+    angle_rad: Range = rng(-3.14159, 3.14159)
+    command_resample_s: PositiveFloat = 7.0
+    position_history_steps: PositiveInt = 4
+    rewards: dict[str, RewardTerm] = Field(
+        default_factory=lambda: {
+            "ball_speed": term(1.0),
+            "ball_angle": term(1.0),
+            "close_ball": term(0.5, sigma_per_m=2.0),
+        }
+    )
+
+
+class StepOStoneTask(Spec):
+    """Walk over scattered wood blocks without touching them (paper Sec. V, VI-C)."""
+
+    kind: Literal["stepostone"] = "stepostone"
+    episode_length_s: PositiveFloat = 20.0
+    stone_width_m: Range = rng(0.03, 0.05)
+    stone_height_m: Range = rng(0.05, 0.10)
+    stone_length_m: Range = rng(0.2, 0.5)
+    num_stones: PositiveInt = 20
+    course_length_m: PositiveFloat = 5.0
+    forward_speed_m_s: NonNegFloat = 0.4
+    rewards: dict[str, RewardTerm] = Field(
+        default_factory=lambda: {
+            "no_leg_contact": term(0.7),  # 0 if any leg/calf touches a stone, else 1
+            "no_stepping": term(0.3),  # 0 if any foot steps on a stone, else 1
+        }
+    )
+
+
+PlannerTask = tagged_union(NavLoadTask, DribbleTask, StepOStoneTask)
+Task = tagged_union(LocomotionTask, NavLoadTask, DribbleTask, StepOStoneTask)

@@ -1,0 +1,50 @@
+"""Bad input through the real CLI: one line per problem naming file, line and field; exit 2; no traceback."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import SPECS, hilma
+
+CASES = {
+    "malformed": ("name: x\nstages: [\n  {name: s, kind: stand\n", ":4: <yaml>: malformed YAML"),
+    "unknown_field": ("name: x\nstages:\n  - name: s\n    kind: stand\n    duraton_s: 3\n",
+                      ":5: stages[0].duraton_s: unknown field"),
+    "out_of_range": ("name: x\nstages:\n  - name: s\n    kind: stand\n    num_envs: -4\n",
+                     ":5: stages[0].num_envs: Input should be greater than 0"),
+    "unknown_kind": ("name: x\nstages:\n  - name: s\n    kind: walk\n", ":3: stages[0]: unknown kind 'walk'"),
+    "duplicate_key": ("name: x\nname: y\nstages: [{name: s, kind: stand}]\n", ":2: name: duplicate key"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_spec_exits_2_with_location(write, case):
+    text, expected = CASES[case]
+    path = write(f"{case}.yaml", text)
+    out = hilma("validate", path, timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert f"{path}{expected}" in out.stderr
+    assert "Traceback" not in out.stderr + out.stdout
+
+
+def test_bad_override_and_missing_file(tmp_path):
+    out = hilma("compile", SPECS / "stand.yaml", "--set", "stages.stand.num_envs=zero")
+    assert out.returncode == 2 and "--set: stages[0].num_envs: Input should be a valid integer" in out.stderr
+    out = hilma("compile", tmp_path / "nope.yaml")
+    assert out.returncode == 2 and "nope.yaml: file not found" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_missing_extends_base(write):
+    path = write("child.yaml", "extends: missing_base.yaml\nname: x\n")
+    out = hilma("validate", path)
+    assert out.returncode == 2 and f"{path}:1: extends: base file missing_base.yaml not found" in out.stderr
+
+
+def test_unbuilt_job_kind_fails_before_running(tmp_path, write):
+    spec = write("b.yaml", "name: base\nstages:\n  - {name: c, kind: train_controller, eval_suite: null}\n"
+                           "  - {name: b, kind: train_baseline, algorithm: {kind: amp}}\n")
+    out = hilma("run", spec, "--artifacts", tmp_path / "art")
+    assert out.returncode == 2
+    assert "job 'b' (kind train_baseline): not implemented yet" in out.stderr
+    assert not (tmp_path / "art" / "jobs").exists()  # nothing started

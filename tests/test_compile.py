@@ -1,0 +1,66 @@
+"""The compiler: navload_rlpd's DAG, hashes per job, env/learner graphs, --json, smoke hashing."""
+
+from __future__ import annotations
+
+import json
+
+from conftest import SPECS, hilma
+from hilma.compile import compile_experiment
+from hilma.spec.catalog import load_experiment
+
+
+def _graph(name="navload_rlpd.yaml", overrides=None, smoke=False):
+    exp, suites = load_experiment(SPECS / name, overrides or [])
+    return compile_experiment(exp, suites, smoke=smoke)
+
+
+def test_navload_rlpd_dag():
+    g = _graph()
+    assert [(j.name, j.kind, j.needs) for j in g.jobs] == [
+        ("controller", "train_controller", ()),
+        ("base_planner", "train_planner", ("controller",)),
+        ("collect", "collect", ("base_planner",)),
+        ("rlpd_planner", "train_planner", ("controller", "collect")),
+        ("evaluate", "evaluate", ("base_planner", "rlpd_planner")),
+    ]
+    assert len({j.hash for j in g.jobs}) == 5
+    rlpd = g.job("rlpd_planner")
+    assert rlpd.env.physics["timestep_s"] == 0.001 and rlpd.env.physics["cone"] == "elliptic"
+    assert g.job("base_planner").env.physics["timestep_s"] == 0.005
+    assert rlpd.learner.networks["actor"]["layers"] == [16, 128, 64, 34]
+    assert rlpd.learner.networks["q0"]["layers"] == [33, 256, 128, 1]
+
+
+def test_controller_graph_matches_paper_network():
+    g = _graph("controller/go1_trot.yaml")
+    c = g.job("controller")
+    # 5 x (rpy 3 + ang vel 3 + q 12 + dq 12) + 4 x 12 actions + phase 2 + 14 Bezier + 3 command
+    assert c.env.observation["actor"]["size"] == 150 + 48 + 2 + 17
+    assert c.learner.networks["actor"]["layers"] == [217, 128, 64, 32, 12]
+    assert c.learner.networks["actor"]["activations"] == ["elu"] * 3
+
+
+def test_hashes_follow_inputs_and_smoke():
+    base = _graph()
+    changed = _graph(overrides=["stages.controller.algorithm.learning_rate=0.0005"])
+    # a change upstream changes every downstream hash
+    assert all(a.hash != b.hash for a, b in zip(base.jobs, changed.jobs))
+    planner_only = _graph(overrides=["stages.base_planner.algorithm.utd_ratio=10"])
+    assert planner_only.job("controller").hash == base.job("controller").hash
+    assert planner_only.job("base_planner").hash != base.job("base_planner").hash
+    smoke = _graph(smoke=True)
+    assert all(a.hash != b.hash for a, b in zip(base.jobs, smoke.jobs))
+    assert smoke.job("controller").spec["stage"]["budget"]["iterations"] == 2
+    # the same controller in its own spec and in navload_rlpd shares one hash (and so one cache entry)
+    assert _graph("controller/go1_trot.yaml").job("controller").hash == base.job("controller").hash
+
+
+def test_compile_json_cli():
+    out = hilma("compile", SPECS / "navload_rlpd.yaml", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert [j["name"] for j in data["jobs"]] == ["controller", "base_planner", "collect", "rlpd_planner", "evaluate"]
+    assert data["jobs"][3]["needs"] == ["controller", "collect"]
+    assert all(len(j["hash"]) == 12 for j in data["jobs"])
+    assert data["resolved"]["stages"][0]["algorithm"]["actor_hidden"] == [128, 64, 32]
+    assert data["resolved"]["suites"]["gazebo-like"]["sim"]["cone"] == "elliptic"
