@@ -68,6 +68,7 @@ def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
         return
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     if runner.address:
+        _check_reachable(runner)
         try:
             ray.init(address=runner.address, log_to_driver=True)
         except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -75,6 +76,21 @@ def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
     else:
         ray.init(num_cpus=runner.num_cpus, include_dashboard=False, log_to_driver=True,
                  object_store_memory=runner.object_store_memory_mb * 1024 * 1024)
+
+
+def _check_reachable(runner: RunnerSpec) -> None:
+    """Ray retries an unreachable address for minutes; say so at once instead."""
+    import socket
+
+    address = runner.address.split("://")[-1]
+    if address == "auto":
+        return
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=5):
+            pass
+    except (OSError, ValueError) as exc:
+        raise HilmaUserError(f"runner {runner.name}: cannot connect to Ray at {runner.address}: {exc}") from None
 
 
 def _cause(exc: BaseException) -> BaseException:

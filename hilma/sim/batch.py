@@ -35,11 +35,17 @@ def _per_env(value, k: int, name: str) -> np.ndarray:
 class BatchedSim:
     """N independent copies of one scene, stepped together.
 
-    Stepping is one call to a persistent `mujoco.rollout.Rollout` (C++ thread pool, GIL released): it
-    measured faster than a Python thread pool calling mj_step per env on this 2-core machine (see
-    hilma/sim/bench.py and the module notes below). The whole state lives in one (N, nstate) numpy
-    array of MuJoCo's mjSTATE_FULLPHYSICS vectors (time | qpos | qvel | act ...), so there is no
-    Python loop per env in step().
+    Stepping is one call to a persistent `mujoco.rollout.Rollout` (C++ thread pool, GIL released). On
+    the 2-core dev machine (MuJoCo 4.0.1, Go1 standing, 2 threads, nsub 4; medians of interleaved runs)
+    it gave 99k / 111k / 116k physics steps/s at N = 64 / 128 / 256 against 97k / 103k / 93k for a
+    persistent Python thread pool calling mj_step(nstep=nsub) per env (bench.thread_pool_steps_per_s),
+    and 66k / 64k / 56k on one thread; a bare rollout reached 104k / 115k / 122k. The whole state
+    lives in one (N, nstate) numpy array of MuJoCo's mjSTATE_FULLPHYSICS vectors (time | qpos | qvel |
+    act ...), so there is no Python loop per env in step().
+
+    models: one MjModel (copied per env unless per_env_models=False; then it is shared and gets its
+    auto-reset disabled in place) or a list of N models of equal sizes. seed seeds `self.rng` for
+    callers' random draws; the physics itself is deterministic.
 
     Thread safety: during step() each worker thread owns one scratch MjData and writes only the rows
     of the output arrays of the envs it was handed; MjModels are only read. set_model_params(),
@@ -50,12 +56,13 @@ class BatchedSim:
     - sensordata after step() is what MuJoCo computed inside the last physics step, i.e. at the
       state *before* its integration (one physics step, e.g. 5 ms, older than qpos/qvel), exactly as
       `data.sensordata` after mj_step. reset() refreshes it at the new state with mj_forward.
-    - The solver warmstart starts from zero at each step() call (rollout does not return it); on this
-      model that changes the state by ~1e-16.
+    - The solver warmstart starts from zero at each step() call (rollout does not return it); over
+      4 standing Go1 steps that changed the state by ~4e-16 compared with a warm-started mj_step.
     - MuJoCo's auto-reset on NaN is disabled on the models so that divergence is visible: an env
       that turns non-finite or faster than `max_qvel` is flagged in `bad`; the caller resets it.
-      Envs that are already non-finite when step() starts are not simulated (a safe state is stepped
-      in their place and thrown away), so MuJoCo does not warn about them again; they stay bad.
+      Envs that are already bad when step() starts are not simulated (a safe state is stepped in
+      their place and thrown away; their sensordata reads NaN), so MuJoCo does not warn about them
+      again; they stay bad until reset().
     """
 
     def __init__(
@@ -115,13 +122,9 @@ class BatchedSim:
         self._pd_actuators = np.flatnonzero(
             (m0.actuator_gaintype == mujoco.mjtGain.mjGAIN_FIXED) & (m0.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE)
         )
-        self._nominal = dict(
-            gainprm=m0.actuator_gainprm.copy(),
-            biasprm=m0.actuator_biasprm.copy(),
-            geom_friction=m0.geom_friction.copy(),
-            body_mass=m0.body_mass.copy(),
-            body_inertia=m0.body_inertia.copy(),
-        )
+        # each env's nominal parameters, which set_model_params scales (per env: models may differ)
+        fields = ("actuator_gainprm", "actuator_biasprm", "geom_friction", "body_mass", "body_inertia")
+        self._nominal = {f: np.stack([getattr(m, f).copy() for m in self.models]) for f in fields}
         # actuated joint qpos address per actuator (for reset's default ctrl)
         self._act_qpos = np.full(self.nu, -1, dtype=np.int64)
         for a in range(self.nu):
@@ -215,7 +218,7 @@ class BatchedSim:
         self._ctrl[:] = ctrl
         cbuf[:] = ctrl[:, None, :]
         init = self._state
-        was_bad = ~np.isfinite(init).all(axis=1)
+        was_bad = self._bad_rows(init)
         if was_bad.any():
             init = init.copy()
             init[was_bad] = self._safe_state
@@ -232,11 +235,14 @@ class BatchedSim:
         else:
             self._state[:] = sbuf[:, -1]
             self._sensordata[:] = dbuf[:, -1]
-        finite = np.isfinite(self._state).all(axis=1)
-        with np.errstate(invalid="ignore"):
-            fast = (np.abs(self.qvel) > self.max_qvel).any(axis=1)
-        self.bad = was_bad | ~finite | fast
+        self.bad = was_bad | self._bad_rows(self._state)
         return self.bad
+
+    def _bad_rows(self, state: np.ndarray) -> np.ndarray:
+        """(n,) rows of a state array that are non-finite or move faster than max_qvel."""
+        with np.errstate(invalid="ignore"):
+            fast = (np.abs(state[:, self._qvel_sl]) > self.max_qvel).any(axis=1)
+        return fast | ~np.isfinite(state).all(axis=1)
 
     # ------------------------------------------------------------------ reset
     def reset(self, env_ids, qpos: np.ndarray, qvel: np.ndarray | None = None, ctrl: np.ndarray | None = None) -> None:
@@ -268,7 +274,7 @@ class BatchedSim:
             self._load(int(i), d, ctrl[j])
             mujoco.mj_forward(self.models[i], d)
             self._sensordata[i] = d.sensordata
-        self.bad[ids] = ~np.isfinite(rows).all(axis=1)
+        self.bad[ids] = self._bad_rows(rows)
 
     def _load(self, i: int, d: mujoco.MjData, ctrl: np.ndarray) -> None:
         mujoco.mj_resetData(self.models[i], d)
@@ -313,7 +319,8 @@ class BatchedSim:
         friction_scale: factor on the sliding friction of the floor and robot geoms (a contact uses the
         max of its pair, so this scales foot-floor friction). base_mass_add_kg: added to the base body
         (its inertia scaled in proportion); mj_setConst then refreshes the derived constants.
-        Needs per-env models (the default); a None argument leaves that parameter as it is.
+        Nominal = each env's model as BatchedSim received it. Needs per-env models (the default); a None
+        argument leaves that parameter as it is.
         """
         if not self.per_env_models:
             raise RuntimeError("set_model_params needs per-env models (BatchedSim(per_env_models=True))")
@@ -327,24 +334,25 @@ class BatchedSim:
         dm = None if base_mass_add_kg is None else _per_env(base_mass_add_kg, k, "base_mass_add_kg")[:, 0]
         if dm is not None and self.base_body < 0:
             raise ValueError("base_mass_add_kg: the model has no base body of that name")
+        if dm is not None:
+            light = nom["body_mass"][ids, self.base_body] + dm <= 0
+            if light.any():
+                raise ValueError(f"base_mass_add_kg {dm[light]} would leave the base with mass <= 0")
         for j, i in enumerate(ids):
             m = self.models[i]
             if kp is not None:
-                m.actuator_gainprm[acts, 0] = nom["gainprm"][acts, 0] * kp[j]
-                m.actuator_biasprm[acts, 1] = nom["biasprm"][acts, 1] * kp[j]
+                m.actuator_gainprm[acts, 0] = nom["actuator_gainprm"][i, acts, 0] * kp[j]
+                m.actuator_biasprm[acts, 1] = nom["actuator_biasprm"][i, acts, 1] * kp[j]
             if kd is not None:
-                m.actuator_biasprm[acts, 2] = nom["biasprm"][acts, 2] * kd[j]
+                m.actuator_biasprm[acts, 2] = nom["actuator_biasprm"][i, acts, 2] * kd[j]
             if fr is not None:
                 g = self._friction_geoms
-                m.geom_friction[g, 0] = nom["geom_friction"][g, 0] * fr[j, 0]
+                m.geom_friction[g, 0] = nom["geom_friction"][i, g, 0] * fr[j, 0]
             if dm is not None:
                 b = self.base_body
-                m0 = nom["body_mass"][b]
-                new = m0 + dm[j]
-                if new <= 0:
-                    raise ValueError(f"base_mass_add_kg={dm[j]} leaves the base with mass {new} kg")
-                m.body_mass[b] = new
-                m.body_inertia[b] = nom["body_inertia"][b] * (new / m0)
+                m_nom = nom["body_mass"][i, b]
+                m.body_mass[b] = m_nom + dm[j]
+                m.body_inertia[b] = nom["body_inertia"][i, b] * ((m_nom + dm[j]) / m_nom)
                 mujoco.mj_setConst(m, self._scratch)
 
     def apply_base_velocity_kick(self, env_ids, dv: np.ndarray) -> None:

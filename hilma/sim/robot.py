@@ -116,6 +116,29 @@ def robot_index(model: mujoco.MjModel, robot: RobotSpec) -> RobotIndex:
     )
 
 
+def stance_targets(model: mujoco.MjModel, robot: RobotSpec, index: RobotIndex | None = None) -> np.ndarray:
+    """(nj,) PD targets that hold the default pose with the weight shared by the feet.
+
+    Plain PD on default_joint_pos_rad sags (Go1, kp 30: the knees give ~0.15-0.3 rad and the trunk
+    settles near 0.235 m instead of 0.285 m). Adding tau/kp, where tau = -J_foot^T (0, 0, m g / nlegs)
+    is the static joint torque of a level stance, removes most of that sag.
+    """
+    idx = index or robot_index(model, robot)
+    d = mujoco.MjData(model)
+    d.qpos[:] = home_qpos(model, robot, idx)
+    d.qpos[idx.root_qpos[2]] = robot.nominal_base_height_m
+    mujoco.mj_kinematics(model, d)
+    mujoco.mj_comPos(model, d)
+    robot_mass = float(model.body_subtreemass[idx.base_body])
+    weight = robot_mass * float(np.linalg.norm(model.opt.gravity)) / len(idx.foot_sites)
+    jac = np.zeros((3, model.nv))
+    tau = np.zeros(model.nv)
+    for sid in idx.foot_sites:
+        mujoco.mj_jacSite(model, d, jac, None, int(sid))
+        tau -= jac.T @ np.array([0.0, 0.0, weight])
+    return np.asarray(robot.default_joint_pos_rad) + tau[idx.joint_dof] / robot.kp_nm_per_rad
+
+
 def home_qpos(model: mujoco.MjModel, robot: RobotSpec, index: RobotIndex | None = None) -> np.ndarray:
     """(nq,) qpos: model.qpos0 with the trunk upright at base_init_height_m and joints at the default pose."""
     idx = index or robot_index(model, robot)

@@ -69,7 +69,13 @@ class SceneObject:
 
 
 def sensor_names(robot: RobotSpec) -> list[str]:
-    """Names of the sensors build_scene adds, in sensordata order (dims: see the module's sensor table)."""
+    """Names of the sensors build_scene adds, in sensordata order (39 values for the Go1):
+
+    <foot>_pos (3, world framepos of each foot site) x4, <foot>_vel (3, world framelinvel) x4,
+    <foot>_touch (1, normal contact force in the foot site sphere, N) x4, trunk_touch (1, same for a box
+    site 1 cm around the trunk geom), trunk_quat (4, wxyz of the base body frame), imu_gyro (3, local
+    angular velocity), imu_vel (3, velocimeter: local linear velocity at the imu site).
+    """
     names = [f"{s}_pos" for s in robot.foot_sites]
     names += [f"{s}_vel" for s in robot.foot_sites]
     names += [f"{s}_touch" for s in robot.foot_sites]

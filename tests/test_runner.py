@@ -1,0 +1,137 @@
+"""The runner end to end: real Ray, real MLflow (sqlite), real MuJoCo jobs; cache, kill and resume, cluster."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import SPECS, hilma
+from hilma.compile import compile_experiment
+from hilma.run.tracking import default_tracking_uri
+from hilma.spec.catalog import load_experiment
+
+LONG_STAND = "name: long_stand\nseed: 0\nstages:\n  - {name: stand, kind: stand, duration_s: 30.0, num_envs: 64}\n"
+
+
+def _job_hash(spec: Path, name: str, smoke: bool = False) -> str:
+    exp, suites = load_experiment(spec)
+    return compile_experiment(exp, suites, smoke=smoke).job(name).hash
+
+
+def _wait_for(predicate, timeout: float, what: str):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.2)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_smoke_run_is_tracked_and_then_cached(tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    art = tmp_path / "art"
+    out = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", art)
+    assert out.returncode == 0, out.stderr[-3000:]
+    h = _job_hash(SPECS / "stand.yaml", "stand", smoke=True)
+    assert (art / "jobs" / h / "result.json").exists()
+
+    client = MlflowClient(default_tracking_uri(art))
+    exp = client.get_experiment_by_name("stand")
+    runs = client.search_runs([exp.experiment_id])
+    parents = [r for r in runs if r.data.tags.get("hilma.job_kind") == "experiment"]
+    children = [r for r in runs if r.data.tags.get("hilma.job_kind") == "stand"]
+    assert len(parents) == 1 and len(children) == 1
+    child = children[0]
+    assert child.data.tags["mlflow.parentRunId"] == parents[0].info.run_id
+    assert child.data.tags["hilma.spec_hash"] == h and child.data.tags["hilma.smoke"] == "True"
+    assert child.data.params["stage.num_envs"] == "2" and child.info.status == "FINISHED"
+    heights = client.get_metric_history(child.info.run_id, "stand/trunk_height_m")
+    assert heights and all(0.15 < m.value < 0.4 for m in heights)
+    names = {a.path for a in client.list_artifacts(child.info.run_id)}
+    assert {"spec.json", "result.json"} <= names
+
+    again = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", art)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert f"[cache] stand: hash {h} already completed" in again.stdout
+    runs = client.search_runs([exp.experiment_id])
+    assert len([r for r in runs if r.data.tags.get("hilma.job_kind") == "stand"]) == 1  # not rerun
+    listing = hilma("ls", "--artifacts", art)
+    assert f"stand            stand             {h}  completed" in listing.stdout
+
+
+def test_killed_worker_is_retried_and_resumes(tmp_path, write):
+    spec = write("long_stand.yaml", LONG_STAND)
+    art = tmp_path / "art"
+    job_dir = art / "jobs" / _job_hash(spec, "stand")
+    proc = subprocess.Popen([sys.executable, "-m", "hilma", "run", str(spec), "--artifacts", str(art)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait_for(lambda: (job_dir / "checkpoints" / "stand.pt").exists(), 120, "first checkpoint")
+        pid = int((job_dir / "attempts.log").read_text().split("pid=")[1].split()[0])
+        os.kill(pid, signal.SIGKILL)  # the worker dies mid-job; Ray retries it
+        output, _ = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, output[-3000:]
+    assert len((job_dir / "attempts.log").read_text().splitlines()) == 2
+    assert "resuming from checkpoint at t =" in output
+    assert (job_dir / "result.json").exists()
+
+
+def test_killed_run_resumes_from_checkpoint(tmp_path, write):
+    spec = write("long_stand.yaml", LONG_STAND)
+    art = tmp_path / "art"
+    job_dir = art / "jobs" / _job_hash(spec, "stand")
+    proc = subprocess.Popen([sys.executable, "-m", "hilma", "run", str(spec), "--artifacts", str(art)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        _wait_for(lambda: (job_dir / "checkpoints" / "stand.pt").exists(), 120, "first checkpoint")
+        time.sleep(1.0)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the whole run (driver, Ray, workers) is killed
+        proc.wait()
+    assert not (job_dir / "result.json").exists()
+    out = hilma("run", spec, "--artifacts", art)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "resuming from checkpoint at t =" in out.stdout
+    assert (job_dir / "result.json").exists()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_cluster_runner_against_loopback_head(tmp_path, write):
+    ray_bin = Path(sys.executable).with_name("ray")
+    port = _free_port()
+    start = subprocess.run([str(ray_bin), "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
+                            "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats"],
+                           capture_output=True, text=True, timeout=120)
+    assert start.returncode == 0, start.stderr[-2000:]
+    try:
+        runner = write("cluster.yaml", f"name: loopback\naddress: 127.0.0.1:{port}\n")
+        out = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", tmp_path / "art", "--runner", runner)
+        assert out.returncode == 0, out.stderr[-3000:]
+        assert "[done] stand" in out.stdout
+        assert "Started a local Ray instance" not in out.stdout + out.stderr  # it used the cluster
+    finally:
+        subprocess.run([str(ray_bin), "stop", "--force"], capture_output=True, timeout=120)
+
+
+def test_unreachable_cluster_is_a_user_error(tmp_path, write):
+    runner = write("cluster.yaml", f"name: nowhere\naddress: 127.0.0.1:{_free_port()}\n")
+    out = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", tmp_path / "art", "--runner", runner,
+                timeout=300)
+    assert out.returncode == 2 and "cannot connect to Ray" in out.stderr
+    assert "Traceback" not in out.stderr
