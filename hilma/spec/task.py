@@ -15,6 +15,13 @@ class LocomotionTask(Spec):
 
     kind: Literal["locomotion"] = "locomotion"
     episode_length_s: PositiveFloat = Field(default=80.0, description="4000 steps at 50 Hz (Sec. IV-C).")
+    action_feedforward: Literal["none", "reference_ik"] = Field(
+        default="reference_ik",
+        description="[choice] Joint targets = IK of the reference feet + action_scale * action. The paper's "
+        "policy outputs motor positions directly ('none'); the IK feedforward makes PPO learn the trot in "
+        "CPU-hours instead of GPU-hours, and the policy still owns balance and tracking corrections.",
+    )
+    action_clip: PositiveFloat = 4.0
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             # Dominant term: exp(-sigma_e * ||x_e - (xi_n + xi_r)||), mean over the four feet; stance

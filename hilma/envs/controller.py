@@ -1,0 +1,336 @@
+"""The controller environment (paper Sec. IV-B): N Go1s in MuJoCo tracking CPG + Bezier feet; an rsl-rl VecEnv."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from hilma.compile import spaces
+from hilma.envs import locomotion_terms as terms
+from hilma.envs.frames import quat_to_rpy, rotate_yaw, world_to_footprint, footprint_to_world, wrap_angle
+from hilma.errors import HilmaUserError
+from hilma.gait.bezier import pair_params_to_legs, reference_foot_targets
+from hilma.gait.cpg import gait_phase
+from hilma.gait.go1 import NEUTRAL_FOOT_XY
+from hilma.gait.kinematics import footprint_to_base, joint_targets_from_feet
+from hilma.sim.batch import BatchedSim
+from hilma.sim.robot import home_qpos, robot_index, stance_targets
+from hilma.sim.scene import build_scene
+from hilma.spec.gait import GaitSpec
+from hilma.spec.observation import ObservationSpec
+from hilma.spec.randomization import RandomizationSpec
+from hilma.spec.residual import ResidualSpec
+from hilma.spec.robot import RobotSpec
+from hilma.spec.sim import SimSpec
+from hilma.spec.task import LocomotionTask
+
+TOUCH_THRESHOLD_N = 1.0
+
+
+@dataclass(frozen=True)
+class ControllerEnvConfig:
+    robot: RobotSpec
+    sim: SimSpec
+    gait: GaitSpec
+    residual: ResidualSpec
+    task: LocomotionTask
+    observation: ObservationSpec
+    randomization: RandomizationSpec
+    num_envs: int
+    seed: int = 0
+
+
+class ControllerEnv(VecEnv):
+    """Goals (Bezier points of both diagonal pairs + CPG command) are resampled every 10 s per env."""
+
+    def __init__(self, cfg: ControllerEnvConfig, device: str = "cpu"):
+        self.cfg = cfg
+        self.device = device
+        self.num_envs = n = cfg.num_envs
+        robot, sim = cfg.robot, cfg.sim
+        self.dt = sim.policy_dt_s
+        self.max_episode_length = int(round(cfg.task.episode_length_s / self.dt))
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long)
+        self.rng = np.random.default_rng(cfg.seed)
+        self._check_terms(cfg.task)
+
+        self.model = build_scene(robot, sim)
+        self.index = robot_index(self.model, robot)
+        self.sim = BatchedSim(self.model, n, threads=sim.threads, seed=cfg.seed,
+                              per_env_models=cfg.randomization.dynamics.enabled)
+        self.nj = len(robot.joint_names)
+        self.num_actions = self.nj
+        self.home_qpos = home_qpos(self.model, robot, self.index)
+        self.default_q = np.asarray(robot.default_joint_pos_rad)
+        # Gravity compensation: plain PD on the pose sags ~5 cm; tau/kp restores the nominal height.
+        self.q_gravity_offset = stance_targets(self.model, robot, self.index) - self.default_q
+        self.joint_low = self.index.joint_range[:, 0]
+        self.joint_high = self.index.joint_range[:, 1]
+        self.kp, self.kd = robot.kp_nm_per_rad, robot.kd_nms_per_rad
+        self.torque_limit = np.asarray(robot.torque_limit_nm)
+        self.res_low = np.asarray(cfg.residual.lows())
+        self.res_high = np.asarray(cfg.residual.highs())
+        self.cmd_low = np.array([cfg.gait.vx_m_s.low, cfg.gait.vy_m_s.low, cfg.gait.yaw_rate_rad_s.low])
+        self.cmd_high = np.array([cfg.gait.vx_m_s.high, cfg.gait.vy_m_s.high, cfg.gait.yaw_rate_rad_s.high])
+
+        self.actor_layout = spaces.controller_actor_layout(robot, cfg.observation)
+        self.priv_layout = spaces.controller_privileged_layout(robot)
+        self.hist = cfg.observation.history_steps
+        self.proprio_dim = sum(k for _, k in spaces.proprio_blocks(robot))
+
+        self._slices = {name: self.sim.sensor(name) for name in ()}  # filled lazily below
+        self.t = np.zeros(n)  # per-env gait clock (s)
+        self.bezier_pairs = np.zeros((n, 2, 7))
+        self.command = np.zeros((n, 3))
+        self.resample_timer = np.zeros(n)
+        self.push_timer = np.zeros(n)
+        self.desired_yaw = np.zeros(n)
+        self.friction = np.ones(n)
+        self.latched_world = np.zeros((n, 4, 3))
+        self.was_swing = np.zeros((n, 4), dtype=bool)
+        self.action = np.zeros((n, self.nj))
+        self.last_action = np.zeros((n, self.nj))
+        self.targets = np.tile(self.default_q, (n, 1))
+        self.proprio_hist = np.zeros((n, self.hist + 1, self.proprio_dim))
+        self.action_hist = np.zeros((n, max(self.hist, 1), self.nj))
+        self.episode_sums = {k: np.zeros(n) for k in cfg.task.rewards}
+        self.nan_resets = 0
+        self.extras: dict = {}
+        self.reset_all()
+
+    # ------------------------------------------------------------------ set-up helpers
+
+    @staticmethod
+    def _check_terms(task: LocomotionTask) -> None:
+        bad = [f"task.rewards.{k}: unknown reward term (known: {', '.join(terms.REWARD_TERMS)})"
+               for k in task.rewards if k not in terms.REWARD_TERMS]
+        bad += [f"task.terminations.{k}: unknown termination (known: {', '.join(terms.TERMINATION_TERMS)})"
+                for k in task.terminations if k not in terms.TERMINATION_TERMS]
+        if bad:
+            raise HilmaUserError(bad)
+
+    def _sample_goals(self, ids: np.ndarray) -> None:
+        k = len(ids)
+        tr = self.cfg.randomization.task
+        pairs = self.rng.uniform(self.res_low, self.res_high, size=(k, 2, 7))
+        pairs[self.rng.random(k) < tr.zero_residual_prob] = 0.0
+        cmd = self.rng.uniform(self.cmd_low, self.cmd_high, size=(k, 3))
+        cmd[self.rng.random(k) < tr.zero_command_prob] = 0.0
+        self.bezier_pairs[ids] = pairs
+        self.command[ids] = cmd
+        self.resample_timer[ids] = tr.resample_interval_s
+        self.desired_yaw[ids] = self._rpy()[ids, 2]
+
+    def _randomize_dynamics(self, ids: np.ndarray) -> None:
+        dyn = self.cfg.randomization.dynamics
+        if not dyn.enabled:
+            return
+        k = len(ids)
+        u = lambda r: self.rng.uniform(r.low, r.high, size=k)  # noqa: E731
+        self.friction[ids] = u(dyn.friction)
+        self.sim.set_model_params(ids, kp_scale=u(dyn.kp_scale), kd_scale=u(dyn.kd_scale),
+                                  friction_scale=self.friction[ids], base_mass_add_kg=u(dyn.base_mass_add_kg))
+        self.push_timer[ids] = self.rng.uniform(0.5, 1.0, size=k) * dyn.push_interval_s
+
+    # ------------------------------------------------------------------ state readout
+
+    def _rpy(self) -> np.ndarray:
+        return quat_to_rpy(self.sim.qpos[:, 3:7])
+
+    def _references(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Foot targets in the footprint frame: swing = CPG + Bezier, stance = latched touchdown point."""
+        phi = gait_phase(self.t, self.cfg.gait.period_s)
+        legs = pair_params_to_legs(self.bezier_pairs)
+        ref, is_swing, s = reference_foot_targets(
+            phi, self.command, legs, period_s=self.cfg.gait.period_s, step_height_m=self.cfg.gait.step_height_m,
+            stance_z_m=self.cfg.robot.foot_radius_m, neutral_xy=NEUTRAL_FOOT_XY)
+        return ref, is_swing, phi
+
+    def _foot_world(self) -> np.ndarray:
+        return self.sensordata_feet
+
+    def _read(self) -> None:
+        qpos, qvel = self.sim.qpos, self.sim.qvel
+        self.rpy = self._rpy()
+        self.base_xy = qpos[:, :2]
+        self.base_z = qpos[:, 2]
+        self.q = qpos[:, self.index.joint_qpos]
+        self.dq = qvel[:, self.index.joint_dof]
+        self.ang_vel = self.sim.sensor("imu_gyro")
+        lin_world = qvel[:, :3]
+        self.lin_vel_yaw = np.concatenate([rotate_yaw(lin_world[:, :2], self.rpy[:, 2]), lin_world[:, 2:3]], 1)
+        self.sensordata_feet = np.stack([self.sim.sensor(f"{s}_pos") for s in self.cfg.robot.foot_sites], axis=1)
+        touch = np.stack([self.sim.sensor(f"{s}_touch")[:, 0] for s in self.cfg.robot.foot_sites], axis=1)
+        self.contact = touch > TOUCH_THRESHOLD_N
+        self.trunk_contact = self.sim.sensor("trunk_touch")[:, 0] > TOUCH_THRESHOLD_N
+        self.foot_fp = world_to_footprint(self.sensordata_feet, self.base_xy, self.rpy[:, 2])
+
+    def _update_targets_fp(self) -> None:
+        ref, is_swing, phi = self._references()
+        touchdown = self.was_swing & ~is_swing
+        # Stance feet should not move: their reference is where the foot touched down (world frame).
+        self.latched_world[touchdown] = self.sensordata_feet[touchdown]
+        latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
+        self.target_fp = np.where(is_swing[..., None], ref, latched_fp)
+        self.is_swing, self.phi = is_swing, phi
+        self.was_swing = is_swing
+
+    # ------------------------------------------------------------------ reset
+
+    def reset_all(self) -> None:
+        self._reset(np.arange(self.num_envs))
+
+    def _reset(self, ids: np.ndarray) -> None:
+        if len(ids) == 0:
+            return
+        k = len(ids)
+        qpos = np.tile(self.home_qpos, (k, 1))
+        qpos[:, 2] = self.cfg.robot.nominal_base_height_m + 0.01
+        yaw = self.rng.uniform(-np.pi, np.pi, size=k)
+        qpos[:, 3:7] = np.stack([np.cos(yaw / 2), np.zeros(k), np.zeros(k), np.sin(yaw / 2)], axis=1)
+        qpos[:, self.index.joint_qpos] += self.rng.uniform(-0.05, 0.05, size=(k, self.nj))
+        ctrl = np.tile(self.default_q + self.q_gravity_offset, (k, 1))
+        self._randomize_dynamics(ids)
+        self.sim.reset(ids, qpos, np.zeros((k, self.model.nv)), ctrl)
+        self.t[ids] = self.rng.uniform(0, self.cfg.gait.period_s, size=k)
+        self.episode_length_buf[torch.as_tensor(ids)] = 0
+        self.action[ids] = 0
+        self.last_action[ids] = 0
+        self.targets[ids] = ctrl
+        self._read()
+        self._sample_goals(ids)
+        self.latched_world[ids] = self.sensordata_feet[ids]
+        ref, is_swing, _ = self._references()
+        self.was_swing[ids] = is_swing[ids]
+        self._update_targets_fp()
+        obs = self._proprio()
+        self.proprio_hist[ids] = obs[ids, None, :]
+        self.action_hist[ids] = 0
+
+    # ------------------------------------------------------------------ observations
+
+    def _proprio(self) -> np.ndarray:
+        nz = self.cfg.observation.noise
+        k = self.num_envs
+        u = lambda w, d: self.rng.uniform(-w, w, size=(k, d)) if w > 0 else 0.0  # noqa: E731
+        return np.concatenate([self.rpy + u(nz.attitude_rad, 3), self.ang_vel + u(nz.ang_vel_rad_s, 3),
+                               self.q + u(nz.joint_pos_rad, self.nj), self.dq + u(nz.joint_vel_rad_s, self.nj)], 1)
+
+    def _observations(self) -> TensorDict:
+        parts = [self.proprio_hist.reshape(self.num_envs, -1)]
+        if self.hist:
+            parts.append(self.action_hist.reshape(self.num_envs, -1))
+        if self.cfg.observation.phase:
+            parts.append(np.stack([np.sin(self.phi), np.cos(self.phi)], axis=1))
+        parts += [self.bezier_pairs.reshape(self.num_envs, -1), self.command]
+        actor = np.concatenate(parts, axis=1)
+        groups = {"policy": torch.as_tensor(actor, dtype=torch.float32)}
+        if self.cfg.observation.privileged_critic:
+            priv = np.concatenate([self.lin_vel_yaw, self.base_z[:, None], self.foot_fp.reshape(self.num_envs, -1),
+                                   self.target_fp.reshape(self.num_envs, -1), self.contact.astype(np.float64),
+                                   self.friction[:, None]], axis=1)
+            groups["privileged"] = torch.as_tensor(priv, dtype=torch.float32)
+        return TensorDict(groups, batch_size=[self.num_envs])
+
+    def get_observations(self) -> TensorDict:
+        return self._observations()
+
+    # ------------------------------------------------------------------ step
+
+    def _joint_targets(self, action: np.ndarray) -> np.ndarray:
+        base = self.default_q
+        if self.cfg.task.action_feedforward == "reference_ik":
+            # IK of the next reference (one policy step ahead) with the current base height and tilt.
+            feet_base = footprint_to_base(self.target_fp_next(), self.base_z, self.rpy[:, 0], self.rpy[:, 1])
+            base = joint_targets_from_feet(feet_base)
+        targets = base + self.q_gravity_offset + self.cfg.robot.action_scale_rad * action
+        return np.clip(targets, self.joint_low, self.joint_high)
+
+    def target_fp_next(self) -> np.ndarray:
+        saved_t = self.t
+        self.t = saved_t + self.dt
+        ref, is_swing, _ = self._references()
+        self.t = saved_t
+        latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
+        # A foot about to touch down keeps its swing reference; one about to lift off its stance point.
+        return np.where(is_swing[..., None], ref, np.where(self.is_swing[..., None], ref, latched_fp))
+
+    def step(self, actions: torch.Tensor):
+        clip = self.cfg.task.action_clip
+        a = np.clip(actions.detach().cpu().numpy().astype(np.float64), -clip, clip)
+        self.last_action, self.action = self.action, a
+        self.targets = self._joint_targets(a)
+        bad = self.sim.step(self.targets, self.cfg.sim.substeps)
+        self.t += self.dt
+        self.episode_length_buf += 1
+        self.resample_timer -= self.dt
+        self._read()
+        self._update_targets_fp()
+        self.desired_yaw = wrap_angle(self.desired_yaw + self.command[:, 2] * self.dt)
+
+        state = terms.LocoState(
+            foot_pos_fp=self.foot_fp, foot_target_fp=self.target_fp, is_swing=self.is_swing, rpy=self.rpy,
+            ang_vel_body=self.ang_vel, lin_vel_yaw=self.lin_vel_yaw, base_height=self.base_z,
+            command=self.command, yaw_error=wrap_angle(self.desired_yaw - self.rpy[:, 2]), action=a,
+            last_action=self.last_action,
+            torque=np.clip(self.kp * (self.targets - self.q) - self.kd * self.dq, -self.torque_limit,
+                           self.torque_limit),
+            trunk_contact=self.trunk_contact)
+        reward = np.zeros(self.num_envs)
+        for name, term in self.cfg.task.rewards.items():
+            r = term.weight * terms.REWARD_TERMS[name](state, **term.params)
+            reward += r
+            self.episode_sums[name] += r
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        term_counts = {}
+        for name, params in self.cfg.task.terminations.items():
+            hit = terms.TERMINATION_TERMS[name](state, **params)
+            term_counts[name] = float(hit.sum())
+            terminated |= hit
+        # Simulator instability: reset that env, count it, never crash training.
+        bad = bad | ~np.isfinite(reward) | ~np.isfinite(self.sim.qpos).all(axis=1)
+        reward[bad] = 0.0
+        self.nan_resets += int(bad.sum())
+        time_out = self.episode_length_buf.numpy() >= self.max_episode_length
+        done = terminated | time_out | bad
+
+        self.proprio_hist = np.roll(self.proprio_hist, 1, axis=1)
+        self.proprio_hist[:, 0] = self._proprio()
+        if self.hist:
+            self.action_hist = np.roll(self.action_hist, 1, axis=1)
+            self.action_hist[:, 0] = a
+
+        ids = np.nonzero(done)[0]
+        episode = {}
+        if len(ids):
+            dur = np.maximum(self.episode_length_buf.numpy()[ids] * self.dt, self.dt)
+            for name in self.episode_sums:
+                episode[f"Episode_Reward/{name}"] = torch.tensor(float(np.mean(self.episode_sums[name][ids] / dur)))
+                self.episode_sums[name][ids] = 0.0
+            for name, count in term_counts.items():
+                episode[f"Episode_Termination/{name}"] = torch.tensor(count / len(ids))
+            episode["Episode_Termination/time_out"] = torch.tensor(float(time_out[ids].mean()))
+            self._reset(ids)
+        episode["Sim/nan_resets_total"] = torch.tensor(float(self.nan_resets))
+        self._resample_and_push()
+        self.extras = {"time_outs": torch.as_tensor(time_out & ~terminated & ~bad), "log": episode}
+        return (self._observations(), torch.as_tensor(reward, dtype=torch.float32),
+                torch.as_tensor(done, dtype=torch.long), self.extras)
+
+    def _resample_and_push(self) -> None:
+        due = np.nonzero(self.resample_timer <= 0)[0]
+        if len(due):
+            self._sample_goals(due)
+        dyn = self.cfg.randomization.dynamics
+        if dyn.enabled and dyn.push_max_vel_m_s > 0:
+            self.push_timer -= self.dt
+            push = np.nonzero(self.push_timer <= 0)[0]
+            if len(push):
+                dv = np.zeros((len(push), 3))
+                dv[:, :2] = self.rng.uniform(-dyn.push_max_vel_m_s, dyn.push_max_vel_m_s, size=(len(push), 2))
+                self.sim.apply_base_velocity_kick(push, dv)
+                self.push_timer[push] = dyn.push_interval_s
