@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 import torch
@@ -18,8 +19,9 @@ from hilma.gait.cpg import gait_phase
 from hilma.gait.go1 import NEUTRAL_FOOT_XY
 from hilma.gait.kinematics import footprint_to_base, joint_targets_from_feet
 from hilma.sim.batch import BatchedSim
+from hilma.sim.explicit_pd import ExplicitPDSim
 from hilma.sim.robot import home_qpos, robot_index, stance_targets
-from hilma.sim.scene import build_scene
+from hilma.sim.scene import SceneObject, build_scene
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
 from hilma.spec.randomization import RandomizationSpec
@@ -42,6 +44,15 @@ class ControllerEnvConfig:
     randomization: RandomizationSpec
     num_envs: int
     seed: int = 0
+    # Below: not spec fields of the controller job; set by planner envs and evaluation domains.
+    objects: tuple[SceneObject, ...] = ()
+    explicit_pd: bool = False  # PD every physics step in Python on torque motors (gazebo-like)
+    zero_torque_speed_rad_s: tuple[float, ...] | None = None  # torque-speed limit (explicit PD only)
+    stall_torque_scale: float = 1.0
+    latency_s: float = 0.0  # targets reach the motors this late (explicit PD only)
+    resample_goals: bool = True  # False: the goal comes from set_goals() (a planner)
+    shared_clock: bool = False  # reset envs join the others' gait clock (planners step all envs in sync)
+    place_objects: Callable | None = field(default=None, compare=False)  # (env ids, qpos (k, nq), rng) -> None
 
 
 class ControllerEnv(VecEnv):
@@ -58,10 +69,19 @@ class ControllerEnv(VecEnv):
         self.rng = np.random.default_rng(cfg.seed)
         self._check_terms(cfg.task)
 
-        self.model = build_scene(robot, sim)
+        self.model = build_scene(robot, sim, cfg.objects, actuation="motor" if cfg.explicit_pd else "position")
         self.index = robot_index(self.model, robot)
-        self.sim = BatchedSim(self.model, n, threads=sim.threads, seed=cfg.seed,
-                              per_env_models=cfg.randomization.dynamics.enabled)
+        per_env = cfg.randomization.dynamics.enabled
+        if cfg.explicit_pd:
+            self.sim = ExplicitPDSim(
+                self.model, n, threads=sim.threads, seed=cfg.seed, per_env_models=per_env,
+                kp=robot.kp_nm_per_rad, kd=robot.kd_nms_per_rad,
+                torque_limit=np.asarray(robot.torque_limit_nm) * cfg.stall_torque_scale,
+                zero_torque_speed=cfg.zero_torque_speed_rad_s,
+                latency_steps=int(round(cfg.latency_s / sim.timestep_s)),
+                joint_qpos=self.index.joint_qpos, joint_dof=self.index.joint_dof)
+        else:
+            self.sim = BatchedSim(self.model, n, threads=sim.threads, seed=cfg.seed, per_env_models=per_env)
         self.nj = len(robot.joint_names)
         self.num_actions = self.nj
         self.home_qpos = home_qpos(self.model, robot, self.index)
@@ -84,6 +104,7 @@ class ControllerEnv(VecEnv):
 
         self._slices = {name: self.sim.sensor(name) for name in ()}  # filled lazily below
         self.t = np.zeros(n)  # per-env gait clock (s)
+        self.clock = 0.0  # time since construction (s); the shared gait clock when cfg.shared_clock
         self.bezier_pairs = np.zeros((n, 2, 7))
         self.command = np.zeros((n, 3))
         self.resample_timer = np.zeros(n)
@@ -184,6 +205,10 @@ class ControllerEnv(VecEnv):
     def reset_all(self) -> None:
         self._reset(np.arange(self.num_envs))
 
+    def reset_envs(self, ids: np.ndarray) -> None:
+        """Start new episodes in these envs now (planners end episodes on their own terms)."""
+        self._reset(np.asarray(ids, dtype=np.int64))
+
     def _reset(self, ids: np.ndarray) -> None:
         if len(ids) == 0:
             return
@@ -194,9 +219,14 @@ class ControllerEnv(VecEnv):
         qpos[:, 3:7] = np.stack([np.cos(yaw / 2), np.zeros(k), np.zeros(k), np.sin(yaw / 2)], axis=1)
         qpos[:, self.index.joint_qpos] += self.rng.uniform(-0.05, 0.05, size=(k, self.nj))
         ctrl = np.tile(self.default_q + self.q_gravity_offset, (k, 1))
+        if self.cfg.place_objects is not None:
+            self.cfg.place_objects(ids, qpos, self.rng)
         self._randomize_dynamics(ids)
         self.sim.reset(ids, qpos, np.zeros((k, self.model.nv)), ctrl)
-        self.t[ids] = self.rng.uniform(0, self.cfg.gait.period_s, size=k)
+        if self.cfg.shared_clock:
+            self.t[ids] = self.clock
+        else:
+            self.t[ids] = self.rng.uniform(0, self.cfg.gait.period_s, size=k)
         self.episode_length_buf[torch.as_tensor(ids)] = 0
         self.action[ids] = 0
         self.last_action[ids] = 0
@@ -266,6 +296,7 @@ class ControllerEnv(VecEnv):
         self.targets = self._joint_targets(a)
         bad = self.sim.step(self.targets, self.cfg.sim.substeps)
         self.t += self.dt
+        self.clock += self.dt
         self.episode_length_buf += 1
         self.resample_timer -= self.dt
         self._read()
@@ -321,8 +352,13 @@ class ControllerEnv(VecEnv):
         return (self._observations(), torch.as_tensor(reward, dtype=torch.float32),
                 torch.as_tensor(done, dtype=torch.long), self.extras)
 
+    def set_goals(self, bezier_pairs: np.ndarray, command: np.ndarray) -> None:
+        """A planner's goal for every env: Bezier points (N,2,7) of both pairs and the CPG command (N,3)."""
+        self.bezier_pairs[:] = bezier_pairs
+        self.command[:] = command
+
     def _resample_and_push(self) -> None:
-        due = np.nonzero(self.resample_timer <= 0)[0]
+        due = np.nonzero(self.resample_timer <= 0)[0] if self.cfg.resample_goals else ()
         if len(due):
             self._sample_goals(due)
         dyn = self.cfg.randomization.dynamics

@@ -12,27 +12,36 @@ Executor = Callable[[JobContext], dict[str, Any]]
 
 
 def _stand(ctx: JobContext) -> dict[str, Any]:
-    from hilma.eval.stand import run_stand_job
+    from hilma.run.jobs.stand import run_stand_job
 
     return run_stand_job(ctx)
 
 
 def _train_controller(ctx: JobContext) -> dict[str, Any]:
-    from hilma.learn.controller_job import run_controller_job
+    from hilma.run.jobs.controller import run_controller_job
 
     return run_controller_job(ctx)
+
+
+def _navload(name: str) -> Executor:
+    def run(ctx: JobContext) -> dict[str, Any]:
+        from hilma.run.jobs import navload
+
+        return getattr(navload, name)(ctx)
+
+    return run
 
 
 EXECUTORS: dict[str, Executor] = {
     "stand": _stand,
     "train_controller": _train_controller,
+    "train_planner": _navload("run_planner_job"),
+    "collect": _navload("run_collect_job"),
+    "evaluate": _navload("run_evaluate_job"),
 }
 
 # What is not built yet, and which issue builds it.
 NOT_IMPLEMENTED = {
-    "train_planner": "planner training (NavLoad DroQ/RLPD, issue 4)",
-    "collect": "target-domain data collection (issue 4)",
-    "evaluate": "gazebo-like evaluation of planners (issue 4)",
     "train_baseline": "the Reward Shaping / AMP / Motion Tracking baselines",
 }
 

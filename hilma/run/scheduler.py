@@ -21,13 +21,13 @@ def _job_tags(job: Job, experiment: str, commit: str) -> dict[str, str]:
 
 
 def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, parent_run_id: str | None,
-                num_cpus: float, *input_results: dict) -> dict[str, Any]:
+                num_cpus: float, torch_threads: int, *input_results: dict) -> dict[str, Any]:
     """Body of one job (runs inside a Ray worker, or inline)."""
     import torch
 
     from hilma.run.context import JobContext
 
-    torch.set_num_threads(max(1, int(num_cpus)))
+    torch.set_num_threads(max(1, min(int(torch_threads), int(num_cpus) or 1)))
     store = ArtifactStore(store_root)
     job_dir = store.job_dir(job.hash)
     job_dir.mkdir(parents=True, exist_ok=True)
@@ -151,7 +151,8 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
         args = [refs[n] if n in refs else results[n] for n in job.needs]
         ref = remote.options(num_cpus=cpus, max_retries=runner.max_retries, retry_exceptions=False,
                              name=f"hilma:{job.name}").remote(
-            job, str(artifacts.resolve()), tracking_uri, graph.experiment, parent.run_id, cpus, *args)
+            job, str(artifacts.resolve()), tracking_uri, graph.experiment, parent.run_id, cpus,
+            runner.torch_threads, *args)
         refs[job.name] = ref
         pending[ref] = job
         log(f"[run] {job.name} ({job.kind}) scheduled, hash {job.hash}, {cpus:g} CPU")

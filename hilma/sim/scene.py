@@ -35,6 +35,7 @@ _SHAPES = {
     "box": (mujoco.mjtGeom.mjGEOM_BOX, 3),
     "sphere": (mujoco.mjtGeom.mjGEOM_SPHERE, 1),
     "cylinder": (mujoco.mjtGeom.mjGEOM_CYLINDER, 2),
+    "chamfered_box": (mujoco.mjtGeom.mjGEOM_MESH, 3),
 }
 
 
@@ -48,7 +49,7 @@ class SceneObject:
     """
 
     name: str
-    shape: Literal["box", "sphere", "cylinder"]
+    shape: Literal["box", "sphere", "cylinder", "chamfered_box"]
     size: tuple[float, ...]
     mass: float = 1.0
     pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -57,6 +58,7 @@ class SceneObject:
     rgba: tuple[float, float, float, float] = (0.6, 0.5, 0.3, 1.0)
     free: bool = True
     condim: int = 3
+    chamfer_m: float = 0.03  # chamfered_box only: how much of each edge is bevelled away
 
     def __post_init__(self):
         if self.shape not in _SHAPES:
@@ -103,14 +105,35 @@ def _add_sensors(spec: mujoco.MjSpec, robot: RobotSpec) -> None:
     spec.add_sensor(name="imu_vel", type=S.mjSENS_VELOCIMETER, objtype=site, objname="imu")
 
 
+def chamfered_box_vertices(half: Sequence[float], chamfer: float) -> np.ndarray:
+    """Vertices of a box with every corner cut (MuJoCo takes their convex hull): 24 points."""
+    hx, hy, hz = half
+    c = min(chamfer, 0.9 * min(half))
+    verts = []
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            for sz in (-1, 1):
+                corner = np.array([sx * hx, sy * hy, sz * hz])
+                for axis in range(3):
+                    v = corner.copy()
+                    v[axis] -= np.sign(corner[axis]) * c
+                    verts.append(v)
+    return np.asarray(verts)
+
+
 def _add_object(spec: mujoco.MjSpec, obj: SceneObject) -> None:
     body = spec.worldbody.add_body(name=obj.name, pos=list(obj.pos), quat=list(obj.quat))
     if obj.free:
         body.add_freejoint(name=f"{obj.name}_root")
     gtype, _ = _SHAPES[obj.shape]
+    mesh = {}
+    if obj.shape == "chamfered_box":
+        spec.add_mesh(name=f"{obj.name}_mesh", uservert=chamfered_box_vertices(obj.size, obj.chamfer_m).ravel().tolist())
+        mesh = {"meshname": f"{obj.name}_mesh"}
     geom = body.add_geom(
         name=f"{obj.name}_geom",
         type=gtype,
+        **mesh,
         size=list(obj.size) + [0.0] * (3 - len(obj.size)),
         rgba=list(obj.rgba),
         friction=_friction3(obj.friction),
@@ -122,7 +145,8 @@ def _add_object(spec: mujoco.MjSpec, obj: SceneObject) -> None:
         geom.mass = obj.mass  # inertia follows from the shape, uniform density
 
 
-def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObject] = ()) -> mujoco.MjSpec:
+def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObject] = (),
+                     actuation: Literal["position", "motor"] = "position") -> mujoco.MjSpec:
     """The scene as an editable MjSpec (later tasks may add terrain before compiling); no home key yet."""
     spec = mujoco.MjSpec.from_file(str(robot_mjcf_path(robot)))
     spec.modelname = f"{robot.name}_scene"
@@ -193,9 +217,14 @@ def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObje
     # PD at the physics rate inside MuJoCo: force = kp (ctrl - q) - kv qdot, clipped to the torque limit.
     for jn, rng, tau in zip(robot.joint_names, joint_ranges, robot.torque_limit_nm):
         act = spec.add_actuator(name=actuator_name(jn), trntype=mujoco.mjtTrn.mjTRN_JOINT, target=jn)
-        act.set_to_position(kp=robot.kp_nm_per_rad, kv=robot.kd_nms_per_rad)
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = rng
+        if actuation == "motor":  # torque control: the caller runs PD itself (hilma.sim.explicit_pd)
+            act.set_to_motor()
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.ctrlrange = [-tau, tau]
+        else:
+            act.set_to_position(kp=robot.kp_nm_per_rad, kv=robot.kd_nms_per_rad)
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.ctrlrange = rng
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.forcerange = [-tau, tau]
 
@@ -205,9 +234,10 @@ def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObje
     return spec
 
 
-def build_scene(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObject] = ()) -> mujoco.MjModel:
+def build_scene(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObject] = (),
+                actuation: Literal["position", "motor"] = "position") -> mujoco.MjModel:
     """Compile robot + floor + actuators + sensors + objects; keyframe 'home' = robot.home pose."""
-    spec = build_scene_spec(robot, sim, objects)
+    spec = build_scene_spec(robot, sim, objects, actuation)
     model = spec.compile()
     spec.add_key(name=HOME_KEY, qpos=home_qpos(model, robot).tolist())
     return spec.compile()

@@ -31,3 +31,8 @@ class RunnerSpec(Spec):
         }
     )
     object_store_memory_mb: PositiveInt = 512
+    torch_threads: PositiveInt = Field(
+        default=1,
+        description="Torch intra-op threads per job. 1: the networks are small, MuJoCo has its own thread "
+        "pool, and with 2 threads on 2 busy cores a PPO minibatch step was measured 13x slower.",
+    )

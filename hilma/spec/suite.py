@@ -54,6 +54,7 @@ class NavLoadSuite(Spec):
     load_friction: PositiveFloat = 0.65
     load_chamfer: bool = Field(default=True, description="Not a perfect cube: bevelled edges (a mesh-free hull).")
     position_noise: PositionNoise = PositionNoise()
+    explicit_pd: bool = Field(default=True, description="PD every physics step on torque motors (not actuators).")
     action_latency_s: NonNegFloat = 0.02
     motor: MotorModel = MotorModel()
     goals_relative_to_load_m: tuple[tuple[float, float], ...] = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))

@@ -17,6 +17,7 @@ load_mass_kg: 2.0
 load_friction: 0.65
 load_chamfer: true
 position_noise: {far_std_m: 0.02, near_std_m: 0.08, near_radius_m: 0.6}
+explicit_pd: true
 action_latency_s: 0.02
 motor: {enabled: true, stall_torque_scale: 1.0}
 goals_relative_to_load_m: [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]

@@ -1,0 +1,254 @@
+"""The NavLoad planner env: a planner sets Bezier points + CPG command; a frozen controller walks and pushes."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import torch
+
+from hilma.compile import spaces
+from hilma.envs import navload_terms as terms
+from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
+from hilma.envs.frames import quat_to_rpy
+from hilma.errors import HilmaUserError
+from hilma.sim.scene import SceneObject
+from hilma.spec.gait import GaitSpec
+from hilma.spec.observation import ObservationSpec
+from hilma.spec.randomization import RandomizationSpec
+from hilma.spec.residual import ResidualSpec
+from hilma.spec.robot import RobotSpec
+from hilma.spec.sim import SimSpec
+from hilma.spec.suite import NavLoadSuite
+from hilma.spec.task import LocomotionTask, NavLoadTask
+
+LOAD = "load"
+
+
+@dataclass(frozen=True)
+class NavLoadDomain:
+    """Where the planner acts: the training sim, or a suite's (gazebo-like) physics and sensing."""
+
+    name: str
+    sim: SimSpec
+    load_size_m: tuple[float, float, float]
+    load_mass_kg: float
+    load_friction: float
+    load_chamfer: bool = False
+    explicit_pd: bool = False
+    zero_torque_speed_rad_s: tuple[float, ...] | None = None
+    stall_torque_scale: float = 1.0
+    latency_s: float = 0.0
+    noise_far_std_m: float = 0.0
+    noise_near_std_m: float = 0.0
+    noise_near_radius_m: float = 0.6
+
+    @classmethod
+    def training(cls, sim: SimSpec, task: NavLoadTask) -> "NavLoadDomain":
+        return cls("train", sim, task.load_size_m, task.load_mass_kg, task.load_friction)
+
+    @classmethod
+    def from_suite(cls, suite: NavLoadSuite) -> "NavLoadDomain":
+        m = suite.motor
+        return cls(suite.name, suite.sim, suite.load_size_m, suite.load_mass_kg, suite.load_friction,
+                   load_chamfer=suite.load_chamfer, explicit_pd=suite.explicit_pd,
+                   zero_torque_speed_rad_s=m.zero_torque_speed_rad_s if m.enabled else None,
+                   stall_torque_scale=m.stall_torque_scale, latency_s=suite.action_latency_s,
+                   noise_far_std_m=suite.position_noise.far_std_m, noise_near_std_m=suite.position_noise.near_std_m,
+                   noise_near_radius_m=suite.position_noise.near_radius_m)
+
+    def load_object(self) -> SceneObject:
+        half = tuple(x / 2 for x in self.load_size_m)
+        return SceneObject(name=LOAD, shape="chamfered_box" if self.load_chamfer else "box", size=half,
+                           mass=self.load_mass_kg, pos=(1.0, 0.0, half[2] + 0.001), friction=self.load_friction,
+                           rgba=(0.8, 0.45, 0.2, 1.0))
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One NavLoad start: robot pose and load position in the world, the goal, all planar."""
+
+    robot_xy_yaw: tuple[float, float, float]
+    load_xy: tuple[float, float]
+    goal_xy: tuple[float, float]
+
+
+class NavLoadEnv:
+    """Batched planner env. Actions in [-1, 1]^17 map linearly onto the residual and command ranges."""
+
+    def __init__(self, *, robot: RobotSpec, gait: GaitSpec, residual: ResidualSpec, task: NavLoadTask,
+                 observation: ObservationSpec, controller_task: LocomotionTask,
+                 controller_observation: ObservationSpec, controller_policy: Callable[[torch.Tensor], torch.Tensor],
+                 domain: NavLoadDomain, num_envs: int = 1, seed: int = 0, episode_length_s: float | None = None,
+                 terminate_on_success: bool = False, success_radius_m: float | None = None,
+                 episodes: list[Episode] | None = None):
+        self.task, self.domain = task, domain
+        self.num_envs = n = num_envs
+        self.rng = np.random.default_rng(seed + 7919)
+        self.policy = controller_policy
+        self.episodes = episodes  # fixed starts (evaluation protocol); None = sample from the task
+        self.next_episode = 0
+        self.terminate_on_success = terminate_on_success
+        self.success_radius = success_radius_m if success_radius_m is not None else task.success_radius_m
+        bad = [f"task.rewards.{k}: unknown reward term (known: {', '.join(terms.REWARD_TERMS)})"
+               for k in task.rewards if k not in terms.REWARD_TERMS]
+        if bad:
+            raise HilmaUserError(bad)
+        no_rand = RandomizationSpec().model_copy(
+            update={"dynamics": RandomizationSpec().dynamics.model_copy(update={"enabled": False})})
+        self.ctrl = ControllerEnv(ControllerEnvConfig(
+            robot=robot, sim=domain.sim, gait=gait, residual=residual, task=controller_task,
+            observation=controller_observation, randomization=no_rand, num_envs=n, seed=seed,
+            objects=(domain.load_object(),), explicit_pd=domain.explicit_pd,
+            zero_torque_speed_rad_s=domain.zero_torque_speed_rad_s, stall_torque_scale=domain.stall_torque_scale,
+            latency_s=domain.latency_s, resample_goals=False, shared_clock=True, place_objects=self._place))
+        m = self.ctrl.model
+        jid = m.joint(f"{LOAD}_root").id
+        self.load_qpos = int(m.jnt_qposadr[jid])
+        self.res_low, self.res_high = np.asarray(residual.lows()), np.asarray(residual.highs())
+        self.cmd_low, self.cmd_high = self.ctrl.cmd_low, self.ctrl.cmd_high
+        self.obs_layout = spaces.planner_obs_layout("navload", observation)
+        self.act_dim = spaces.planner_action_layout().size
+        self.obs_dim = self.obs_layout.size
+        self.dt_ctrl = self.ctrl.dt
+        self.swing_period = gait.swing_period_s
+        self.max_ctrl_steps = math.ceil(self.swing_period / self.dt_ctrl) + 1
+        self.max_planner_steps = int(math.ceil((episode_length_s or task.episode_length_s) / self.swing_period))
+        self.goal = np.zeros((n, 2))
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.elapsed_s = np.zeros(n)
+        self.prev_dist = np.zeros(n)
+        self.episode_ids = np.full(n, -1)
+        self.reset()
+
+    # ------------------------------------------------------------------ episodes
+
+    def _sample_episode(self) -> Episode:
+        t = self.task
+        if self.episodes is not None:
+            ep = self.episodes[self.next_episode % len(self.episodes)]
+            self.next_episode += 1
+            return ep
+        yaw = self.rng.uniform(-0.3, 0.3)
+        load = (t.robot_start_behind_load_m + self.rng.uniform(-0.1, 0.1), self.rng.uniform(-0.1, 0.1))
+        ang = self.rng.uniform(-np.pi, np.pi)
+        d = self.rng.uniform(t.goal_distance_m.low, t.goal_distance_m.high)
+        return Episode((0.0, 0.0, yaw), load, (load[0] + d * np.cos(ang), load[1] + d * np.sin(ang)))
+
+    def _place(self, ids: np.ndarray, qpos: np.ndarray, rng) -> None:
+        """ControllerEnv reset hook: put robot, load and goal where this episode starts."""
+        if not hasattr(self, "load_qpos"):
+            return  # the controller env's first reset, inside its constructor: reset() follows
+        for j, i in enumerate(ids):
+            ep = self._sample_episode()
+            if self.episodes is not None:
+                self.episode_ids[i] = (self.next_episode - 1) % len(self.episodes)
+            x, y, yaw = ep.robot_xy_yaw
+            qpos[j, 0:2] = (x, y)
+            qpos[j, 3:7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+            a = self.load_qpos
+            qpos[j, a:a + 2] = ep.load_xy
+            qpos[j, a + 2] = self.domain.load_size_m[2] / 2 + 0.001
+            qpos[j, a + 3:a + 7] = (1.0, 0.0, 0.0, 0.0)
+            self.goal[i] = ep.goal_xy
+
+    def reset(self) -> np.ndarray:
+        self.ctrl.reset_all()
+        self._start(np.arange(self.num_envs))
+        return self.observe()
+
+    def _start(self, ids: np.ndarray) -> None:
+        self.steps[ids] = 0
+        self.elapsed_s[ids] = 0.0
+        self.prev_dist[ids] = self.load_goal_dist()[ids]
+
+    # ------------------------------------------------------------------ readout
+
+    def load_xy(self) -> np.ndarray:
+        return self.ctrl.sim.qpos[:, self.load_qpos:self.load_qpos + 2].copy()
+
+    def robot_xy(self) -> np.ndarray:
+        return self.ctrl.sim.qpos[:, :2].copy()
+
+    def load_goal_dist(self) -> np.ndarray:
+        return np.linalg.norm(self.load_xy() - self.goal, axis=1)
+
+    def robot_load_dist(self) -> np.ndarray:
+        return np.linalg.norm(self.load_xy() - self.robot_xy(), axis=1)
+
+    def _observed_load(self) -> np.ndarray:
+        """UWB-like: the load position noise grows when the robot is near (its body blocks the tag)."""
+        d = self.domain
+        load = self.load_xy()
+        if d.noise_far_std_m == 0 and d.noise_near_std_m == 0:
+            return load
+        near = self.robot_load_dist() < d.noise_near_radius_m
+        std = np.where(near, d.noise_near_std_m, d.noise_far_std_m)
+        return load + self.rng.normal(size=load.shape) * std[:, None]
+
+    def observe(self) -> np.ndarray:
+        c = self.ctrl
+        rpy = quat_to_rpy(c.sim.qpos[:, 3:7])
+        parts = [rpy, c.ang_vel]
+        if self.obs_layout.slices().get("phase_sin_cos"):
+            parts.append(np.stack([np.sin(c.phi), np.cos(c.phi)], axis=1))
+        parts += [np.stack([c.sim.qpos[:, 0], c.sim.qpos[:, 1], np.sin(rpy[:, 2]), np.cos(rpy[:, 2])], axis=1),
+                  self._observed_load(), self.goal]
+        return np.concatenate(parts, axis=1).astype(np.float32)
+
+    # ------------------------------------------------------------------ action mapping
+
+    def action_to_goal(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """[-1, 1]^17 -> Bezier points (N,2,7) clipped to the residual ranges, command (N,3) to its ranges."""
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        u = (a + 1.0) / 2.0
+        pairs = self.res_low + u[:, :14].reshape(-1, 2, 7) * (self.res_high - self.res_low)
+        cmd = self.cmd_low + u[:, 14:] * (self.cmd_high - self.cmd_low)
+        return pairs, cmd
+
+    # ------------------------------------------------------------------ step
+
+    def step(self, action: np.ndarray):
+        """One planner step = controller steps until the next swing starts (at most T_sw + one step)."""
+        pairs, cmd = self.action_to_goal(action)
+        self.ctrl.set_goals(pairs, cmd)
+        fell = np.zeros(self.num_envs, dtype=bool)
+        start_swing = self.ctrl.is_swing.copy()
+        for k in range(self.max_ctrl_steps):
+            with torch.inference_mode():
+                act = self.policy(self.ctrl.get_observations()["policy"])
+            _, _, done, extras = self.ctrl.step(act)
+            self.ctrl.set_goals(pairs, cmd)  # a controller auto-reset resamples goals: keep the planner's
+            fell |= done.numpy().astype(bool) & ~extras["time_outs"].numpy().astype(bool)
+            self.elapsed_s += self.dt_ctrl
+            new_swing = (self.ctrl.is_swing & ~start_swing).any(axis=1)
+            if k > 0 and new_swing.all():
+                break
+            start_swing = self.ctrl.is_swing.copy()
+        self.steps += 1
+        dist = self.load_goal_dist()
+        state = terms.NavLoadState(load_goal_dist=dist, prev_load_goal_dist=self.prev_dist,
+                                   robot_load_dist=self.robot_load_dist())
+        reward = np.zeros(self.num_envs)
+        parts = {}
+        for name, term in self.task.rewards.items():
+            parts[name] = term.weight * terms.REWARD_TERMS[name](state, **term.params)
+            reward += parts[name]
+        reward[fell] = 0.0  # the controller reset these envs mid-step: the distances jumped
+        success = terms.success(dist, self.success_radius)
+        terminated = fell | (success & self.terminate_on_success)
+        truncated = ~terminated & (self.steps >= self.max_planner_steps)
+        self.prev_dist = dist
+        info = {"success": success, "fell": fell, "elapsed_s": self.elapsed_s.copy(), "reward_terms": parts,
+                "load_goal_dist": dist}
+        done = terminated | truncated
+        final_obs = self.observe()
+        info["final_obs"] = final_obs
+        if done.any():
+            ids = np.nonzero(done)[0]
+            info["episode_ids"] = self.episode_ids[ids].copy()
+            self.ctrl.reset_envs(ids[~fell[ids]])  # fallen envs were already reset by the controller
+            self._start(ids)
+        return self.observe() if done.any() else final_obs, reward, terminated, truncated, info

@@ -1,0 +1,32 @@
+"""The NavLoad reward terms (paper Sec. V-A4) and success test: plain functions of one planner step."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class NavLoadState:
+    load_goal_dist: np.ndarray  # (N,) d_k: load centre to goal, metres
+    prev_load_goal_dist: np.ndarray  # (N,) d_{k-1}
+    robot_load_dist: np.ndarray  # (N,) robot base to load centre, planar
+
+
+def move_load(s: NavLoadState) -> np.ndarray:
+    """r_move_load = d_{k-1} - d_k: how much closer the load got to the goal this step."""
+    return s.prev_load_goal_dist - s.load_goal_dist
+
+
+def close_load(s: NavLoadState, sigma_per_m: float) -> np.ndarray:
+    """r_close = exp(-sigma_load * d_load): stay near the load."""
+    return np.exp(-sigma_per_m * s.robot_load_dist)
+
+
+REWARD_TERMS = {f.__name__: f for f in (move_load, close_load)}
+
+
+def success(load_goal_dist: np.ndarray, radius_m: float) -> np.ndarray:
+    """The load centre is inside the goal disc."""
+    return load_goal_dist <= radius_m

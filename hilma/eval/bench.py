@@ -1,0 +1,292 @@
+"""Speed benchmarks: the controller env against bare MuJoCo on its own model, and PPO learning on that env."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import statistics
+import tempfile
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import torch
+from mujoco import rollout as mj_rollout
+
+from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
+from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
+from hilma.run.tracking import MlflowLogWriter
+from hilma.sim.batch import CTRL, BatchedSim
+from hilma.spec.catalog import PROJECT_ROOT
+from hilma.spec.experiment import ControllerStage, Experiment
+
+CONTROLLER_SPEC = PROJECT_ROOT / "specs" / "controller" / "go1_trot.yaml"
+WARMUP_S = 1.0  # simulated seconds of walking before anything is timed (two gait periods)
+SAMPLE_S = 1.0  # simulated seconds of env states recorded before each raw window
+
+
+# ------------------------------------------------------------------ shared helpers
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model (from /proc/cpuinfo where there is one) and the cores this process may use."""
+    cpu = "unknown"
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:
+        cores = os.cpu_count() or 1
+    return {"cpu": cpu, "cores": cores}
+
+
+def _now() -> str:
+    return datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+def controller_spec(overrides: list[str] | None = None) -> tuple[Experiment, ControllerStage]:
+    """The shipped controller experiment (specs/controller/go1_trot.yaml) and its train_controller stage;
+    the code defaults if the specs folder is not there (an installed package)."""
+    if CONTROLLER_SPEC.exists():
+        from hilma.spec.catalog import load_experiment
+
+        exp, _ = load_experiment(CONTROLLER_SPEC, overrides)
+    else:
+        exp = Experiment(name="go1_trot", stages=(ControllerStage(name="controller"),))
+        if overrides:
+            raise ValueError(f"{CONTROLLER_SPEC} not found: cannot apply {overrides}")
+    stage = next(s for s in exp.stages if isinstance(s, ControllerStage))
+    return exp, stage
+
+
+def make_controller_env(num_envs: int, threads: int | None = None) -> tuple[ControllerEnv, Experiment, ControllerStage]:
+    """A ControllerEnv built from the shipped spec as the train_controller job builds it (threads overridden)."""
+    exp, stage = controller_spec([f"sim.threads={int(threads)}"] if threads is not None else None)
+    env = ControllerEnv(ControllerEnvConfig(
+        robot=exp.robot, sim=exp.sim, gait=exp.gait, residual=exp.residual, task=stage.task,
+        observation=stage.observation, randomization=stage.randomization, num_envs=num_envs, seed=exp.seed))
+    return env, exp, stage
+
+
+def _action_bank(env: ControllerEnv, std: float, size: int = 64, seed: int = 0) -> list[torch.Tensor]:
+    """Seeded Gaussian actions (what an untrained PPO policy samples), drawn up front so that drawing them
+    is not timed; the env cycles through them."""
+    g = torch.Generator().manual_seed(seed)
+    return [torch.randn(env.num_envs, env.num_actions, generator=g) * std for _ in range(size)]
+
+
+# ------------------------------------------------------------------ env vs raw physics
+
+
+class _RawReplay:
+    """Bare mujoco.rollout over the env's own models (per-env randomised copies included), same thread
+    count, nsub physics steps per call: the physics ceiling of one ControllerEnv.step.
+
+    Each call starts from a recorded env state (mjSTATE_FULLPHYSICS rows the env had just before one of its
+    policy steps) with the control the env applied in that step, so the contact load is the walking env's;
+    the last state is copied out, as BatchedSim does. Nothing else (no divergence check, no readout)."""
+
+    def __init__(self, env: ControllerEnv):
+        sim = env.sim
+        if type(sim) is not BatchedSim:
+            raise ValueError(f"raw replay needs the env's physics to be a plain BatchedSim, not {type(sim).__name__}")
+        self.models = sim.models
+        self.nsub = env.cfg.sim.substeps
+        self.chunk_size = sim.chunk_size
+        n = sim.num_envs
+        self.datas = [mujoco.MjData(self.models[0]) for _ in range(sim.threads)]
+        self.out = np.empty((n, self.nsub, sim.nstate))
+        self.sens = np.empty((n, self.nsub, sim.nsensordata))
+        self.last = np.empty((n, sim.nstate))
+        self.states: np.ndarray | None = None
+        self.ctrls: np.ndarray | None = None
+        self._rollout = mj_rollout.Rollout(nthread=sim.threads if sim.threads > 1 else 0)
+
+    def record(self, env: ControllerEnv, actions: list[torch.Tensor], steps: int, k0: int) -> int:
+        """Step the env `steps` policy steps (untimed) and keep (state before, ctrl applied) of each."""
+        n, nu = env.num_envs, env.sim.nu
+        states = np.empty((steps, n, env.sim.nstate))
+        ctrls = np.empty((steps, n, self.nsub, nu))
+        for j in range(steps):
+            states[j] = env.sim.state
+            env.step(actions[(k0 + j) % len(actions)])
+            ctrls[j] = env.sim.ctrl[:, None, :]
+        self.states, self.ctrls = states, ctrls
+        return k0 + steps
+
+    def call(self, j: int) -> None:
+        j %= len(self.states)
+        self._rollout.rollout(
+            self.models, self.datas, self.states[j], self.ctrls[j], control_spec=CTRL, skip_checks=True,
+            nstep=self.nsub, initial_warmstart=None, state=self.out, sensordata=self.sens,
+            chunk_size=self.chunk_size)
+        np.copyto(self.last, self.out[:, -1])
+
+    def close(self) -> None:
+        if self._rollout is not None and self._rollout.rollout_ is not None:
+            self._rollout.close()
+        self._rollout = None
+
+
+def _timed_calls(fn, seconds: float) -> tuple[int, float]:
+    """fn(i) for i = 0, 1, ... until `seconds` have passed (at least once); (calls, elapsed seconds)."""
+    n, t0 = 0, time.perf_counter()
+    while True:
+        fn(n)
+        n += 1
+        dt = time.perf_counter() - t0
+        if dt >= seconds:
+            return n, dt
+
+
+def bench_env(num_envs: int = 128, threads: int = 2, seconds: float = 5.0, windows: int = 5,
+              action_std: float | None = None) -> dict[str, Any]:
+    """Physics steps/s of the ControllerEnv (all its overhead) against bare mujoco.rollout on the same models.
+
+    The default controller spec's env (num_envs, threads) walks for WARMUP_S with seeded random actions
+    (N(0, action_std), default the PPO init_noise_std: the learner's first actions). Then `windows` rounds,
+    each of one env window and one raw window of seconds / windows wall seconds (so each side is timed
+    for `seconds` in all), alternating which goes first so that a drifting machine load hits both alike:
+    - env: ControllerEnv.step(actions) back to back (action -> targets, IK, physics, readout, rewards,
+      terminations, resets, observation tensors); policy_steps_per_s = step calls x num_envs per second,
+      env_physics_steps_per_s = that x substeps;
+    - raw: just before it, the env steps SAMPLE_S more (untimed), recording each step's start states and
+      controls; the raw window replays those states cyclically through a bare rollout (see _RawReplay).
+    Figures are medians over windows; env_over_raw is the median of each round's env / raw ratio.
+    """
+    windows = max(1, int(windows))
+    window_s = seconds / windows
+    env, exp, stage = make_controller_env(num_envs, threads)
+    raw = None
+    try:
+        std = stage.algorithm.init_noise_std if action_std is None else action_std
+        actions = _action_bank(env, std, seed=exp.seed)
+        nsub = env.cfg.sim.substeps
+        k = 0
+        for _ in range(max(1, round(WARMUP_S / env.dt))):
+            env.step(actions[k % len(actions)])
+            k += 1
+        raw = _RawReplay(env)
+        sample_steps = max(1, round(SAMPLE_S / env.dt))
+
+        def env_window() -> float:
+            nonlocal k
+            start = k
+
+            def one(i):
+                env.step(actions[(start + i) % len(actions)])
+
+            calls, dt = _timed_calls(one, window_s)
+            k = start + calls
+            return calls * num_envs * nsub / dt
+
+        def raw_window() -> float:
+            nonlocal k
+            k = raw.record(env, actions, sample_steps, k)
+            for j in range(3):  # warm the rollout's threads and caches
+                raw.call(j)
+            calls, dt = _timed_calls(raw.call, window_s)
+            return calls * num_envs * nsub / dt
+
+        env_rates, raw_rates = [], []
+        for r in range(windows):
+            if r % 2 == 0:
+                env_rates.append(env_window())
+                raw_rates.append(raw_window())
+            else:
+                raw_rates.append(raw_window())
+                env_rates.append(env_window())
+        ratios = [e / w for e, w in zip(env_rates, raw_rates)]
+        env_phys = statistics.median(env_rates)
+        return {
+            "raw_physics_steps_per_s": round(statistics.median(raw_rates), 1),
+            "env_physics_steps_per_s": round(env_phys, 1),
+            "policy_steps_per_s": round(env_phys / nsub, 1),
+            "env_over_raw": round(statistics.median(ratios), 4),
+            "num_envs": num_envs,
+            "threads": env.sim.threads,
+            "substeps": nsub,
+            "machine": machine_info(),
+            "date": _now(),
+            "mujoco": mujoco.__version__,
+        }
+    finally:
+        if raw is not None:
+            raw.close()
+        env.sim.close()
+
+
+# ------------------------------------------------------------------ PPO learner
+
+
+class _PerfRecorder(MlflowLogWriter):
+    """The job's log writer with no MLflow run, keeping every Perf/* scalar rsl-rl logs (its `last` keeps
+    only the latest iteration's)."""
+
+    def __init__(self, log_dir: str | None = None, **_: Any):
+        super().__init__(log_dir, tracking_uri="", run_id="")
+        self.perf: dict[int, dict[str, float]] = {}
+
+    def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
+        super().add_scalar(tag, scalar_value, global_step)
+        if tag.startswith("Perf/"):
+            self.perf.setdefault(int(global_step), {})[tag] = float(scalar_value)
+
+
+def bench_learner(num_envs: int = 128, iterations: int = 5, threads: int | None = None,
+                  torch_threads: int | None = None) -> dict[str, Any]:
+    """PPO samples/s on the ControllerEnv: rsl-rl-lib's OnPolicyRunner (HilmaOnPolicyRunner), configured
+    by train_config from the default controller spec exactly as the train_controller job does.
+
+    runner.learn(1 + iterations) runs once; the first iteration (torch and cache warm-up) is dropped.
+    Times are the runner's own Perf/collection_time (env steps + acting + storage + episode bookkeeping)
+    and Perf/learning_time (returns + PPO epochs), summed over the timed iterations; each iteration
+    collects num_steps_per_env x num_envs samples. Logs go to a temp dir, the console output to nowhere,
+    and no MLflow run is used; the runner saves no checkpoint (it has no checkpoint_path).
+    threads: MuJoCo threads (None = the spec's); torch_threads: torch intra-op threads for this call
+    (None = as set). Torch with 2 threads on 2 busy cores can be many times slower than with 1.
+    """
+    iterations = max(1, int(iterations))
+    env, exp, stage = make_controller_env(num_envs, threads)
+    saved_torch_threads = torch.get_num_threads()
+    if torch_threads is not None:
+        torch.set_num_threads(int(torch_threads))
+    try:
+        torch.manual_seed(exp.seed)
+        alg = stage.algorithm
+        cfg = train_config(alg, iterations + 2, stage.observation.privileged_critic, tracking_uri="", run_id="",
+                           seed=exp.seed)
+        cfg["logger"] = {"class_name": _PerfRecorder}
+        with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, \
+                contextlib.redirect_stdout(io.StringIO()):
+            runner = HilmaOnPolicyRunner(env, cfg, log_dir=tmp, device="cpu")
+            runner.learn(1 + iterations, init_at_random_ep_len=True)
+        perf = runner.logger.writer.perf
+        steps = sorted(perf)[1:]
+        collect = sum(perf[s]["Perf/collection_time"] for s in steps)
+        learn = sum(perf[s]["Perf/learning_time"] for s in steps)
+        samples = len(steps) * alg.num_steps_per_env * num_envs
+        return {
+            "collection_samples_per_s": round(samples / collect, 1),
+            "update_samples_per_s": round(samples / learn, 1),
+            "total_samples_per_s": round(samples / (collect + learn), 1),
+            "collection_fraction": round(collect / (collect + learn), 4),
+            "num_envs": num_envs,
+            "num_steps_per_env": alg.num_steps_per_env,
+            "iterations": len(steps),
+            "threads": env.sim.threads,
+            "torch_threads": torch.get_num_threads(),
+            "machine": machine_info(),
+            "date": _now(),
+            "torch": torch.__version__,
+        }
+    finally:
+        torch.set_num_threads(saved_torch_threads)
+        env.sim.close()

@@ -1,0 +1,242 @@
+"""NavLoad jobs: train a planner (DroQ, or RLPD on prior data), collect target-domain data, evaluate (Table I)."""
+
+from __future__ import annotations
+
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hilma.envs.navload import NavLoadDomain, NavLoadEnv
+from hilma.errors import NotImplementedInHilma
+from hilma.eval.navload import plot_paths, results_table, run_protocol
+from hilma.eval.policy_ref import controller_stage, load_policy
+from hilma.learn.droq import DroQ
+from hilma.learn.networks import TanhGaussianActor
+from hilma.learn.replay import ReplayBuffer
+from hilma.learn.rlpd import mixed_sampler
+from hilma.run.context import JobContext
+from hilma.run.store import atomic_torch_save, atomic_write_bytes, atomic_write_json, load_checkpoint, read_json
+from hilma.spec.algorithm import DroQSpec
+from hilma.spec.experiment import TRAIN_DOMAIN
+from hilma.spec.observation import ObservationSpec
+from hilma.spec.suite import NavLoadSuite
+from hilma.spec.task import NavLoadTask
+
+PLANNER_FILE = "policy/planner.pt"
+PRIOR_FILE = "prior_data.pt"
+
+
+# ---------------------------------------------------------------- shared set-up
+
+
+def domain_for(ctx: JobContext, name: str, task: NavLoadTask) -> NavLoadDomain:
+    return NavLoadDomain.training(ctx.sim, task) if name == TRAIN_DOMAIN else NavLoadDomain.from_suite(ctx.suite(name))
+
+
+def env_factory(ctx: JobContext, controller_dir: Path, domain: NavLoadDomain, task: NavLoadTask,
+                observation: ObservationSpec):
+    """make_env(**overrides) -> NavLoadEnv over the frozen controller of `controller_dir`."""
+    policy, resolved = load_policy(str(controller_dir))
+    cstage = controller_stage(resolved.spec)
+    return partial(NavLoadEnv, robot=ctx.robot, gait=ctx.gait, residual=ctx.residual, task=task,
+                   observation=observation, controller_task=cstage.task,
+                   controller_observation=cstage.observation, controller_policy=policy, domain=domain,
+                   seed=ctx.seed)
+
+
+def require_navload(stage) -> None:
+    if stage.task.kind != "navload":
+        raise NotImplementedInHilma(f"job {stage.name!r}: {stage.task.kind} planners are not implemented yet")
+
+
+def save_planner(path: Path, agent: DroQ, obs_dim: int, act_dim: int) -> None:
+    atomic_torch_save({"actor_state_dict": agent.actor.state_dict(), "obs_dim": obs_dim, "act_dim": act_dim}, path)
+
+
+def load_planner(job_dir: Path):
+    """(deterministic act function, planner job spec) of a trained planner job."""
+    spec = read_json(job_dir / "spec.json")
+    alg = DroQSpec.model_validate({k: v for k, v in spec["stage"]["algorithm"].items()
+                                   if k in DroQSpec.model_fields and k != "kind"})
+    state = load_checkpoint(job_dir / PLANNER_FILE)
+    actor = TanhGaussianActor(int(state["obs_dim"]), int(state["act_dim"]), alg.actor_hidden, alg.actor_activations)
+    actor.load_state_dict(state["actor_state_dict"])
+    actor.eval()
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return actor.deterministic(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+
+    return act, spec
+
+
+# ---------------------------------------------------------------- train_planner
+
+
+def run_planner_job(ctx: JobContext) -> dict[str, Any]:
+    stage = ctx.stage
+    require_navload(stage)
+    alg = stage.algorithm
+    if alg.kind == "ppo":
+        raise NotImplementedInHilma(f"job {stage.name!r}: PPO planners (Dribble, StepOStone) are not implemented yet")
+    controller_dir = Path(ctx.inputs[stage.controller]["dir"])
+    make_env = env_factory(ctx, controller_dir, domain_for(ctx, stage.domain, stage.task), stage.task,
+                           stage.observation)
+    env = make_env(num_envs=stage.budget.num_envs)
+    agent = DroQ(env.obs_dim, env.act_dim, alg, seed=ctx.seed)
+    rlpd = alg.kind == "rlpd"
+    total = alg.online_steps if rlpd else (stage.budget.env_steps or 1)
+    online = ReplayBuffer(min(alg.buffer_size, total * env.num_envs + 1), env.obs_dim, env.act_dim)
+    gen = torch.Generator().manual_seed(ctx.seed + 11)
+    if rlpd:
+        prior = ReplayBuffer(alg.buffer_size, env.obs_dim, env.act_dim)
+        prior.load_state_dict(load_checkpoint(Path(ctx.inputs[stage.prior_data]["dir"]) / PRIOR_FILE))
+        sample = mixed_sampler(prior, online, alg.offline_ratio, gen)
+        ctx.log(f"RLPD: {len(prior):,} prior transitions, {100 * alg.offline_ratio:.0f}% of each batch")
+    else:
+        sample = partial(online.sample, generator=gen)
+    ckpt_path = ctx.checkpoint_dir / "planner.pt"
+    step, stats = 0, {"episodes": 0, "successes": 0, "returns": [], "wall_s": 0.0}
+    if ckpt_path.exists():
+        ck = load_checkpoint(ckpt_path)
+        agent.load_state_dict(ck["agent"])
+        online.load_state_dict(ck["online"])
+        step = int(ck["step"])
+        stats.update(episodes=int(ck["episodes"]), successes=int(ck["successes"]), wall_s=float(ck["wall_s"]))
+        ctx.log(f"resuming from checkpoint at step {step} ({len(online):,} transitions kept)")
+    obs = env.reset()
+    ep_return = np.zeros(env.num_envs)
+    rng = np.random.default_rng(ctx.seed + step)
+    t0, last_log = time.time(), time.time()
+    losses: dict[str, float] = {}
+    while step < total:
+        if step < alg.warmup_steps:
+            action = rng.uniform(-1, 1, size=(env.num_envs, env.act_dim)).astype(np.float32)
+        else:
+            action = agent.act(obs).numpy()
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        online.add(obs, action, reward, info["final_obs"], terminated.astype(np.float32))
+        ep_return += reward
+        for i in np.nonzero(terminated | truncated)[0]:
+            stats["episodes"] += 1
+            stats["successes"] += int(info["success"][i] and not info["fell"][i])
+            stats["returns"].append(float(ep_return[i]))
+            ep_return[i] = 0.0
+        obs = next_obs
+        step += 1
+        if step >= alg.warmup_steps and len(online) >= 1:
+            losses = agent.update(sample)
+        if step % stage.budget.checkpoint_every == 0 or step == total:
+            stats["wall_s"] += time.time() - t0
+            t0 = time.time()
+            atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": step,
+                               "episodes": stats["episodes"], "successes": stats["successes"],
+                               "wall_s": stats["wall_s"]}, ckpt_path)
+            recent = stats["returns"][-20:]
+            metrics = {"planner/episode_return": float(np.mean(recent)) if recent else 0.0,
+                       "planner/episodes": stats["episodes"],
+                       "planner/success_rate": stats["successes"] / max(stats["episodes"], 1),
+                       **{f"planner/{k}": v for k, v in losses.items()}}
+            ctx.metrics(metrics, step)
+        if time.time() - last_log > 30 or step == total:
+            last_log = time.time()
+            rate = step / max(stats["wall_s"] + time.time() - t0, 1e-9)
+            ctx.log(f"step {step}/{total}  episodes {stats['episodes']}  successes {stats['successes']}  "
+                    f"return(last 20) {np.mean(stats['returns'][-20:]) if stats['returns'] else 0:.2f}  "
+                    f"{rate:.1f} steps/s  ETA {(total - step) / max(rate, 1e-9) / 60:.1f} min")
+    save_planner(ctx.dir / PLANNER_FILE, agent, env.obs_dim, env.act_dim)
+    env.ctrl.sim.close()
+    samples = step * env.num_envs
+    return {"samples": samples, "planner_steps": step, "train_wall_s": round(stats["wall_s"], 1),
+            "episodes": stats["episodes"], "train_success_rate": stats["successes"] / max(stats["episodes"], 1),
+            "controller_dir": str(controller_dir), "domain": stage.domain, "artifacts": ["policy"],
+            "policy": PLANNER_FILE,
+            "summary": f"{step} planner steps in {stage.domain}, {stats['episodes']} episodes, "
+                       f"{stats['successes']} successes, {stats['wall_s'] / 60:.1f} min"}
+
+
+# ---------------------------------------------------------------- collect
+
+
+def run_collect_job(ctx: JobContext) -> dict[str, Any]:
+    stage = ctx.stage
+    planner = ctx.inputs[stage.policy]
+    act, pspec = load_planner(Path(planner["dir"]))
+    task = NavLoadTask.model_validate(pspec["stage"]["task"])
+    obs_spec = ObservationSpec.model_validate(pspec["stage"]["observation"])
+    make_env = env_factory(ctx, Path(planner["controller_dir"]), domain_for(ctx, stage.domain, task), task, obs_spec)
+    env = make_env(num_envs=8)
+    buffer = ReplayBuffer(stage.transitions, env.obs_dim, env.act_dim)
+    ckpt = ctx.checkpoint_dir / "collect.pt"
+    if ckpt.exists():
+        buffer.load_state_dict(load_checkpoint(ckpt))
+        ctx.log(f"resuming collection at {len(buffer):,} transitions")
+    rng = np.random.default_rng(ctx.seed + len(buffer))
+    obs = env.reset()
+    t0, successes, episodes = time.time(), 0, 0
+    while len(buffer) < stage.transitions:
+        # The base policy with a little exploration noise: RLPD's prior data should cover its behaviour.
+        action = np.clip(act(obs) + rng.normal(0, 0.1, size=(env.num_envs, env.act_dim)), -1, 1).astype(np.float32)
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        room = stage.transitions - len(buffer)
+        buffer.add(obs[:room], action[:room], reward[:room], info["final_obs"][:room],
+                   terminated[:room].astype(np.float32))
+        done = terminated | truncated
+        episodes += int(done.sum())
+        successes += int((info["success"] & done & ~info["fell"]).sum())
+        obs = next_obs
+        if len(buffer) % 1000 < env.num_envs or len(buffer) >= stage.transitions:
+            atomic_torch_save(buffer.state_dict(), ckpt)
+            ctx.log(f"{len(buffer):,}/{stage.transitions:,} transitions in {stage.domain}")
+    atomic_torch_save(buffer.state_dict(), ctx.dir / PRIOR_FILE)
+    env.ctrl.sim.close()
+    return {"transitions": len(buffer), "samples": len(buffer), "domain": stage.domain, "episodes": episodes,
+            "episode_successes": successes, "collect_wall_s": round(time.time() - t0, 1),
+            "summary": f"{len(buffer):,} transitions from {stage.policy} in {stage.domain}"}
+
+
+# ---------------------------------------------------------------- evaluate
+
+
+def _protocol_suite(ctx: JobContext, domain: str) -> NavLoadSuite:
+    """A suite domain uses its own protocol; the training sim uses the first navload suite's protocol."""
+    if domain != TRAIN_DOMAIN:
+        return ctx.suite(domain)
+    for name in ctx.job.spec["suites"]:
+        s = ctx.suite(name)
+        if s.kind == "navload":
+            return s.model_copy(update={"name": TRAIN_DOMAIN})
+    return NavLoadSuite(name=TRAIN_DOMAIN)
+
+
+def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
+    stage = ctx.stage
+    results = []
+    for name in stage.policies:
+        inp = ctx.inputs[name]
+        if inp.get("kind") != "train_planner":
+            raise NotImplementedInHilma(f"job {stage.name!r}: evaluating {inp.get('kind')} jobs on NavLoad "
+                                        "is not implemented (planners only)")
+        act, pspec = load_planner(Path(inp["dir"]))
+        task = NavLoadTask.model_validate(pspec["stage"]["task"])
+        obs_spec = ObservationSpec.model_validate(pspec["stage"]["observation"])
+        for domain in stage.domains:
+            suite = _protocol_suite(ctx, domain)
+            make_env = env_factory(ctx, Path(inp["controller_dir"]), domain_for(ctx, domain, task), task, obs_spec)
+            res = run_protocol(make_env, act, suite, name, domain)
+            ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% success, avg time "
+                    f"{res['avg_time_s'] if res['avg_time_s'] is None else round(res['avg_time_s'], 1)} s")
+            ctx.metrics({f"eval/{name}/{domain}/success_rate": res["success_rate"],
+                         f"eval/{name}/{domain}/avg_time_s": res["avg_time_s"] or 0.0}, 0)
+            plot_paths(res, ctx.dir / "plots" / f"{name}_{domain}.png", suite.success_radius_m)
+            results.append(res)
+    md, csv = results_table(results)
+    atomic_write_bytes(ctx.dir / "table.md", md.encode())
+    atomic_write_bytes(ctx.dir / "table.csv", csv.encode())
+    atomic_write_json(ctx.dir / "results.json", {"results": results})
+    return {"results": [{k: v for k, v in r.items() if k != "episodes"} for r in results],
+            "table": md, "artifacts": ["table.md", "table.csv", "results.json", "plots"], "summary": "\n" + md}

@@ -1,0 +1,79 @@
+"""Joint PD computed every physics step in Python, with motor torque-speed limits and action latency.
+
+The training sim runs PD inside MuJoCo's position actuators (cheap, 200 Hz). The gazebo-like domain
+instead uses torque motors and this PD at the physics rate (1 kHz), so the same targets meet a
+different actuator: a torque that falls with joint speed, and targets that arrive late.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from hilma.sim.batch import BatchedSim
+
+
+class ExplicitPDSim(BatchedSim):
+    """A BatchedSim over a model with motor actuators; `step(targets, nsub)` takes joint targets."""
+
+    def __init__(self, models, num_envs=None, threads=2, seed=0, *, kp: np.ndarray, kd: np.ndarray,
+                 torque_limit: np.ndarray, zero_torque_speed: np.ndarray | None, latency_steps: int = 0,
+                 joint_qpos: np.ndarray, joint_dof: np.ndarray, **kw):
+        self.prev_targets: np.ndarray | None = None  # set before BatchedSim's constructor calls reset()
+        super().__init__(models, num_envs, threads, seed, **kw)
+        n, nu = self.num_envs, self.nu
+        self.kp_nominal = np.broadcast_to(np.asarray(kp, float), (nu,)).copy()
+        self.kd_nominal = np.broadcast_to(np.asarray(kd, float), (nu,)).copy()
+        self.kp = np.tile(self.kp_nominal, (n, 1))
+        self.kd = np.tile(self.kd_nominal, (n, 1))
+        self.torque_limit = np.asarray(torque_limit, float)
+        self.zero_torque_speed = None if zero_torque_speed is None else np.asarray(zero_torque_speed, float)
+        self.latency_steps = int(latency_steps)
+        self.joint_qpos = np.asarray(joint_qpos) + 1  # +1: state rows start with time
+        self.joint_dof = np.asarray(joint_dof) + 1 + self.nq
+        self.torque = np.zeros((n, nu))
+
+    def available_torque(self, dq: np.ndarray) -> np.ndarray:
+        """Torque-speed curve: full torque at rest, falling linearly to zero at the no-load speed."""
+        if self.zero_torque_speed is None:
+            return np.broadcast_to(self.torque_limit, dq.shape)
+        return self.torque_limit * np.clip(1.0 - np.abs(dq) / self.zero_torque_speed, 0.0, 1.0)
+
+    def step(self, ctrl: np.ndarray, nsub: int = 1) -> np.ndarray:
+        targets = np.asarray(ctrl, dtype=np.float64)
+        if self.prev_targets is None:
+            self.prev_targets = targets.copy()
+        bad = np.zeros(self.num_envs, dtype=bool)
+        for k in range(int(nsub)):
+            target = self.prev_targets if k < self.latency_steps else targets
+            q = self._state[:, self.joint_qpos]
+            dq = self._state[:, self.joint_dof]
+            limit = self.available_torque(dq)
+            self.torque = np.clip(self.kp * (target - q) - self.kd * dq, -limit, limit)
+            bad |= super().step(self.torque, 1)
+        self.prev_targets = targets.copy()
+        self.bad = bad
+        return bad
+
+    def reset(self, env_ids, qpos, qvel=None, ctrl=None) -> None:
+        # ctrl given by callers is a joint target; the motors' ctrl is a torque: start at zero.
+        super().reset(env_ids, qpos, qvel, None if ctrl is None else np.zeros_like(np.atleast_2d(ctrl)))
+        if self.prev_targets is not None and ctrl is not None:
+            ids = np.arange(self.num_envs) if env_ids is None else np.asarray(env_ids)
+            self.prev_targets[ids] = ctrl
+
+    def set_model_params(self, env_ids, kp_scale=None, kd_scale=None, friction_scale=None,
+                         base_mass_add_kg=None) -> None:
+        ids = np.arange(self.num_envs) if env_ids is None else np.asarray(env_ids)
+        if kp_scale is not None:
+            self.kp[ids] = self.kp_nominal * np.asarray(kp_scale, float).reshape(-1, 1)
+        if kd_scale is not None:
+            self.kd[ids] = self.kd_nominal * np.asarray(kd_scale, float).reshape(-1, 1)
+        if friction_scale is not None or base_mass_add_kg is not None:
+            super().set_model_params(ids, friction_scale=friction_scale, base_mass_add_kg=base_mass_add_kg)
+
+
+def motor_model_check(model: mujoco.MjModel) -> None:
+    """Explicit PD needs torque motors (gain fixed, no bias)."""
+    if np.any(model.actuator_biastype != mujoco.mjtBias.mjBIAS_NONE):
+        raise ValueError("ExplicitPDSim needs a scene built with actuation='motor'")

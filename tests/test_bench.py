@@ -1,0 +1,52 @@
+"""Benchmarks run end to end with tiny settings and report every figure (speeds are not asserted)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+from conftest import hilma
+from hilma.eval.bench import bench_env, bench_learner
+
+ENV_NUMBERS = ("raw_physics_steps_per_s", "env_physics_steps_per_s", "policy_steps_per_s", "env_over_raw",
+               "num_envs", "threads", "substeps")
+ENV_KEYS = {*ENV_NUMBERS, "machine", "date", "mujoco"}
+LEARNER_NUMBERS = ("collection_samples_per_s", "update_samples_per_s", "total_samples_per_s",
+                   "collection_fraction", "num_envs", "num_steps_per_env", "iterations")
+
+
+def _positive_finite(out: dict, keys) -> None:
+    for k in keys:
+        assert isinstance(out[k], (int, float)) and math.isfinite(out[k]) and out[k] > 0, (k, out[k])
+
+
+def _machine(out: dict) -> None:
+    assert out["machine"]["cpu"] and out["machine"]["cores"] >= 1
+    assert out["date"][:2] == "20"
+
+
+def test_bench_env_reports_every_figure():
+    out = bench_env(num_envs=8, threads=2, seconds=0.3, windows=3)
+    assert set(out) == ENV_KEYS
+    _positive_finite(out, ENV_NUMBERS)
+    assert (out["num_envs"], out["threads"], out["substeps"]) == (8, 2, 4)
+    assert math.isclose(out["env_physics_steps_per_s"], out["policy_steps_per_s"] * out["substeps"], rel_tol=1e-3)
+    _machine(out)
+
+
+def test_bench_learner_reports_every_figure():
+    out = bench_learner(num_envs=8, iterations=1, torch_threads=1)  # 1 thread: quick even on a busy machine
+    _positive_finite(out, LEARNER_NUMBERS)
+    assert out["iterations"] == 1 and out["num_envs"] == 8
+    assert out["collection_fraction"] < 1
+    assert out["total_samples_per_s"] < min(out["collection_samples_per_s"], out["update_samples_per_s"])
+    _machine(out)
+
+
+def test_bench_env_cli_prints_json():
+    res = hilma("bench", "env", "--json", "--num-envs", "8", "--seconds", "0.5", timeout=120)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert set(out) == ENV_KEYS
+    _positive_finite(out, ENV_NUMBERS)
+    assert out["num_envs"] == 8

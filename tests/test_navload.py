@@ -1,0 +1,104 @@
+"""NavLoad: planner action mapping and clipping, reward terms, the gazebo-like domain really differs, protocol."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from hilma.envs import navload_terms as terms
+from hilma.envs.navload import NavLoadDomain, NavLoadEnv
+from hilma.eval.navload import protocol_episodes, results_table
+from hilma.spec.catalog import load_suite
+from hilma.spec.experiment import ControllerStage
+from hilma.spec.gait import GaitSpec
+from hilma.spec.observation import ObservationSpec
+from hilma.spec.residual import ResidualSpec
+from hilma.spec.robot import RobotSpec
+from hilma.spec.sim import SimSpec
+from hilma.spec.task import NavLoadTask
+
+
+def make_env(domain: NavLoadDomain | None = None, num_envs=2, **kw) -> NavLoadEnv:
+    stage = ControllerStage(name="c")
+    task = NavLoadTask()
+    return NavLoadEnv(robot=RobotSpec(), gait=GaitSpec(), residual=ResidualSpec(), task=task,
+                      observation=ObservationSpec(history_steps=0, privileged_critic=False),
+                      controller_task=stage.task, controller_observation=stage.observation,
+                      controller_policy=lambda o: torch.zeros(o.shape[0], 12),
+                      domain=domain or NavLoadDomain.training(SimSpec(), task), num_envs=num_envs, **kw)
+
+
+def test_action_mapping_spans_and_clips_to_the_residual_ranges():
+    env = make_env()
+    r = ResidualSpec()
+    lo, hi = np.asarray(r.lows()), np.asarray(r.highs())
+    pairs, cmd = env.action_to_goal(np.stack([-np.ones(17), np.ones(17)]))
+    np.testing.assert_allclose(pairs[0], np.stack([lo, lo]))
+    np.testing.assert_allclose(pairs[1], np.stack([hi, hi]))
+    np.testing.assert_allclose(cmd, [[-1, -0.3, -1], [1, 0.3, 1]])
+    pairs, cmd = env.action_to_goal(np.stack([np.full(17, -7.0), np.zeros(17)]))  # out of range: clipped
+    np.testing.assert_allclose(pairs[0], np.stack([lo, lo]))
+    np.testing.assert_allclose(pairs[1], np.stack([(lo + hi) / 2] * 2))
+    np.testing.assert_allclose(cmd[1], [0, 0, 0], atol=1e-12)
+    env.step(np.stack([np.ones(17), np.ones(17)]))
+    np.testing.assert_allclose(env.ctrl.bezier_pairs[0], np.stack([hi, hi]))  # the controller got it
+
+
+def test_planner_step_lasts_one_swing_and_observes_the_layout():
+    env = make_env()
+    obs = env.reset()
+    assert obs.shape == (2, env.obs_layout.size) == (2, 16)
+    np.testing.assert_allclose(obs[:, -2:], env.goal)
+    t0 = env.ctrl.clock
+    env.step(np.zeros((2, 17)))
+    assert 0.2 <= env.ctrl.clock - t0 <= 0.3  # one swing phase, T_g / 2 = 0.25 s
+
+
+def test_reward_terms():
+    s = terms.NavLoadState(load_goal_dist=np.array([0.9, 1.2]), prev_load_goal_dist=np.array([1.0, 1.0]),
+                           robot_load_dist=np.array([0.0, 2.0]))
+    np.testing.assert_allclose(terms.move_load(s), [0.1, -0.2])
+    np.testing.assert_allclose(terms.close_load(s, sigma_per_m=1.0), [1.0, np.exp(-2.0)])
+    assert terms.success(np.array([0.59, 0.61]), 0.6).tolist() == [True, False]
+
+
+def test_gazebo_like_domain_differs_from_training_in_the_compiled_models():
+    suite = load_suite("gazebo-like")
+    train = make_env(num_envs=1)
+    gaz = make_env(NavLoadDomain.from_suite(suite), num_envs=1)
+    mt, mg = train.ctrl.model, gaz.ctrl.model
+    assert mt.opt.timestep == 0.005 and mg.opt.timestep == 0.001
+    assert mt.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL and mg.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+    assert mg.opt.impratio == suite.sim.impratio != mt.opt.impratio
+    foot_t, foot_g = mt.geom("FL_foot_geom").id, mg.geom("FL_foot_geom").id
+    assert mt.geom_condim[foot_t] == 3 and mg.geom_condim[foot_g] == 6
+    assert mt.geom_friction[mt.geom("floor").id, 0] != mg.geom_friction[mg.geom("floor").id, 0]
+    lt, lg = mt.body("load").id, mg.body("load").id
+    assert mt.body_mass[lt] == pytest.approx(NavLoadTask().load_mass_kg)
+    assert mg.body_mass[lg] == pytest.approx(suite.load_mass_kg) and mg.body_mass[lg] != mt.body_mass[lt]
+    assert mg.geom_type[mg.geom("load_geom").id] == mujoco.mjtGeom.mjGEOM_MESH  # bevelled, not a box
+    assert mt.geom_friction[mt.geom("load_geom").id, 0] != mg.geom_friction[mg.geom("load_geom").id, 0]
+    # PD: MuJoCo position actuators at 200 Hz in training; torque motors + explicit PD at 1 kHz in the suite
+    assert mt.actuator_biastype[0] == mujoco.mjtBias.mjBIAS_AFFINE
+    assert mg.actuator_biastype[0] == mujoco.mjtBias.mjBIAS_NONE
+    assert gaz.ctrl.sim.latency_steps == round(suite.action_latency_s / 0.001) and gaz.ctrl.sim.zero_torque_speed is not None
+    assert gaz.ctrl.sim.available_torque(np.full(12, 15.0))[0] < 23.7 * 0.6  # torque falls with speed
+    # load position noise, larger near the robot
+    load = gaz.obs_layout.slices()["load_pos"]
+    obs = np.stack([gaz.observe()[0, load] for _ in range(50)])
+    assert obs.std(axis=0).max() > 0.01
+    assert np.allclose(np.stack([train.observe()[0, load] for _ in range(5)]).std(axis=0), 0)
+
+
+def test_protocol_is_table_one():
+    suite = load_suite("gazebo-like")
+    eps = protocol_episodes(suite)
+    assert len(eps) == 8 and {a for _, _, a in eps} == {0, 1}
+    goals = {tuple(np.subtract(e.goal_xy, e.load_xy)) for e, _, _ in eps}
+    assert goals == {(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)}
+    assert all(e.load_xy == (1.0, 0.0) and e.robot_xy_yaw[:2] == (0.0, 0.0) for e, _, _ in eps)
+    md, csv = results_table([{"policy": "a", "domain": "train", "success_rate": 1.0, "avg_time_s": 20.0},
+                             {"policy": "a", "domain": "gazebo-like", "success_rate": 0.875, "avg_time_s": None}])
+    assert "| a | 100.0% | 20.0 | 87.5% | - |" in md and csv.splitlines()[1] == "a,1.0000,20.00,0.8750,"
