@@ -20,7 +20,8 @@ stages:
     kind: train_planner
     controller: controller
     task: {kind: navload}
-    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000}
+    # RLPD starts from prior data, so it learns from its first online step (no random warm-up).
+    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1}
     domain: gazebo-like
     prior_data: collect
     budget: {num_envs: 1, env_steps: 1000, checkpoint_every: 250}

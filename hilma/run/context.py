@@ -10,7 +10,7 @@ from typing import Any
 from pydantic import TypeAdapter
 
 from hilma.compile.graph import Job
-from hilma.run.store import CHECKPOINT_DIR
+from hilma.run.store import CHECKPOINT_DIR, ArtifactStore
 from hilma.run.tracking import Run
 from hilma.spec.experiment import Stage
 from hilma.spec.gait import GaitSpec
@@ -62,6 +62,10 @@ class JobContext:
 
     def suite(self, name: str) -> Suite:
         return _SUITE.validate_python(self.job.spec["suites"][name])
+
+    @property
+    def store(self) -> ArtifactStore:
+        return ArtifactStore(self.dir.parent.parent)  # job dirs are <root>/jobs/<hash>
 
     @property
     def checkpoint_dir(self) -> Path:

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from hilma.envs.navload import NavLoadDomain, NavLoadEnv
-from hilma.errors import NotImplementedInHilma
+from hilma.errors import HilmaUserError, NotImplementedInHilma
 from hilma.eval.navload import plot_paths, results_table, run_protocol
 from hilma.eval.policy_ref import controller_stage, load_policy
 from hilma.learn.droq import DroQ
@@ -19,10 +19,15 @@ from hilma.learn.networks import TanhGaussianActor
 from hilma.learn.replay import ReplayBuffer
 from hilma.learn.rlpd import mixed_sampler
 from hilma.run.context import JobContext
-from hilma.run.store import atomic_torch_save, atomic_write_bytes, atomic_write_json, load_checkpoint, read_json
+from hilma.run.store import (ArtifactStore, atomic_torch_save, atomic_write_bytes, atomic_write_json,
+                             load_checkpoint, read_json)
 from hilma.spec.algorithm import DroQSpec
 from hilma.spec.experiment import TRAIN_DOMAIN
+from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
+from hilma.spec.residual import ResidualSpec
+from hilma.spec.robot import RobotSpec
+from hilma.spec.sim import SimSpec
 from hilma.spec.suite import NavLoadSuite
 from hilma.spec.task import NavLoadTask
 
@@ -33,19 +38,33 @@ PRIOR_FILE = "prior_data.pt"
 # ---------------------------------------------------------------- shared set-up
 
 
-def domain_for(ctx: JobContext, name: str, task: NavLoadTask) -> NavLoadDomain:
-    return NavLoadDomain.training(ctx.sim, task) if name == TRAIN_DOMAIN else NavLoadDomain.from_suite(ctx.suite(name))
+def domain_for(job_spec: dict, name: str, task: NavLoadTask, suite: NavLoadSuite | None = None) -> NavLoadDomain:
+    """The training sim of `job_spec`, or a suite's domain (given, or taken from the job spec's suites)."""
+    if name == TRAIN_DOMAIN:
+        return NavLoadDomain.training(SimSpec.model_validate(job_spec["sim"]), task)
+    return NavLoadDomain.from_suite(suite or NavLoadSuite.model_validate(job_spec["suites"][name]))
 
 
-def env_factory(ctx: JobContext, controller_dir: Path, domain: NavLoadDomain, task: NavLoadTask,
+def controller_dir_for(planner_result: dict, store: ArtifactStore) -> Path:
+    """The frozen controller of a planner job, found by hash (a shipped planner travels without paths)."""
+    res = store.result(planner_result["controller_hash"])
+    if res is None:
+        raise HilmaUserError(f"controller {planner_result['controller_hash']} of planner "
+                             f"{planner_result.get('job', '?')} not found under {store.root} or pretrained/")
+    return Path(res["dir"])
+
+
+def env_factory(job_spec: dict, controller_dir: Path, domain: NavLoadDomain, task: NavLoadTask,
                 observation: ObservationSpec):
     """make_env(**overrides) -> NavLoadEnv over the frozen controller of `controller_dir`."""
     policy, resolved = load_policy(str(controller_dir))
     cstage = controller_stage(resolved.spec)
-    return partial(NavLoadEnv, robot=ctx.robot, gait=ctx.gait, residual=ctx.residual, task=task,
+    return partial(NavLoadEnv, robot=RobotSpec.model_validate(job_spec["robot"]),
+                   gait=GaitSpec.model_validate(job_spec["gait"]),
+                   residual=ResidualSpec.model_validate(job_spec["residual"]), task=task,
                    observation=observation, controller_task=cstage.task,
                    controller_observation=cstage.observation, controller_policy=policy, domain=domain,
-                   seed=ctx.seed)
+                   seed=int(job_spec["seed"]))
 
 
 def require_navload(stage) -> None:
@@ -83,9 +102,9 @@ def run_planner_job(ctx: JobContext) -> dict[str, Any]:
     alg = stage.algorithm
     if alg.kind == "ppo":
         raise NotImplementedInHilma(f"job {stage.name!r}: PPO planners (Dribble, StepOStone) are not implemented yet")
-    controller_dir = Path(ctx.inputs[stage.controller]["dir"])
-    make_env = env_factory(ctx, controller_dir, domain_for(ctx, stage.domain, stage.task), stage.task,
-                           stage.observation)
+    controller = ctx.inputs[stage.controller]
+    make_env = env_factory(ctx.job.spec, Path(controller["dir"]), domain_for(ctx.job.spec, stage.domain, stage.task),
+                           stage.task, stage.observation)
     env = make_env(num_envs=stage.budget.num_envs)
     agent = DroQ(env.obs_dim, env.act_dim, alg, seed=ctx.seed)
     rlpd = alg.kind == "rlpd"
@@ -93,8 +112,9 @@ def run_planner_job(ctx: JobContext) -> dict[str, Any]:
     online = ReplayBuffer(min(alg.buffer_size, total * env.num_envs + 1), env.obs_dim, env.act_dim)
     gen = torch.Generator().manual_seed(ctx.seed + 11)
     if rlpd:
-        prior = ReplayBuffer(alg.buffer_size, env.obs_dim, env.act_dim)
-        prior.load_state_dict(load_checkpoint(Path(ctx.inputs[stage.prior_data]["dir"]) / PRIOR_FILE))
+        prior_state = load_checkpoint(Path(ctx.inputs[stage.prior_data]["dir"]) / PRIOR_FILE)
+        prior = ReplayBuffer(int(prior_state["capacity"]), env.obs_dim, env.act_dim)
+        prior.load_state_dict(prior_state)
         sample = mixed_sampler(prior, online, alg.offline_ratio, gen)
         ctx.log(f"RLPD: {len(prior):,} prior transitions, {100 * alg.offline_ratio:.0f}% of each batch")
     else:
@@ -153,7 +173,7 @@ def run_planner_job(ctx: JobContext) -> dict[str, Any]:
     samples = step * env.num_envs
     return {"samples": samples, "planner_steps": step, "train_wall_s": round(stats["wall_s"], 1),
             "episodes": stats["episodes"], "train_success_rate": stats["successes"] / max(stats["episodes"], 1),
-            "controller_dir": str(controller_dir), "domain": stage.domain, "artifacts": ["policy"],
+            "controller_hash": controller["hash"], "domain": stage.domain, "artifacts": ["policy"],
             "policy": PLANNER_FILE,
             "summary": f"{step} planner steps in {stage.domain}, {stats['episodes']} episodes, "
                        f"{stats['successes']} successes, {stats['wall_s'] / 60:.1f} min"}
@@ -168,7 +188,8 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     act, pspec = load_planner(Path(planner["dir"]))
     task = NavLoadTask.model_validate(pspec["stage"]["task"])
     obs_spec = ObservationSpec.model_validate(pspec["stage"]["observation"])
-    make_env = env_factory(ctx, Path(planner["controller_dir"]), domain_for(ctx, stage.domain, task), task, obs_spec)
+    make_env = env_factory(ctx.job.spec, controller_dir_for(planner, ctx.store),
+                           domain_for(ctx.job.spec, stage.domain, task), task, obs_spec)
     env = make_env(num_envs=8)
     buffer = ReplayBuffer(stage.transitions, env.obs_dim, env.act_dim)
     ckpt = ctx.checkpoint_dir / "collect.pt"
@@ -213,6 +234,17 @@ def _protocol_suite(ctx: JobContext, domain: str) -> NavLoadSuite:
     return NavLoadSuite(name=TRAIN_DOMAIN)
 
 
+def evaluate_planner(planner_dir: Path, planner_result: dict, store: ArtifactStore, suite: NavLoadSuite,
+                     domain: str, name: str) -> dict[str, Any]:
+    """Table I's protocol for one planner in one domain ('train' = its training physics, else `suite`'s)."""
+    act, pspec = load_planner(planner_dir)
+    task = NavLoadTask.model_validate(pspec["stage"]["task"])
+    obs_spec = ObservationSpec.model_validate(pspec["stage"]["observation"])
+    dom = domain_for(pspec, domain, task, suite if domain != TRAIN_DOMAIN else None)
+    make_env = env_factory(pspec, controller_dir_for(planner_result, store), dom, task, obs_spec)
+    return run_protocol(make_env, act, suite, name, domain)
+
+
 def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
     stage = ctx.stage
     results = []
@@ -221,13 +253,9 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
         if inp.get("kind") != "train_planner":
             raise NotImplementedInHilma(f"job {stage.name!r}: evaluating {inp.get('kind')} jobs on NavLoad "
                                         "is not implemented (planners only)")
-        act, pspec = load_planner(Path(inp["dir"]))
-        task = NavLoadTask.model_validate(pspec["stage"]["task"])
-        obs_spec = ObservationSpec.model_validate(pspec["stage"]["observation"])
         for domain in stage.domains:
             suite = _protocol_suite(ctx, domain)
-            make_env = env_factory(ctx, Path(inp["controller_dir"]), domain_for(ctx, domain, task), task, obs_spec)
-            res = run_protocol(make_env, act, suite, name, domain)
+            res = evaluate_planner(Path(inp["dir"]), inp, ctx.store, suite, domain, name)
             ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% success, avg time "
                     f"{res['avg_time_s'] if res['avg_time_s'] is None else round(res['avg_time_s'], 1)} s")
             ctx.metrics({f"eval/{name}/{domain}/success_rate": res["success_rate"],
