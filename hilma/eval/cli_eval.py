@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from hilma.errors import HilmaUserError, NotImplementedInHilma
+from hilma.run.store import PRETRAINED_ROOT, RESULT_FILE, ArtifactStore, read_json
 
 
 def _per_policy(path: Path | None, index: int, res, many: bool, folder: bool) -> Path | None:
@@ -25,8 +26,7 @@ def evaluate_cli(suite: str, policies: list[str], artifacts: Path, video: Path |
 
     spec = load_suite(suite)
     if spec.kind == "navload":
-        raise NotImplementedInHilma(f"suite {spec.name}: navload evaluation (the Table I sim-to-sim protocol) is "
-                                    "not built yet; only tracking suites (e.g. controller-tracking) can be evaluated")
+        return _evaluate_navload(spec, policies, Path(artifacts), video, plots, smoke)
     if not policies:
         raise HilmaUserError(f"suite {spec.name}: pass --policy (pretrained:NAME, a job directory, or a checkpoint)")
 
@@ -45,3 +45,55 @@ def evaluate_cli(suite: str, policies: list[str], artifacts: Path, video: Path |
         out["weights"] = str(res.weights)
         results.append(out)
     return {"suite": spec.name, "smoke": smoke, "results": results, "table": markdown_table(results)}
+
+
+def _planner_refs_of_latest_run(store: ArtifactStore) -> list[tuple[str, dict]]:
+    """(job name, result) of every completed planner of the most recent `hilma run` under this root."""
+    records = [r for r in (read_json(p) for p in store.root.glob("experiments/*/last_run.json")) if r]
+    records = [r for r in records if any(j["kind"] == "train_planner" for j in r["jobs"])]
+    if not records:
+        raise HilmaUserError(f"no hilma run with planners under {store.root}; pass --policy")
+    latest = max(records, key=lambda r: r.get("started", 0))
+    out = []
+    for j in latest["jobs"]:
+        if j["kind"] == "train_planner":
+            res = store.result(j["hash"])
+            if res is not None:
+                out.append((j["name"], res))
+    if not out:
+        raise HilmaUserError(f"the latest run ({latest['experiment']}) has no completed planner yet")
+    return out
+
+
+def _planner_ref(ref: str, store: ArtifactStore) -> tuple[str, dict]:
+    if ref.startswith("pretrained:"):
+        path = PRETRAINED_ROOT / ref.split(":", 1)[1]
+    else:
+        path = Path(ref)
+        if not path.exists() and (store.root / "jobs" / ref).is_dir():
+            path = store.root / "jobs" / ref
+    res = read_json(path / RESULT_FILE)
+    if not res or res.get("kind") != "train_planner":
+        raise HilmaUserError(f"{ref}: not a trained planner (expected pretrained:NAME or a planner job directory)")
+    res["dir"] = str(path)
+    return ref, res
+
+
+def _evaluate_navload(suite, policies: list[str], artifacts: Path, video, plots, smoke: bool) -> dict[str, Any]:
+    from hilma.compile.compiler import smoke_suite
+    from hilma.eval.navload import plot_paths, results_table
+    from hilma.run.jobs.navload import evaluate_planner
+
+    if video is not None:
+        raise NotImplementedInHilma("--video is not implemented for navload suites yet; use --plots")
+    store = ArtifactStore(artifacts)
+    refs = [_planner_ref(r, store) for r in policies] if policies else _planner_refs_of_latest_run(store)
+    suite = smoke_suite(suite) if smoke else suite
+    results = []
+    for name, res in refs:
+        out = evaluate_planner(Path(res["dir"]), res, store, suite, suite.name, name)
+        if plots is not None:
+            plot_paths(out, Path(plots) / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}_{suite.name}.png",
+                       suite.success_radius_m)
+        results.append(out)
+    return {"suite": suite.name, "smoke": smoke, "results": results, "table": results_table(results)[0]}

@@ -1,0 +1,37 @@
+"""The whole NavLoad graph end to end with smoke budgets: real controller PPO, DroQ, collection, RLPD, Table I."""
+
+from __future__ import annotations
+
+import json
+
+from conftest import SPECS, hilma
+from hilma.run.tracking import default_tracking_uri
+
+
+def test_navload_rlpd_smoke_run(tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    art = tmp_path / "art"
+    out = hilma("run", SPECS / "navload_rlpd.yaml", "--smoke", "--artifacts", art, timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "| base_planner |" in out.stdout and "| rlpd_planner |" in out.stdout
+    graph = json.loads((art / "experiments" / "navload_rlpd" / "graph.json").read_text())
+    jobs = {j["name"]: j["hash"] for j in graph["jobs"]}
+    evaluate = art / "jobs" / jobs["evaluate"]
+    table = (evaluate / "table.csv").read_text().splitlines()
+    assert table[0] == "method,train_success,train_avg_time_s,gazebo-like_success,gazebo-like_avg_time_s"
+    assert [row.split(",")[0] for row in table[1:]] == ["base_planner", "rlpd_planner"]
+    assert (evaluate / "plots" / "rlpd_planner_gazebo-like.png").stat().st_size > 1000
+    prior = art / "jobs" / jobs["collect"] / "prior_data.pt"
+    assert prior.exists()
+    rlpd = json.loads((art / "jobs" / jobs["rlpd_planner"] / "result.json").read_text())
+    assert rlpd["domain"] == "gazebo-like" and rlpd["planner_steps"] == 48
+
+    client = MlflowClient(default_tracking_uri(art))
+    exp = client.get_experiment_by_name("navload_rlpd")
+    kinds = sorted(r.data.tags.get("hilma.job_kind") for r in client.search_runs([exp.experiment_id]))
+    assert kinds == ["collect", "evaluate", "experiment", "train_controller", "train_planner", "train_planner"]
+
+    ev = hilma("eval", "--suite", "gazebo-like", "--artifacts", art, "--smoke", "--json")
+    assert ev.returncode == 0, ev.stderr[-2000:]
+    assert [r["policy"] for r in json.loads(ev.stdout)["results"]] == ["base_planner", "rlpd_planner"]
