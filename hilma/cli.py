@@ -158,6 +158,18 @@ def eval_cmd(suite: str = typer.Option(..., help="Suite name (specs/suites/) or 
     typer.echo(json.dumps(out, indent=2) if as_json else out.get("table", json.dumps(out, indent=2)))
 
 
+@app.command()
+def ship(job: str = typer.Argument(..., help="A job hash under ARTIFACTS/jobs, or a job directory."),
+         name: str = typer.Option(..., help="Ship as pretrained:NAME."),
+         spec: str = typer.Option(..., help="The shipped spec that produced it (for the retraining recipe)."),
+         artifacts: Path = typer.Option(DEFAULT_ARTIFACTS),
+         to: Optional[Path] = typer.Option(None, help="Pretrained root (default: artifacts/pretrained).")) -> None:
+    """Ship a completed job as pretrained:NAME (weights, spec, hash, reports)."""
+    from hilma.run.ship import ship as do_ship
+
+    typer.echo(f"shipped to {do_ship(job, name, artifacts, spec, to)}")
+
+
 @bench_app.command("env")
 def bench_env(num_envs: int = 128, threads: int = 2, seconds: float = 5.0,
               as_json: bool = typer.Option(False, "--json")) -> None:

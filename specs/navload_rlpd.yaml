@@ -10,7 +10,8 @@ stages:
     controller: controller
     task: {kind: navload}
     algorithm: {kind: droq}
-    budget: {num_envs: 1, env_steps: 20000, checkpoint_every: 1000}
+    # [choice] 12,000 steps at UTD 20 fit the 45-minute budget on 2 CPU cores (BENCHMARKS.md).
+    budget: {num_envs: 1, env_steps: 12000, checkpoint_every: 1000}
   - name: collect
     kind: collect
     policy: base_planner

@@ -22,6 +22,7 @@ def test_navload_rlpd_smoke_run(tmp_path):
     assert table[0] == "method,train_success,train_avg_time_s,gazebo-like_success,gazebo-like_avg_time_s"
     assert [row.split(",")[0] for row in table[1:]] == ["base_planner", "rlpd_planner"]
     assert (evaluate / "plots" / "rlpd_planner_gazebo-like.png").stat().st_size > 1000
+    assert (art / "experiments" / "navload_rlpd" / "table.md").read_text().startswith("| method |")
     prior = art / "jobs" / jobs["collect"] / "prior_data.pt"
     assert prior.exists()
     rlpd = json.loads((art / "jobs" / jobs["rlpd_planner"] / "result.json").read_text())

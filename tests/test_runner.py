@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -135,3 +136,46 @@ def test_unreachable_cluster_is_a_user_error(tmp_path, write):
                 timeout=300)
     assert out.returncode == 2 and "cannot connect to Ray" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_shipped_job_is_the_cached_result_of_its_hash(tmp_path):
+    art, zoo = tmp_path / "art", tmp_path / "zoo"
+    out = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", art)
+    assert out.returncode == 0, out.stderr[-2000:]
+    h = _job_hash(SPECS / "stand.yaml", "stand", smoke=True)
+    shipped = hilma("ship", h, "--name", "stand_smoke", "--spec", "specs/stand.yaml", "--artifacts", art,
+                    "--to", zoo)
+    assert shipped.returncode == 0, shipped.stderr
+    report = (zoo / "stand_smoke" / "REPORT.md").read_text()
+    assert f"spec hash `{h}`" in report and "hilma run specs/stand.yaml" in report and "seed: 0" in report
+    fresh = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", tmp_path / "fresh",
+                  env={"HILMA_PRETRAINED_ROOT": str(zoo)})
+    assert fresh.returncode == 0, fresh.stderr[-2000:]
+    assert f"[cache] stand: hash {h} already completed (pretrained:stand_smoke)" in fresh.stdout
+    missing = hilma("ship", "0123456789ab", "--name", "x", "--spec", "s.yaml", "--artifacts", art, "--to", zoo)
+    assert missing.returncode == 2 and "not a completed job" in missing.stderr
+
+
+def test_ui_serves_the_store_on_loopback(tmp_path):
+    import urllib.request
+
+    art = tmp_path / "art"
+    art.mkdir()
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "hilma", "ui", "--artifacts", str(art), "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        def up():
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=2) as r:
+                    return r.status == 200
+            except OSError:
+                return False
+
+        _wait_for(up, 120, "the MLflow UI")
+        if shutil.which("ss"):
+            listening = subprocess.run(["ss", "-ltn"], capture_output=True, text=True).stdout
+            assert f"127.0.0.1:{port}" in listening and f"0.0.0.0:{port}" not in listening
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=30)

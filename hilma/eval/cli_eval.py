@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from hilma.errors import HilmaUserError, NotImplementedInHilma
-from hilma.run.store import PRETRAINED_ROOT, RESULT_FILE, ArtifactStore, read_json
+from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root, read_json
 
 
 def _per_policy(path: Path | None, index: int, res, many: bool, folder: bool) -> Path | None:
@@ -67,7 +67,7 @@ def _planner_refs_of_latest_run(store: ArtifactStore) -> list[tuple[str, dict]]:
 
 def _planner_ref(ref: str, store: ArtifactStore) -> tuple[str, dict]:
     if ref.startswith("pretrained:"):
-        path = PRETRAINED_ROOT / ref.split(":", 1)[1]
+        path = pretrained_root() / ref.split(":", 1)[1]
     else:
         path = Path(ref)
         if not path.exists() and (store.root / "jobs" / ref).is_dir():

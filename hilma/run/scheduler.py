@@ -78,6 +78,18 @@ def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
                  object_store_memory=runner.object_store_memory_mb * 1024 * 1024)
 
 
+def _publish_tables(results: dict[str, dict], exp_dir: Path, parent: "tracking.Run") -> None:
+    """Copy each evaluation job's table next to the experiment record and onto the parent MLflow run."""
+    for name, res in results.items():
+        job_dir = Path(res.get("dir", ""))
+        for fname in ("table.md", "table.csv"):
+            src = job_dir / fname
+            if res.get("table") and src.exists():
+                dst = exp_dir / (fname if name == "evaluate" else f"{name}_{fname}")
+                dst.write_bytes(src.read_bytes())
+                parent.artifact(dst)
+
+
 def _check_reachable(runner: RunnerSpec) -> None:
     """Ray retries an unreachable address for minutes; say so at once instead."""
     import socket
@@ -134,6 +146,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
     results: dict[str, dict] = dict(cached)
     if not to_run:
         parent.set_tags({"hilma.cached_jobs": ",".join(cached)})
+        _publish_tables(results, exp_dir, parent)
         parent.end()
         record.update({"finished": time.time(), "status": "FINISHED"})
         atomic_write_json(exp_dir / "last_run.json", record)
@@ -183,6 +196,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
         record["finished"] = time.time()
         record["status"] = status
         atomic_write_json(exp_dir / "last_run.json", record)
+        _publish_tables(results, exp_dir, parent)
         parent.set_tags({"hilma.cached_jobs": ",".join(cached)})
         parent.end(status)
     return results

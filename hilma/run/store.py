@@ -13,7 +13,7 @@ import torch
 from hilma.errors import HilmaUserError
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
-PRETRAINED_ROOT = PROJECT_ROOT / "artifacts" / "pretrained"
+PRETRAINED_ROOT = PROJECT_ROOT / "artifacts" / "pretrained"  # shipped policies, committed with the code
 RESULT_FILE = "result.json"
 CHECKPOINT_DIR = "checkpoints"
 
@@ -106,14 +106,20 @@ class ArtifactStore:
         atomic_write_json(self.job_dir(job_hash) / RESULT_FILE, result)
 
 
+def pretrained_root() -> Path:
+    """Where pretrained:NAME lives; HILMA_PRETRAINED_ROOT moves it (tests, private model zoos)."""
+    return Path(os.environ.get("HILMA_PRETRAINED_ROOT", PRETRAINED_ROOT))
+
+
 def pretrained_dirs() -> list[Path]:
-    if not PRETRAINED_ROOT.is_dir():
+    root = pretrained_root()
+    if not root.is_dir():
         return []
-    return sorted(p for p in PRETRAINED_ROOT.iterdir() if (p / RESULT_FILE).exists())
+    return sorted(p for p in root.iterdir() if (p / RESULT_FILE).exists())
 
 
 def pretrained_dir(name: str) -> Path:
-    path = PRETRAINED_ROOT / name
+    path = pretrained_root() / name
     if not (path / RESULT_FILE).exists():
         known = ", ".join(p.name for p in pretrained_dirs()) or "none shipped yet"
         raise HilmaUserError(f"pretrained:{name}: no such pretrained policy (known: {known})")
