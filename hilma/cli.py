@@ -90,7 +90,8 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
         artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root."),
         runner: Optional[str] = typer.Option(None, help="Runner profile: a name under runners/ or a file."),
         tracking_uri: Optional[str] = typer.Option(None, help="MLflow tracking URI (default: sqlite in artifacts)."),
-        force: bool = typer.Option(False, help="Rerun jobs even if their hash has a result.")) -> None:
+        force: bool = typer.Option(False, help="Rerun every job even if its hash has a result."),
+        rerun: Optional[list[str]] = typer.Option(None, help="Rerun this job (repeatable) and all downstream.")) -> None:
     """Run an experiment: every job on Ray, logged to MLflow, cached by spec hash."""
     from hilma.run.scheduler import run_graph
     from hilma.spec.catalog import load_runner
@@ -98,7 +99,7 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
     graph = _compile(spec, overrides, smoke)
     profile = load_runner(runner)
     try:
-        results = run_graph(graph, artifacts, profile, tracking_uri, force=force)
+        results = run_graph(graph, artifacts, profile, tracking_uri, force=force, rerun=tuple(rerun or ()))
     except KeyboardInterrupt:
         raise typer.Exit(130)
     for name, res in results.items():

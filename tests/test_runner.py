@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -179,3 +180,18 @@ def test_ui_serves_the_store_on_loopback(tmp_path):
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(timeout=30)
+
+
+def test_extending_the_budget_continues_training(tmp_path):
+    art = tmp_path / "art"
+    tiny = ["--set", "stages.controller.budget.num_envs=4", "--set", "stages.controller.algorithm.num_steps_per_env=8",
+            "--set", "stages.controller.eval_suite=null", "--set", "stages.controller.budget.checkpoint_every=1"]
+    spec = SPECS / "controller" / "go1_trot.yaml"
+    first = hilma("run", spec, *tiny, "--set", "stages.controller.budget.iterations=2", "--artifacts", art)
+    assert first.returncode == 0, first.stderr[-2000:]
+    longer = hilma("run", spec, *tiny, "--set", "stages.controller.budget.iterations=3", "--artifacts", art)
+    assert longer.returncode == 0, longer.stderr[-2000:]
+    assert "(same spec but its budget) from iteration 2" in longer.stdout
+    results = [json.loads(p.read_text()) for p in art.glob("jobs/*/result.json")]
+    assert sorted(r["iterations"] for r in results) == [2, 3]
+    assert [r["continued_from"] for r in results if r["iterations"] == 3][0] is not None

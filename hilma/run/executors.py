@@ -53,12 +53,10 @@ def executor_for(job: Job) -> Executor:
     raise NotImplementedInHilma(f"job {job.name!r} (kind {job.kind}): not implemented yet: {what}")
 
 
-def check_buildable(jobs: list[Job], cached: set[str]) -> None:
+def check_buildable(jobs: list[Job]) -> None:
     """Fail fast, before any job runs, if a job that must run has no executor."""
     problems = []
     for job in jobs:
-        if job.name in cached:
-            continue
         try:
             executor_for(job)
         except NotImplementedInHilma as exc:

@@ -109,8 +109,38 @@ def _cause(exc: BaseException) -> BaseException:
     return getattr(exc, "cause", None) or exc
 
 
+def plan(jobs: list[Job], store: ArtifactStore, force: bool = False,
+         rerun: tuple[str, ...] = ()) -> tuple[dict[str, dict], list[Job], list[Job]]:
+    """(cached results, jobs to run, jobs skipped because only cached jobs need them).
+
+    `rerun` names jobs to run again even if cached, and with them everything downstream.
+    """
+    names = [j.name for j in jobs]
+    unknown = [r for r in rerun if r not in names]
+    if unknown:
+        raise HilmaUserError(f"--rerun: no job named {', '.join(unknown)} (jobs: {', '.join(names)})")
+    again = set(rerun)
+    for j in jobs:
+        if any(n in again for n in j.needs):
+            again.add(j.name)
+    cached: dict[str, dict] = {}
+    for j in jobs:
+        res = None if force or j.name in again else store.result(j.hash)
+        if res is not None:
+            cached[j.name] = res
+    must_run: set[str] = set()
+    for j in reversed(jobs):
+        dependents = [d for d in jobs if j.name in d.needs]
+        wanted = not dependents or any(d.name in must_run for d in dependents)
+        if wanted and j.name not in cached:
+            must_run.add(j.name)
+    to_run = [j for j in jobs if j.name in must_run]
+    skipped = [j for j in jobs if j.name not in cached and j.name not in must_run]
+    return cached, to_run, skipped
+
+
 def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri: str | None = None,
-              force: bool = False, log=print) -> dict[str, dict[str, Any]]:
+              force: bool = False, rerun: tuple[str, ...] = (), log=print) -> dict[str, dict[str, Any]]:
     """Run every job of `graph` not already completed (by hash), in dependency order, on Ray."""
     import ray
 
@@ -118,13 +148,8 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
     tracking_uri = tracking_uri or runner.tracking_uri or tracking.default_tracking_uri(artifacts)
     artifacts.mkdir(parents=True, exist_ok=True)
     jobs = graph.topological()
-    cached: dict[str, dict] = {}
-    if not force:
-        for job in jobs:
-            res = store.result(job.hash)
-            if res is not None:
-                cached[job.name] = res
-    check_buildable(jobs, set(cached))
+    cached, to_run, skipped = plan(jobs, store, force, rerun)
+    check_buildable(to_run)
 
     commit = tracking.git_commit()
     parent = tracking.Run.create(tracking_uri, graph.experiment, artifacts, f"{graph.experiment}",
@@ -142,7 +167,8 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
     for name, res in cached.items():
         where = f"pretrained:{res['pretrained']}" if res.get("pretrained") else res["dir"]
         log(f"[cache] {name}: hash {res['hash']} already completed ({where}); not run again")
-    to_run = [j for j in jobs if j.name not in cached]
+    for job in skipped:
+        log(f"[skip] {job.name}: only needed by cached jobs")
     results: dict[str, dict] = dict(cached)
     if not to_run:
         parent.set_tags({"hilma.cached_jobs": ",".join(cached)})

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import copy
+import shutil
 import time
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -13,7 +16,8 @@ from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.learn.export import export_actor
 from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
 from hilma.run.context import JobContext
-from hilma.run.store import atomic_write_json, read_json
+from hilma.run.store import atomic_write_json, load_checkpoint, pretrained_dirs, read_json
+from hilma.spec.load import spec_hash
 
 CHECKPOINT = "ppo.pt"
 
@@ -44,6 +48,44 @@ def policy_contract(env: ControllerEnv, stage) -> dict[str, Any]:
     }
 
 
+# Budget fields that only say how long to train: a job that differs from another only in these
+# continues from the other's checkpoint instead of starting over ("extend the budget").
+DURATION_FIELDS = ("iterations", "max_wall_s", "checkpoint_every")
+
+
+def lineage_hash(job_spec: dict) -> str:
+    spec = copy.deepcopy(job_spec)
+    for f in DURATION_FIELDS:
+        spec["stage"]["budget"].pop(f, None)
+    spec["stage"].pop("eval_suite", None)  # evaluation does not change training
+    spec.pop("suites", None)
+    return spec_hash(spec)
+
+
+def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None:
+    """Copy the furthest checkpoint (<= target) of a job of the same lineage into this job; its hash or None."""
+    mine = lineage_hash(ctx.job.spec)
+    best: tuple[int, Path] | None = None
+    for d in [*ctx.store.root.glob("jobs/*"), *pretrained_dirs()]:
+        spec = read_json(d / "spec.json")
+        ckpt = d / "checkpoints" / CHECKPOINT
+        if d == ctx.dir or not spec or spec.get("kind") != "train_controller" or not ckpt.exists():
+            continue
+        if lineage_hash(spec) != mine:
+            continue
+        it = int(load_checkpoint(ckpt)["iter"])
+        if it <= target_iterations and (best is None or it > best[0]):
+            best = (it, d)
+    if best is None:
+        return None
+    it, d = best
+    shutil.copy2(d / "checkpoints" / CHECKPOINT, ctx.checkpoint_dir / CHECKPOINT)
+    progress = read_json(d / "progress.json") or {"wall_s": 0.0}
+    atomic_write_json(ctx.dir / "progress.json", {**progress, "continued_from": d.name, "continued_at": it})
+    ctx.log(f"continuing job {d.name} (same spec but its budget) from iteration {it}")
+    return d.name
+
+
 def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     stage = ctx.stage
     budget, alg = stage.budget, stage.algorithm
@@ -56,6 +98,8 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
         runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.dir / "rsl_rl"), device="cpu")
     runner.checkpoint_path = ctx.checkpoint_dir / CHECKPOINT
+    if not runner.checkpoint_path.exists():
+        continue_from_lineage(ctx, budget.iterations or 1)
     progress_path = ctx.dir / "progress.json"
     progress = read_json(progress_path) or {"wall_s": 0.0}
     if runner.checkpoint_path.exists():
@@ -93,6 +137,7 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
         "stopped_by": stopped_by, "policy": {k: f"policy/{v}" for k, v in exported.items()},
         "train_metrics": {k: v for k, v in last.items() if k.startswith(("Train/", "Episode_Reward/"))},
         "artifacts": ["policy"], "nan_resets": env.nan_resets,
+        "continued_from": progress.get("continued_from"),
     }
     env.sim.close()
     if stage.eval_suite:

@@ -1,0 +1,45 @@
+"""Which jobs a run executes: cached by hash, reruns propagate downstream, inputs of cached jobs are skipped."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import SPECS
+from hilma.compile import compile_experiment
+from hilma.errors import HilmaUserError
+from hilma.run.scheduler import plan
+from hilma.run.store import ArtifactStore
+from hilma.spec.catalog import load_experiment
+
+
+@pytest.fixture
+def jobs():
+    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml")
+    return compile_experiment(exp, suites).topological()
+
+
+def _complete(store: ArtifactStore, job) -> None:
+    store.write_result(job.hash, {"status": "completed", "hash": job.hash, "job": job.name, "kind": job.kind})
+
+
+def _names(js):
+    return [j.name for j in js]
+
+
+def test_plan_reuses_and_skips(tmp_path, jobs, monkeypatch):
+    monkeypatch.setenv("HILMA_PRETRAINED_ROOT", str(tmp_path / "none"))
+    store = ArtifactStore(tmp_path)
+    cached, run, skipped = plan(jobs, store)
+    assert not cached and _names(run) == _names(jobs) and not skipped
+    by = {j.name: j for j in jobs}
+    for name in ("controller", "base_planner", "rlpd_planner"):
+        _complete(store, by[name])
+    cached, run, skipped = plan(jobs, store)
+    assert set(cached) == {"controller", "base_planner", "rlpd_planner"}
+    assert _names(run) == ["evaluate"] and _names(skipped) == ["collect"]  # only the cached RLPD needs it
+    cached, run, skipped = plan(jobs, store, rerun=("collect",))
+    assert _names(run) == ["collect", "rlpd_planner", "evaluate"] and set(cached) == {"controller", "base_planner"}
+    cached, run, _ = plan(jobs, store, force=True)
+    assert not cached and _names(run) == _names(jobs)
+    with pytest.raises(HilmaUserError, match="--rerun: no job named nope"):
+        plan(jobs, store, rerun=("nope",))
