@@ -102,7 +102,6 @@ class ControllerEnv(VecEnv):
         self.hist = cfg.observation.history_steps
         self.proprio_dim = sum(k for _, k in spaces.proprio_blocks(robot))
 
-        self._slices = {name: self.sim.sensor(name) for name in ()}  # filled lazily below
         self.t = np.zeros(n)  # per-env gait clock (s)
         self.clock = 0.0  # time since construction (s); the shared gait clock when cfg.shared_clock
         self.bezier_pairs = np.zeros((n, 2, 7))
@@ -113,6 +112,9 @@ class ControllerEnv(VecEnv):
         self.friction = np.ones(n)
         self.latched_world = np.zeros((n, 4, 3))
         self.was_swing = np.zeros((n, 4), dtype=bool)
+        self.is_swing = np.zeros((n, 4), dtype=bool)
+        self.phi = np.zeros(n)
+        self.target_fp = np.zeros((n, 4, 3))
         self.action = np.zeros((n, self.nj))
         self.last_action = np.zeros((n, self.nj))
         self.targets = np.tile(self.default_q, (n, 1))
@@ -162,17 +164,14 @@ class ControllerEnv(VecEnv):
     def _rpy(self) -> np.ndarray:
         return quat_to_rpy(self.sim.qpos[:, 3:7])
 
-    def _references(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Foot targets in the footprint frame: swing = CPG + Bezier, stance = latched touchdown point."""
-        phi = gait_phase(self.t, self.cfg.gait.period_s)
-        legs = pair_params_to_legs(self.bezier_pairs)
+    def _references(self, ids: np.ndarray | slice = slice(None)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """CPG + Bezier foot references (footprint frame) of envs `ids` at their gait clock: (ref, is_swing, phi)."""
+        phi = gait_phase(self.t[ids], self.cfg.gait.period_s)
+        legs = pair_params_to_legs(self.bezier_pairs[ids])
         ref, is_swing, s = reference_foot_targets(
-            phi, self.command, legs, period_s=self.cfg.gait.period_s, step_height_m=self.cfg.gait.step_height_m,
+            phi, self.command[ids], legs, period_s=self.cfg.gait.period_s, step_height_m=self.cfg.gait.step_height_m,
             stance_z_m=self.cfg.robot.foot_radius_m, neutral_xy=NEUTRAL_FOOT_XY)
         return ref, is_swing, phi
-
-    def _foot_world(self) -> np.ndarray:
-        return self.sensordata_feet
 
     def _read(self) -> None:
         qpos, qvel = self.sim.qpos, self.sim.qvel
@@ -198,7 +197,7 @@ class ControllerEnv(VecEnv):
         latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
         self.target_fp = np.where(is_swing[..., None], ref, latched_fp)
         self.is_swing, self.phi = is_swing, phi
-        self.was_swing = is_swing
+        self.was_swing = is_swing.copy()
 
     # ------------------------------------------------------------------ reset
 
@@ -234,9 +233,12 @@ class ControllerEnv(VecEnv):
         self._read()
         self._sample_goals(ids)
         self.latched_world[ids] = self.sensordata_feet[ids]
-        ref, is_swing, _ = self._references()
-        self.was_swing[ids] = is_swing[ids]
-        self._update_targets_fp()
+        # A new episode's stance feet hold where they stand; only the reset envs need new references.
+        ref, is_swing, phi = self._references(ids)
+        self.was_swing[ids] = self.is_swing[ids] = is_swing
+        self.phi[ids] = phi
+        latched_fp = world_to_footprint(self.latched_world[ids], self.base_xy[ids], self.rpy[ids, 2])
+        self.target_fp[ids] = np.where(is_swing[..., None], ref, latched_fp)
         obs = self._proprio()
         self.proprio_hist[ids] = obs[ids, None, :]
         self.action_hist[ids] = 0
