@@ -111,7 +111,8 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
 @app.command()
 def ls(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root.")) -> None:
     """Experiments and jobs under an artifacts root, with status and cache state."""
-    from hilma.run.store import ArtifactStore, read_json
+    from hilma.run.store import ArtifactStore
+    from hilma.storage import read_json
 
     store = ArtifactStore(artifacts)
     exp_root = artifacts / "experiments"
@@ -135,7 +136,7 @@ def ui(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS), port: int = 5000,
     """Start the MLflow UI over the same store, to compare runs."""
     import subprocess
 
-    from hilma.run.tracking import default_tracking_uri
+    from hilma.tracking import default_tracking_uri
 
     uri = tracking_uri or default_tracking_uri(artifacts)
     typer.echo(f"MLflow UI on http://{host}:{port} over {uri}")

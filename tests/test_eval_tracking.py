@@ -25,7 +25,7 @@ from hilma.learn.export import export_actor, onnx_actions
 from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
 from hilma.run import store
 from hilma.run.context import JobContext
-from hilma.run.store import atomic_write_json
+from hilma.storage import atomic_write_json
 from hilma.spec.catalog import load_experiment
 
 METRICS = ("ee_rms_m", "ee_rms_stance_m", "vx_rmse", "vy_rmse", "yaw_rate_rmse", "falls", "episodes", "steps",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from conftest import SPECS, hilma
-from hilma.run.tracking import default_tracking_uri
+from hilma.tracking import default_tracking_uri
 
 
 def test_navload_rlpd_smoke_run(tmp_path):

@@ -16,7 +16,7 @@ import pytest
 
 from conftest import SPECS, hilma
 from hilma.compile import compile_experiment
-from hilma.run.tracking import default_tracking_uri
+from hilma.tracking import default_tracking_uri
 from hilma.spec.catalog import load_experiment
 
 LONG_STAND = "name: long_stand\nseed: 0\nstages:\n  - {name: stand, kind: stand, duration_s: 30.0, num_envs: 64}\n"

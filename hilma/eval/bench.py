@@ -19,7 +19,7 @@ from mujoco import rollout as mj_rollout
 
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
-from hilma.run.tracking import MlflowLogWriter
+from hilma.tracking import MlflowLogWriter
 from hilma.sim.batch import CTRL, BatchedSim
 from hilma.spec.catalog import PROJECT_ROOT
 from hilma.spec.experiment import ControllerStage, Experiment

@@ -7,7 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from hilma.errors import HilmaUserError, NotImplementedInHilma
-from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root, read_json
+from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root
+from hilma.storage import read_json
 
 
 def _per_policy(path: Path | None, index: int, res, many: bool, folder: bool) -> Path | None:

@@ -12,7 +12,8 @@ from tensordict import TensorDict
 
 from hilma.compile import spaces
 from hilma.errors import HilmaUserError
-from hilma.run.store import CHECKPOINT_DIR, RESULT_FILE, load_checkpoint, pretrained_dir, read_json
+from hilma.run.store import CHECKPOINT_DIR, RESULT_FILE, pretrained_dir
+from hilma.storage import load_checkpoint, read_json
 from hilma.spec.experiment import ControllerStage
 from hilma.spec.robot import RobotSpec
 

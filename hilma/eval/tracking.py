@@ -11,7 +11,7 @@ import numpy as np
 
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.eval.policy_ref import ControllerPolicy, controller_stage, load_actor
-from hilma.run.store import atomic_write_bytes, atomic_write_json
+from hilma.storage import atomic_write_bytes, atomic_write_json
 from hilma.spec.gait import GaitSpec
 from hilma.spec.residual import ResidualSpec
 from hilma.spec.robot import RobotSpec

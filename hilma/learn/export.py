@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hilma.run.store import atomic_write_json
+from hilma.storage import atomic_write_json
 
 
 def export_actor(actor, out_dir: Path, contract: dict[str, Any]) -> dict[str, str]:

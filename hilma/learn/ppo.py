@@ -8,8 +8,8 @@ from typing import Any
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from hilma.run.store import atomic_torch_save, load_checkpoint
-from hilma.run.tracking import MlflowLogWriter
+from hilma.storage import atomic_torch_save, load_checkpoint
+from hilma.tracking import MlflowLogWriter
 from hilma.spec.algorithm import PPOSpec
 
 

@@ -11,7 +11,7 @@ from pydantic import TypeAdapter
 
 from hilma.compile.graph import Job
 from hilma.run.store import CHECKPOINT_DIR, ArtifactStore
-from hilma.run.tracking import Run
+from hilma.tracking import Run
 from hilma.spec.experiment import Stage
 from hilma.spec.gait import GaitSpec
 from hilma.spec.residual import ResidualSpec

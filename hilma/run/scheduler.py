@@ -9,9 +9,10 @@ from typing import Any
 
 from hilma.compile.graph import Job, JobGraph
 from hilma.errors import HilmaUserError
-from hilma.run import tracking
+from hilma import tracking
 from hilma.run.executors import check_buildable, executor_for
-from hilma.run.store import ArtifactStore, atomic_write_json
+from hilma.run.store import ArtifactStore
+from hilma.storage import atomic_write_json
 from hilma.spec.runner import RunnerSpec
 
 

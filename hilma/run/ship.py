@@ -7,7 +7,8 @@ import time
 from pathlib import Path
 
 from hilma.errors import HilmaUserError
-from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root, atomic_write_bytes, read_json
+from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root
+from hilma.storage import atomic_write_bytes, read_json
 
 SHIPPED = ("result.json", "spec.json", "progress.json", "policy", "eval", "checkpoints", "table.md", "table.csv",
            "results.json", "plots", "prior_data.pt")

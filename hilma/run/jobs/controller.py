@@ -16,7 +16,8 @@ from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.learn.export import export_actor
 from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
 from hilma.run.context import JobContext
-from hilma.run.store import atomic_write_json, load_checkpoint, pretrained_dirs, read_json
+from hilma.run.store import pretrained_dirs
+from hilma.storage import atomic_write_json, load_checkpoint, read_json
 from hilma.spec.load import spec_hash
 
 CHECKPOINT = "ppo.pt"

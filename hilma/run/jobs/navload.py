@@ -19,8 +19,7 @@ from hilma.learn.networks import TanhGaussianActor
 from hilma.learn.replay import ReplayBuffer
 from hilma.learn.rlpd import mixed_sampler
 from hilma.run.context import JobContext
-from hilma.run.store import (ArtifactStore, atomic_torch_save, atomic_write_bytes, atomic_write_json,
-                             load_checkpoint, read_json)
+from hilma.run.store import ArtifactStore
 from hilma.spec.algorithm import DroQSpec
 from hilma.spec.experiment import TRAIN_DOMAIN
 from hilma.spec.gait import GaitSpec
@@ -30,6 +29,7 @@ from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
 from hilma.spec.suite import NavLoadSuite
 from hilma.spec.task import NavLoadTask
+from hilma.storage import atomic_torch_save, atomic_write_bytes, atomic_write_json, load_checkpoint, read_json
 
 PLANNER_FILE = "policy/planner.pt"
 PRIOR_FILE = "prior_data.pt"

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from hilma.run.context import JobContext
-from hilma.run.store import atomic_torch_save, load_checkpoint
+from hilma.storage import atomic_torch_save, load_checkpoint
 from hilma.sim.scene import build_scene, home_state
 
 CHUNK_S = 0.5  # checkpoint cadence in simulated seconds
