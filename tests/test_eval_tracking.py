@@ -16,7 +16,7 @@ from tensordict import TensorDict
 
 from conftest import SPECS, hilma
 from hilma.compile import compile_experiment
-from hilma.errors import HilmaUserError, NotImplementedInHilma
+from hilma.errors import HilmaUserError
 from hilma.eval.cli_eval import evaluate_cli
 from hilma.eval.policy_ref import load_policy, resolve_policy_ref
 from hilma.eval.tracking import evaluate_controller, evaluate_controller_job
@@ -142,7 +142,7 @@ def test_cli_eval_json(job, tmp_path):
 def test_cli_eval_errors(job):
     with pytest.raises(HilmaUserError, match="pass --policy"):
         evaluate_cli("controller-tracking", [], job["root"], smoke=True)
-    with pytest.raises(NotImplementedInHilma, match="navload"):
+    with pytest.raises(HilmaUserError, match="not a trained planner"):  # a controller on a NavLoad suite
         evaluate_cli("gazebo-like", [str(job["dir"])], job["root"])
     out = hilma("eval", "--suite", "controller-tracking", "--policy", "pretrained:nope", "--smoke")
     assert out.returncode == 2 and "pretrained:nope" in out.stderr and "Traceback" not in out.stderr
