@@ -121,6 +121,7 @@ class NavLoadEnv:
         self.elapsed_s = np.zeros(n)
         self.prev_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
+        self.recorded_qpos: list[np.ndarray] | None = None  # set to [] to record env 0 at the controller rate
         self.reset()
 
     # ------------------------------------------------------------------ episodes
@@ -220,6 +221,8 @@ class NavLoadEnv:
             with torch.inference_mode():
                 act = self.policy(self.ctrl.get_observations()["policy"])
             _, _, done, extras = self.ctrl.step(act)
+            if self.recorded_qpos is not None:
+                self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
             self.ctrl.set_goals(pairs, cmd)  # a controller auto-reset resamples goals: keep the planner's
             fell |= done.numpy().astype(bool) & ~extras["time_outs"].numpy().astype(bool)
             self.elapsed_s += self.dt_ctrl

@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from hilma.errors import HilmaUserError, NotImplementedInHilma
+from hilma.errors import HilmaUserError
 from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root
 from hilma.storage import read_json
 
@@ -85,14 +85,14 @@ def _evaluate_navload(suite, policies: list[str], artifacts: Path, video, plots,
     from hilma.eval.navload import plot_paths, results_table
     from hilma.run.jobs.navload import evaluate_planner
 
-    if video is not None:
-        raise NotImplementedInHilma("--video is not implemented for navload suites yet; use --plots")
     store = ArtifactStore(artifacts)
     refs = [_planner_ref(r, store) for r in policies] if policies else _planner_refs_of_latest_run(store)
     suite = smoke_suite(suite) if smoke else suite
     results = []
     for name, res in refs:
-        out = evaluate_planner(Path(res["dir"]), res, store, suite, suite.name, name)
+        vid = None if video is None else (Path(video) if len(refs) == 1 else
+                                          Path(video).with_name(f"{Path(video).stem}-{name}{Path(video).suffix}"))
+        out = evaluate_planner(Path(res["dir"]), res, store, suite, suite.name, name, vid)
         if plots is not None:
             plot_paths(out, Path(plots) / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}_{suite.name}.png",
                        suite.success_radius_m)

@@ -25,12 +25,15 @@ GOAL_NAMES = {(1.0, 0.0): "front", (-1.0, 0.0): "behind", (0.0, 1.0): "left", (0
 
 
 def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray], np.ndarray],
-                 suite: NavLoadSuite, policy_name: str, domain_name: str) -> dict[str, Any]:
+                 suite: NavLoadSuite, policy_name: str, domain_name: str,
+                 video_path: Path | None = None) -> dict[str, Any]:
     """All attempts side by side (one env each); an attempt ends on success, a fall, or the timeout."""
     items = protocol_episodes(suite)
     env = make_env(episodes=[e for e, _, _ in items], num_envs=len(items), terminate_on_success=True,
                    episode_length_s=suite.timeout_s, success_radius_m=suite.success_radius_m)
     obs = env.reset()
+    if video_path is not None:
+        env.recorded_qpos = [env.ctrl.sim.qpos[0].copy()]
     active = np.ones(len(items), dtype=bool)
     rows: list[dict[str, Any] | None] = [None] * len(items)
     paths = [[(*env.robot_xy()[i], *env.load_xy()[i])] for i in range(len(items))]
@@ -48,12 +51,19 @@ def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray]
                            "final_load_goal_dist_m": round(float(info["load_goal_dist"][i]), 3),
                            "path": [list(map(float, p)) for p in paths[i]]}
                 active[i] = False
+                if i == 0 and env.recorded_qpos is not None:  # the first attempt is over: stop recording
+                    recorded, env.recorded_qpos = env.recorded_qpos, None
+    video = None
+    if video_path is not None:
+        from hilma.eval.video import write_video
+
+        video = str(write_video(env.ctrl.model, np.asarray(recorded), Path(video_path), policy_dt_s=env.dt_ctrl))
     env.ctrl.sim.close()
     done = [r for r in rows if r is not None]
     wins = [r for r in done if r["success"]]
     return {"policy": policy_name, "task": "navload", "domain": domain_name,
             "success_rate": len(wins) / len(done), "avg_time_s": float(np.mean([r["time_s"] for r in wins]))
-            if wins else None, "episodes": done}
+            if wins else None, "episodes": done, **({"video": video} if video else {})}
 
 
 def results_table(results: list[dict[str, Any]]) -> tuple[str, str]:

@@ -235,14 +235,14 @@ def _protocol_suite(ctx: JobContext, domain: str) -> NavLoadSuite:
 
 
 def evaluate_planner(planner_dir: Path, planner_result: dict, store: ArtifactStore, suite: NavLoadSuite,
-                     domain: str, name: str) -> dict[str, Any]:
+                     domain: str, name: str, video_path: Path | None = None) -> dict[str, Any]:
     """Table I's protocol for one planner in one domain ('train' = its training physics, else `suite`'s)."""
     act, pspec = load_planner(planner_dir)
     task = NavLoadTask.model_validate(pspec["stage"]["task"])
     obs_spec = ObservationSpec.model_validate(pspec["stage"]["observation"])
     dom = domain_for(pspec, domain, task, suite if domain != TRAIN_DOMAIN else None)
     make_env = env_factory(pspec, controller_dir_for(planner_result, store), dom, task, obs_spec)
-    return run_protocol(make_env, act, suite, name, domain)
+    return run_protocol(make_env, act, suite, name, domain, video_path)
 
 
 def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
