@@ -191,6 +191,15 @@ def bench_learner(num_envs: int = 128, iterations: int = 5, as_json: bool = type
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 
+@bench_app.command("planner")
+def bench_planner(seconds: float = 10.0, as_json: bool = typer.Option(False, "--json")) -> None:
+    """DroQ update speed with the paper's NavLoad networks, and NavLoad planner env steps/s."""
+    from hilma.eval.bench import bench_planner as run
+
+    out = run(seconds=seconds)
+    typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+
+
 def main() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
 from conftest import hilma
 from hilma.eval.bench import bench_env, bench_learner
 
@@ -50,3 +52,13 @@ def test_bench_env_cli_prints_json():
     assert set(out) == ENV_KEYS
     _positive_finite(out, ENV_NUMBERS)
     assert out["num_envs"] == 8
+
+
+def test_bench_planner_reports_positive_rates():
+    from hilma.eval.bench import bench_planner
+
+    out = bench_planner(seconds=0.4)
+    for key in ("droq_updates_per_s", "droq_critic_steps_per_s", "planner_env_steps_per_s",
+                "planner_steps_per_s_at_utd"):
+        assert out[key] > 0 and math.isfinite(out[key]), key
+    assert out["droq_critic_steps_per_s"] == pytest.approx(out["droq_updates_per_s"] * out["utd_ratio"])

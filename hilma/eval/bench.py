@@ -290,3 +290,46 @@ def bench_learner(num_envs: int = 128, iterations: int = 5, threads: int | None 
     finally:
         torch.set_num_threads(saved_torch_threads)
         env.sim.close()
+
+
+def bench_planner(seconds: float = 10.0, torch_threads: int = 1) -> dict[str, Any]:
+    """DroQ with the paper's NavLoad sizes (obs 16, act 17, critic [256, 128] x 2, batch 256, UTD 20):
+    critic steps/s and whole updates/s on random data, and planner env steps/s of the NavLoad env
+    (training sim, one env, a zero-action controller) -- the two costs of one planner step."""
+    from hilma.envs.navload import NavLoadDomain, NavLoadEnv
+    from hilma.learn.droq import DroQ
+    from hilma.learn.replay import ReplayBuffer
+    from hilma.spec.algorithm import DroQSpec
+    from hilma.spec.observation import ObservationSpec
+    from hilma.spec.task import NavLoadTask
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(torch_threads)
+    try:
+        spec = DroQSpec()
+        agent = DroQ(16, 17, spec, seed=0)
+        buf = ReplayBuffer(10_000, 16, 17)
+        g = torch.Generator().manual_seed(0)
+        buf.add(torch.randn(10_000, 16, generator=g), torch.rand(10_000, 17, generator=g) * 2 - 1,
+                torch.randn(10_000, generator=g), torch.randn(10_000, 16, generator=g), torch.zeros(10_000))
+        agent.update(lambda n: buf.sample(n, g))  # warm-up
+        calls, elapsed = _timed_calls(lambda _: agent.update(lambda n: buf.sample(n, g)), seconds / 2)
+        exp, stage = controller_spec()
+        task = NavLoadTask()
+        env = NavLoadEnv(robot=exp.robot, gait=exp.gait, residual=exp.residual, task=task,
+                         observation=ObservationSpec(history_steps=0, privileged_critic=False),
+                         controller_task=stage.task, controller_observation=stage.observation,
+                         controller_policy=lambda o: torch.zeros(o.shape[0], 12),
+                         domain=NavLoadDomain.training(exp.sim, task), num_envs=1)
+        zero = np.zeros((1, 17))
+        steps, env_elapsed = _timed_calls(lambda _: env.step(zero), seconds / 2)
+        env.ctrl.sim.close()
+    finally:
+        torch.set_num_threads(old)
+    updates_per_s = calls / elapsed
+    return {"droq_updates_per_s": updates_per_s, "droq_critic_steps_per_s": updates_per_s * spec.utd_ratio,
+            "utd_ratio": spec.utd_ratio, "batch_size": spec.batch_size,
+            "planner_env_steps_per_s": steps / env_elapsed,
+            "planner_steps_per_s_at_utd": 1.0 / (1.0 / updates_per_s + env_elapsed / steps),
+            "torch_threads": torch_threads, "machine": machine_info(), "date": _now(),
+            "mujoco": mujoco.__version__, "torch": torch.__version__}
