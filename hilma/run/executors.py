@@ -46,7 +46,21 @@ NOT_IMPLEMENTED = {
 }
 
 
+def unsupported(job: Job) -> str | None:
+    """What a job asks for that its executor does not build yet (so a run fails before it starts)."""
+    stage = job.spec["stage"]
+    if job.kind == "train_planner":
+        if stage["task"]["kind"] != "navload":
+            return f"{stage['task']['kind']} planners (only navload is built)"
+        if stage["algorithm"]["kind"] == "ppo":
+            return "PPO planners (only droq and rlpd are built)"
+    return None
+
+
 def executor_for(job: Job) -> Executor:
+    missing = unsupported(job)
+    if missing:
+        raise NotImplementedInHilma(f"job {job.name!r} (kind {job.kind}): not implemented yet: {missing}")
     if job.kind in EXECUTORS:
         return EXECUTORS[job.kind]
     what = NOT_IMPLEMENTED.get(job.kind, job.kind)
