@@ -47,6 +47,13 @@ def machine_info() -> dict[str, Any]:
     return {"cpu": cpu, "cores": cores}
 
 
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far (MiB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def _now() -> str:
     return datetime.now().astimezone().isoformat(timespec="seconds")
 
@@ -213,7 +220,7 @@ def bench_env(num_envs: int = 128, threads: int = 2, seconds: float = 5.0, windo
             "num_envs": num_envs,
             "threads": env.sim.threads,
             "substeps": nsub,
-            "machine": machine_info(),
+            "machine": machine_info(), "peak_rss_mb": peak_rss_mb(),
             "date": _now(),
             "mujoco": mujoco.__version__,
         }
@@ -283,7 +290,7 @@ def bench_learner(num_envs: int = 128, iterations: int = 5, threads: int | None 
             "iterations": len(steps),
             "threads": env.sim.threads,
             "torch_threads": torch.get_num_threads(),
-            "machine": machine_info(),
+            "machine": machine_info(), "peak_rss_mb": peak_rss_mb(),
             "date": _now(),
             "torch": torch.__version__,
         }
@@ -331,5 +338,5 @@ def bench_planner(seconds: float = 10.0, torch_threads: int = 1) -> dict[str, An
             "utd_ratio": spec.utd_ratio, "batch_size": spec.batch_size,
             "planner_env_steps_per_s": steps / env_elapsed,
             "planner_steps_per_s_at_utd": 1.0 / (1.0 / updates_per_s + env_elapsed / steps),
-            "torch_threads": torch_threads, "machine": machine_info(), "date": _now(),
+            "torch_threads": torch_threads, "machine": machine_info(), "peak_rss_mb": peak_rss_mb(), "date": _now(),
             "mujoco": mujoco.__version__, "torch": torch.__version__}
