@@ -23,7 +23,7 @@ def artifact_location(artifacts: Path) -> str:
 
 def git_commit(default: str = "unknown") -> str:
     try:
-        root = Path(__file__).resolve().parents[2]
+        root = Path(__file__).resolve().parents[1]  # hilma/tracking.py -> the checkout
         out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
                              timeout=5)
         if out.returncode != 0:

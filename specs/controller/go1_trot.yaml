@@ -6,5 +6,5 @@ seed: 0
 stages:
   - name: controller
     kind: train_controller
-    budget: {num_envs: 256, iterations: 4500, checkpoint_every: 50}
+    budget: {num_envs: 256, iterations: 5000, checkpoint_every: 50}
     eval_suite: controller-tracking
