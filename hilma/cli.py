@@ -165,11 +165,12 @@ def ship(job: str = typer.Argument(..., help="A job hash under ARTIFACTS/jobs, o
          name: str = typer.Option(..., help="Ship as pretrained:NAME."),
          spec: str = typer.Option(..., help="The shipped spec that produced it (for the retraining recipe)."),
          artifacts: Path = typer.Option(DEFAULT_ARTIFACTS),
-         to: Optional[Path] = typer.Option(None, help="Pretrained root (default: artifacts/pretrained).")) -> None:
+         to: Optional[Path] = typer.Option(None, help="Pretrained root (default: artifacts/pretrained)."),
+         note: str = typer.Option("", help="A paragraph for the report (provenance the record lacks).")) -> None:
     """Ship a completed job as pretrained:NAME (weights, spec, hash, reports)."""
     from hilma.run.ship import ship as do_ship
 
-    typer.echo(f"shipped to {do_ship(job, name, artifacts, spec, to)}")
+    typer.echo(f"shipped to {do_ship(job, name, artifacts, spec, to, note)}")
 
 
 @bench_app.command("env")

@@ -14,7 +14,7 @@ SHIPPED = ("result.json", "spec.json", "progress.json", "policy", "eval", "check
            "results.json", "plots", "prior_data.pt")
 
 
-def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None = None) -> Path:
+def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None = None, note: str = "") -> Path:
     """Copy the job (a hash under artifacts/jobs or a job directory) to <to or artifacts/pretrained>/NAME."""
     store = ArtifactStore(artifacts)
     src = Path(job) if Path(job).is_dir() else store.job_dir(job)
@@ -32,8 +32,29 @@ def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None =
         elif p.exists():
             shutil.copy2(p, dst / item)
     seed = (read_json(src / "spec.json") or {}).get("seed", "?")
-    atomic_write_bytes(dst / "REPORT.md", report(result, seed, name, spec_file).encode())
+    text = report(result, seed, name, spec_file) + lineage_section(src, store)
+    if note:
+        text += f"\n## Notes\n\n{note}\n"
+    atomic_write_bytes(dst / "REPORT.md", text.encode())
     return dst
+
+
+def lineage_section(src: Path, store: ArtifactStore) -> str:
+    """Budget extensions this job continued (hilma.run.jobs.controller.continue_from_lineage), oldest last."""
+    rows, d = [], src
+    while True:
+        progress = read_json(d / "progress.json") or {}
+        parent = progress.get("continued_from")
+        if not parent:
+            break
+        parent_dir = store.job_dir(parent)
+        spec = read_json(parent_dir / "spec.json") or {}
+        res = read_json(parent_dir / RESULT_FILE) or {}
+        budget = spec.get("stage", {}).get("budget", {}).get("iterations", "?")
+        rows.append(f"- continued `{d.name}` from job `{parent}` (budget {budget} iterations) at iteration "
+                    f"{progress.get('continued_at', '?')}; that job's commit: `{res.get('git_commit', 'not recorded')}`")
+        d = parent_dir
+    return ("## Lineage (budget extensions)\n\n" + "\n".join(rows) + "\n") if rows else ""
 
 
 def report(result: dict, seed, name: str, spec_file: str) -> str:
@@ -49,6 +70,9 @@ def report(result: dict, seed, name: str, spec_file: str) -> str:
     ev = result.get("eval")
     if ev:
         lines += ["## Evaluation", "", ev.get("summary", ""), ""]
+        lines += [f"- {k}: {ev[k]:.4f}" for k in ("ee_rms_m", "ee_rms_stance_m", "vx_rmse", "vy_rmse",
+                                                  "yaw_rate_rmse") if isinstance(ev.get(k), (int, float))]
+        lines += [f"- falls: {ev.get('falls')} of {ev.get('episodes')} episodes", ""]
     if result.get("table"):
         lines += ["## Evaluation", "", result["table"], ""]
     return "\n".join(lines)
