@@ -12,7 +12,7 @@ from hilma.eval.bench import bench_env, bench_learner
 
 ENV_NUMBERS = ("raw_physics_steps_per_s", "env_physics_steps_per_s", "policy_steps_per_s", "env_over_raw",
                "num_envs", "threads", "substeps")
-ENV_KEYS = {*ENV_NUMBERS, "machine", "date", "mujoco"}
+ENV_KEYS = {*ENV_NUMBERS, "machine", "date", "mujoco", "peak_rss_mb"}
 LEARNER_NUMBERS = ("collection_samples_per_s", "update_samples_per_s", "total_samples_per_s",
                    "collection_fraction", "num_envs", "num_steps_per_env", "iterations")
 

@@ -243,7 +243,7 @@ class NavLoadEnv:
         success = terms.success(dist, self.success_radius)
         terminated = fell | (success & self.terminate_on_success)
         truncated = ~terminated & (self.steps >= self.max_planner_steps)
-        self.prev_dist = dist
+        self.prev_dist = dist.copy()  # _start() rewrites prev_dist of reset envs in place
         info = {"success": success, "fell": fell, "elapsed_s": self.elapsed_s.copy(), "reward_terms": parts,
                 "load_goal_dist": dist}
         done = terminated | truncated
