@@ -59,7 +59,7 @@ def test_smoke_run_is_tracked_and_then_cached(tmp_path):
     heights = client.get_metric_history(child.info.run_id, "stand/trunk_height_m")
     assert heights and all(0.15 < m.value < 0.4 for m in heights)
     names = {a.path for a in client.list_artifacts(child.info.run_id)}
-    assert {"spec.json", "result.json"} <= names
+    assert {"spec.json", "result.json", "checkpoints"} <= names
 
     again = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", art)
     assert again.returncode == 0, again.stderr[-3000:]

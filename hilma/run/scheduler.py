@@ -55,8 +55,8 @@ def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, p
                    "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "mlflow_run_id": run.run_id})
     store.write_result(job.hash, result)
     run.artifact(job_dir / "result.json")
-    for name in result.get("artifacts", []):
-        run.artifact(job_dir / name)
+    for name in [*result.get("artifacts", []), "checkpoints"]:
+        run.artifact(job_dir / name, name if (job_dir / name).is_dir() else None)
     run.end()
     result["dir"] = str(job_dir)
     return result
