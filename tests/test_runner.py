@@ -70,14 +70,24 @@ def test_smoke_run_is_tracked_and_then_cached(tmp_path):
     assert f"stand            stand             {h}  completed" in listing.stdout
 
 
-def test_killed_worker_is_retried_and_resumes(tmp_path, write):
+def _start_long_stand(tmp_path, write, **popen_kw):
+    """A `hilma run` of a long stand job in the background, returned once its first checkpoint exists."""
     spec = write("long_stand.yaml", LONG_STAND)
     art = tmp_path / "art"
     job_dir = art / "jobs" / _job_hash(spec, "stand")
-    proc = subprocess.Popen([sys.executable, "-m", "hilma", "run", str(spec), "--artifacts", str(art)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen([sys.executable, "-m", "hilma", "run", str(spec), "--artifacts", str(art)], **popen_kw)
     try:
         _wait_for(lambda: (job_dir / "checkpoints" / "stand.pt").exists(), 120, "first checkpoint")
+    except BaseException:
+        proc.kill()
+        raise
+    return spec, art, job_dir, proc
+
+
+def test_killed_worker_is_retried_and_resumes(tmp_path, write):
+    spec, art, job_dir, proc = _start_long_stand(tmp_path, write, stdout=subprocess.PIPE,
+                                                 stderr=subprocess.STDOUT, text=True)
+    try:
         pid = int((job_dir / "attempts.log").read_text().split("pid=")[1].split()[0])
         os.kill(pid, signal.SIGKILL)  # the worker dies mid-job; Ray retries it
         output, _ = proc.communicate(timeout=300)
@@ -90,13 +100,9 @@ def test_killed_worker_is_retried_and_resumes(tmp_path, write):
 
 
 def test_killed_run_resumes_from_checkpoint(tmp_path, write):
-    spec = write("long_stand.yaml", LONG_STAND)
-    art = tmp_path / "art"
-    job_dir = art / "jobs" / _job_hash(spec, "stand")
-    proc = subprocess.Popen([sys.executable, "-m", "hilma", "run", str(spec), "--artifacts", str(art)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    spec, art, job_dir, proc = _start_long_stand(tmp_path, write, stdout=subprocess.DEVNULL,
+                                                 stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        _wait_for(lambda: (job_dir / "checkpoints" / "stand.pt").exists(), 120, "first checkpoint")
         time.sleep(1.0)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the whole run (driver, Ray, workers) is killed

@@ -6,9 +6,9 @@ import os
 from pathlib import Path
 
 from hilma.errors import HilmaUserError
+from hilma.spec.catalog import PROJECT_ROOT
 from hilma.storage import atomic_write_json, read_json
 
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
 PRETRAINED_ROOT = PROJECT_ROOT / "artifacts" / "pretrained"  # shipped policies, committed with the code
 RESULT_FILE = "result.json"
 CHECKPOINT_DIR = "checkpoints"
