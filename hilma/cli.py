@@ -152,12 +152,20 @@ def eval_cmd(suite: str = typer.Option(..., help="Suite name (specs/suites/) or 
              as_json: bool = typer.Option(False, "--json"),
              video: Optional[Path] = typer.Option(None, help="Write an MP4 of the first episode here."),
              plots: Optional[Path] = typer.Option(None, help="Write plots into this folder."),
-             smoke: bool = typer.Option(False, help="Shrink the suite to one short episode.")) -> None:
+             smoke: bool = typer.Option(False, help="Shrink the suite to one short episode."),
+             tracking_uri: Optional[str] = typer.Option(None, help="MLflow tracking URI (default: sqlite in "
+                                                        "artifacts)."),
+             track: bool = typer.Option(True, help="Log results, videos and plots to MLflow (hilma-eval).")) -> None:
     """Evaluate policies on a suite."""
-    from hilma.eval.cli_eval import evaluate_cli
+    from hilma.eval.cli_eval import EVAL_EXPERIMENT as EVAL_EXPERIMENT_NAME
+    from hilma.eval.cli_eval import evaluate_cli, track_evaluation
 
     out = evaluate_cli(suite, policy or [], artifacts, video=video, plots=plots, smoke=smoke)
+    if track:
+        out["mlflow_run_id"] = track_evaluation(out, artifacts, tracking_uri, plots)
     typer.echo(json.dumps(out, indent=2) if as_json else out.get("table", json.dumps(out, indent=2)))
+    if track and not as_json:
+        typer.echo(f"logged to MLflow (experiment {EVAL_EXPERIMENT_NAME}, run {out['mlflow_run_id']})")
 
 
 @app.command()
@@ -193,11 +201,11 @@ def bench_learner(num_envs: int = 128, iterations: int = 5, as_json: bool = type
 
 
 @bench_app.command("planner")
-def bench_planner(seconds: float = 10.0, as_json: bool = typer.Option(False, "--json")) -> None:
-    """DroQ update speed with the paper's NavLoad networks, and NavLoad planner env steps/s."""
+def bench_planner(seconds: float = 10.0, num_envs: int = 16, as_json: bool = typer.Option(False, "--json")) -> None:
+    """DroQ update speed with the paper's NavLoad networks, NavLoad env steps/s, serial vs pipelined."""
     from hilma.eval.bench import bench_planner as run
 
-    out = run(seconds=seconds)
+    out = run(seconds=seconds, num_envs=num_envs)
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 

@@ -57,8 +57,8 @@ def test_bench_env_cli_prints_json():
 def test_bench_planner_reports_positive_rates():
     from hilma.eval.bench import bench_planner
 
-    out = bench_planner(seconds=0.4)
+    out = bench_planner(seconds=0.8, num_envs=2)
     for key in ("droq_updates_per_s", "droq_critic_steps_per_s", "planner_env_steps_per_s",
-                "planner_steps_per_s_at_utd"):
+                "serial_planner_steps_per_s", "pipelined_planner_steps_per_s", "pipelined_over_serial"):
         assert out[key] > 0 and math.isfinite(out[key]), key
     assert out["droq_critic_steps_per_s"] == pytest.approx(out["droq_updates_per_s"] * out["utd_ratio"])

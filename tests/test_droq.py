@@ -188,3 +188,31 @@ def test_droq_learns_a_tiny_continuous_task():
     random_return = _mean_return(lambda o: torch.rand(1, generator=rand_g) * 2 - 1)
     learned = _mean_return(lambda o: agent.act(o, deterministic=True))
     assert learned > random_return / 2, (learned, random_return)  # ~-0.9 vs ~-5.3 over seeds 0-7
+
+
+def test_pipelined_planner_training_equals_in_process(tmp_path):
+    """With two cores the env steps in a child process during the update; the trained planner is identical."""
+    from conftest import SPECS
+    from hilma.compile import compile_experiment
+    from hilma.run.context import JobContext
+    from hilma.run.jobs.navload import PLANNER_FILE, run_planner_job
+    from hilma.run.store import ArtifactStore
+    from hilma.spec.catalog import load_experiment
+    from hilma.storage import load_checkpoint
+
+    sets = ["budget.num_envs=2", "budget.env_steps=24", "algorithm.warmup_steps=8", "algorithm.batch_size=16",
+            "algorithm.utd_ratio=2"]
+    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", [f"stages.base_planner.{s}" for s in sets])
+    graph = compile_experiment(exp, suites, smoke=False)
+    job = graph.job("base_planner")
+    controller = ArtifactStore(tmp_path / "art").result(graph.job("controller").hash)  # pretrained:go1_trot
+    assert controller is not None
+    out = {}
+    for cpus in (1, 2):
+        ctx = JobContext(job=job, dir=tmp_path / str(cpus), inputs={"controller": controller}, run=None,
+                         num_cpus=cpus)
+        out[cpus] = (run_planner_job(ctx), load_checkpoint(ctx.dir / PLANNER_FILE)["actor_state_dict"])
+    assert out[1][0]["planner_steps"] == out[2][0]["planner_steps"] == 24
+    assert out[1][0]["episodes"] == out[2][0]["episodes"]
+    for k, v in out[1][1].items():
+        assert torch.equal(v, out[2][1][k]), k

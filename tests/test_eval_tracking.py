@@ -137,6 +137,19 @@ def test_cli_eval_json(job, tmp_path):
     assert (tmp_path / "plots" / "foot_tracking.png").exists()
     if rendered:  # MP4 where an ffmpeg binary exists, else the GIF fallback
         assert r["video"].endswith((".mp4", ".gif")) and Path(r["video"]).stat().st_size > 1000
+    # the evaluation is an MLflow run of its own (real store, read back): metrics, video, plots, JSON
+    from hilma.tracking import client, default_tracking_uri
+
+    c = client(default_tracking_uri(job["root"]))
+    run = c.get_run(data["mlflow_run_id"])
+    assert run.info.status == "FINISHED" and run.data.tags["hilma.suite"] == "controller-tracking"
+    key = next(k for k in run.data.metrics if k.endswith("/ee_rms_m"))
+    assert run.data.metrics[key] == pytest.approx(r["ee_rms_m"])
+    logged = {f.path for f in c.list_artifacts(run.info.run_id)}
+    assert {"plots", "eval.json"} <= logged
+    assert [f.path for f in c.list_artifacts(run.info.run_id, "plots")] == ["plots/foot_tracking.png"]
+    if rendered:
+        assert [f.path for f in c.list_artifacts(run.info.run_id, "video")] == [f"video/{Path(r['video']).name}"]
 
 
 def test_cli_eval_errors(job):

@@ -129,3 +129,21 @@ def test_missing_kind_is_explained(write):
     with pytest.raises(HilmaUserError) as err:
         load_spec(Experiment, path)
     assert f"{path}:6: stages[0].algorithm: needs a `kind` field" in str(err.value)
+
+
+def test_reward_overrides_merge_term_by_term_and_are_checked(write):
+    task = NavLoadTask(rewards={"close_load": {"weight": 0.5}})
+    assert task.rewards["close_load"].weight == 0.5 and task.rewards["close_load"].params == {"sigma_per_m": 1.0}
+    assert task.rewards["move_load"] == NavLoadTask().rewards["move_load"]  # the other terms stay
+    loco = LocomotionTask(rewards={"foot_tracking": {"params": {"sigma_per_m": 10.0}}})
+    assert loco.rewards["foot_tracking"].weight == 2.0 and loco.rewards["foot_tracking"].params["sigma_per_m"] == 10
+    assert LocomotionTask().model_dump() == LocomotionTask(rewards={}).model_dump()  # hashes of old specs hold
+    path = write("t.yaml", "name: x\nstages:\n  - name: c\n    kind: train_controller\n    task:\n"
+                           "      kind: locomotion\n      rewards:\n        foot_tracking: {weight: 1, params: {}}\n"
+                           "        fly: {weight: 1}\n      terminations: {tilt: {max_deg: 3}}\n")
+    with pytest.raises(HilmaUserError) as err:
+        load_spec(Experiment, path)
+    text = str(err.value)
+    assert f"{path}:7: stages[0].task.rewards: fly: unknown reward term" in text
+    assert f"{path}:10: stages[0].task.terminations: tilt: missing parameter(s) max_rad; tilt: unknown " \
+           "parameter(s) max_deg (takes: max_rad)" in text

@@ -112,6 +112,7 @@ class ControllerEnv(VecEnv):
         self.friction = np.ones(n)
         self.latched_world = np.zeros((n, 4, 3))
         self.was_swing = np.zeros((n, 4), dtype=bool)
+        self._refs_ahead: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # see _update_targets_fp
         self.is_swing = np.zeros((n, 4), dtype=bool)
         self.phi = np.zeros(n)
         self.target_fp = np.zeros((n, 4, 3))
@@ -164,9 +165,11 @@ class ControllerEnv(VecEnv):
     def _rpy(self) -> np.ndarray:
         return quat_to_rpy(self.sim.qpos[:, 3:7])
 
-    def _references(self, ids: np.ndarray | slice = slice(None)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """CPG + Bezier foot references (footprint frame) of envs `ids` at their gait clock: (ref, is_swing, phi)."""
-        phi = gait_phase(self.t[ids], self.cfg.gait.period_s)
+    def _references(self, ids: np.ndarray | slice = slice(None),
+                    t: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """CPG + Bezier foot references (footprint frame) of envs `ids` at their gait clock (or at `t`):
+        (ref, is_swing, phi)."""
+        phi = gait_phase(self.t[ids] if t is None else t, self.cfg.gait.period_s)
         legs = pair_params_to_legs(self.bezier_pairs[ids])
         ref, is_swing, s = reference_foot_targets(
             phi, self.command[ids], legs, period_s=self.cfg.gait.period_s, step_height_m=self.cfg.gait.step_height_m,
@@ -190,7 +193,9 @@ class ControllerEnv(VecEnv):
         self.foot_fp = world_to_footprint(self.sensordata_feet, self.base_xy, self.rpy[:, 2])
 
     def _update_targets_fp(self) -> None:
-        ref, is_swing, phi = self._references()
+        # The IK feedforward computed these references one step ahead, at this very clock and command.
+        ref, is_swing, phi = self._refs_ahead if self._refs_ahead is not None else self._references()
+        self._refs_ahead = None
         touchdown = self.was_swing & ~is_swing
         # Stance feet should not move: their reference is where the foot touched down (world frame).
         self.latched_world[touchdown] = self.sensordata_feet[touchdown]
@@ -283,10 +288,8 @@ class ControllerEnv(VecEnv):
         return np.clip(targets, self.joint_low, self.joint_high)
 
     def target_fp_next(self) -> np.ndarray:
-        saved_t = self.t
-        self.t = saved_t + self.dt
-        ref, is_swing, _ = self._references()
-        self.t = saved_t
+        self._refs_ahead = self._references(t=self.t + self.dt)
+        ref, is_swing, _ = self._refs_ahead
         latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
         # A foot about to touch down keeps its swing reference; one about to lift off its stance point.
         return np.where(is_swing[..., None], ref, np.where(self.is_swing[..., None], ref, latched_fp))
@@ -358,6 +361,7 @@ class ControllerEnv(VecEnv):
         """A planner's goal for every env: Bezier points (N,2,7) of both pairs and the CPG command (N,3)."""
         self.bezier_pairs[:] = bezier_pairs
         self.command[:] = command
+        self._refs_ahead = None
 
     def _resample_and_push(self) -> None:
         due = np.nonzero(self.resample_timer <= 0)[0] if self.cfg.resample_goals else ()

@@ -155,6 +155,9 @@ class NavLoadEnv:
             qpos[j, a + 3:a + 7] = (1.0, 0.0, 0.0, 0.0)
             self.goal[i] = ep.goal_xy
 
+    def close(self) -> None:
+        self.ctrl.sim.close()
+
     def reset(self) -> np.ndarray:
         self.ctrl.reset_all()
         self._start(np.arange(self.num_envs))

@@ -299,44 +299,78 @@ def bench_learner(num_envs: int = 128, iterations: int = 5, threads: int | None 
         env.sim.close()
 
 
-def bench_planner(seconds: float = 10.0, torch_threads: int = 1) -> dict[str, Any]:
-    """DroQ with the paper's NavLoad sizes (obs 16, act 17, critic [256, 128] x 2, batch 256, UTD 20):
-    critic steps/s and whole updates/s on random data, and planner env steps/s of the NavLoad env
-    (training sim, one env, a zero-action controller) -- the two costs of one planner step."""
+def _zero_controller(obs: torch.Tensor) -> torch.Tensor:
+    return torch.zeros(obs.shape[0], 12)
+
+
+def bench_navload_env(num_envs: int, sim_threads: int | None = None):
+    """The NavLoad planner env of the shipped controller spec (training sim) over a zero-action controller
+    (top-level, so that a SubprocEnv child can build it)."""
     from hilma.envs.navload import NavLoadDomain, NavLoadEnv
-    from hilma.learn.droq import DroQ
-    from hilma.learn.replay import ReplayBuffer
-    from hilma.spec.algorithm import DroQSpec
     from hilma.spec.observation import ObservationSpec
     from hilma.spec.task import NavLoadTask
 
+    exp, stage = controller_spec()
+    sim = exp.sim if sim_threads is None else exp.sim.model_copy(update={"threads": sim_threads})
+    task = NavLoadTask()
+    return NavLoadEnv(robot=exp.robot, gait=exp.gait, residual=exp.residual, task=task,
+                      observation=ObservationSpec(history_steps=0, privileged_critic=False),
+                      controller_task=stage.task, controller_observation=stage.observation,
+                      controller_policy=_zero_controller, domain=NavLoadDomain.training(sim, task), num_envs=num_envs)
+
+
+def bench_planner(seconds: float = 10.0, num_envs: int = 16, torch_threads: int = 1) -> dict[str, Any]:
+    """DroQ with the paper's NavLoad sizes (act 17, critic [256, 128] x 2, batch 256, UTD 20) and the NavLoad
+    planner env (training sim, `num_envs` envs, one swing phase per step, a zero-action controller):
+    - droq_updates_per_s: whole updates (UTD critic steps + actor + temperature) on random data;
+    - planner_env_steps_per_s: env.step calls x num_envs per second, in process (the spec's MuJoCo threads);
+    - serial vs pipelined: one env step + one update per round, in process one after the other, or with
+      the env in a SubprocEnv child (one thread) stepping while the update runs (what train_planner does
+      with two cores); planner steps/s = rounds/s x num_envs.
+    Each of the four timings gets a quarter of `seconds`."""
+    from hilma.envs.subproc import SubprocEnv
+    from hilma.learn.droq import DroQ
+    from hilma.learn.replay import ReplayBuffer
+    from hilma.spec.algorithm import DroQSpec
+
     old = torch.get_num_threads()
     torch.set_num_threads(torch_threads)
+    part = seconds / 4
     try:
         spec = DroQSpec()
-        agent = DroQ(16, 17, spec, seed=0)
-        buf = ReplayBuffer(10_000, 16, 17)
+        env = bench_navload_env(num_envs)
+        obs_dim, act_dim = env.obs_dim, env.act_dim
+        agent = DroQ(obs_dim, act_dim, spec, seed=0)
+        buf = ReplayBuffer(10_000, obs_dim, act_dim)
         g = torch.Generator().manual_seed(0)
-        buf.add(torch.randn(10_000, 16, generator=g), torch.rand(10_000, 17, generator=g) * 2 - 1,
-                torch.randn(10_000, generator=g), torch.randn(10_000, 16, generator=g), torch.zeros(10_000))
-        agent.update(lambda n: buf.sample(n, g))  # warm-up
-        calls, elapsed = _timed_calls(lambda _: agent.update(lambda n: buf.sample(n, g)), seconds / 2)
-        exp, stage = controller_spec()
-        task = NavLoadTask()
-        env = NavLoadEnv(robot=exp.robot, gait=exp.gait, residual=exp.residual, task=task,
-                         observation=ObservationSpec(history_steps=0, privileged_critic=False),
-                         controller_task=stage.task, controller_observation=stage.observation,
-                         controller_policy=lambda o: torch.zeros(o.shape[0], 12),
-                         domain=NavLoadDomain.training(exp.sim, task), num_envs=1)
-        zero = np.zeros((1, 17))
-        steps, env_elapsed = _timed_calls(lambda _: env.step(zero), seconds / 2)
-        env.ctrl.sim.close()
+        buf.add(torch.randn(10_000, obs_dim, generator=g), torch.rand(10_000, act_dim, generator=g) * 2 - 1,
+                torch.randn(10_000, generator=g), torch.randn(10_000, obs_dim, generator=g), torch.zeros(10_000))
+        update = lambda *_: agent.update(lambda n: buf.sample(n, g))  # noqa: E731
+        update()  # warm-up
+        calls, elapsed = _timed_calls(update, part)
+        zero = np.zeros((num_envs, act_dim))
+        env.step(zero)
+        steps, env_elapsed = _timed_calls(lambda _: env.step(zero), part)
+        serial_rounds, serial_elapsed = _timed_calls(lambda _: (env.step(zero), update()), part)
+        env.close()
+        with SubprocEnv(bench_navload_env, num_envs=num_envs, sim_threads=1) as child:
+            child.step(zero)
+
+            def pipelined_round(_):
+                child.step_async(zero)
+                update()
+                child.step_wait()
+
+            pipe_rounds, pipe_elapsed = _timed_calls(pipelined_round, part)
     finally:
         torch.set_num_threads(old)
     updates_per_s = calls / elapsed
+    serial = serial_rounds * num_envs / serial_elapsed
+    pipelined = pipe_rounds * num_envs / pipe_elapsed
     return {"droq_updates_per_s": updates_per_s, "droq_critic_steps_per_s": updates_per_s * spec.utd_ratio,
-            "utd_ratio": spec.utd_ratio, "batch_size": spec.batch_size,
-            "planner_env_steps_per_s": steps / env_elapsed,
-            "planner_steps_per_s_at_utd": 1.0 / (1.0 / updates_per_s + env_elapsed / steps),
+            "utd_ratio": spec.utd_ratio, "batch_size": spec.batch_size, "num_envs": num_envs,
+            "planner_env_steps_per_s": steps * num_envs / env_elapsed,
+            "serial_planner_steps_per_s": serial, "pipelined_planner_steps_per_s": pipelined,
+            "pipelined_over_serial": pipelined / serial,
             "torch_threads": torch_threads, "machine": machine_info(), "peak_rss_mb": peak_rss_mb(), "date": _now(),
             "mujoco": mujoco.__version__, "torch": torch.__version__}

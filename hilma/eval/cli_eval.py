@@ -8,7 +8,9 @@ from typing import Any
 
 from hilma.errors import HilmaUserError
 from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root
-from hilma.storage import read_json
+from hilma.storage import atomic_write_json, read_json
+
+EVAL_EXPERIMENT = "hilma-eval"  # the MLflow experiment that holds every `hilma eval`
 
 
 def _per_policy(path: Path | None, index: int, res, many: bool, folder: bool) -> Path | None:
@@ -98,3 +100,41 @@ def _evaluate_navload(suite, policies: list[str], artifacts: Path, video, plots,
                        suite.success_radius_m)
         results.append(out)
     return {"suite": suite.name, "smoke": smoke, "results": results, "table": results_table(results)[0]}
+
+
+def track_evaluation(out: dict[str, Any], artifacts: Path, tracking_uri: str | None,
+                     plots: Path | None = None) -> str:
+    """Log one `hilma eval` as an MLflow run: a scalar metric per result field, videos, plots, the JSON.
+
+    Metric keys are `<index>-<policy>/<field>` so runs of several policies compare in the MLflow UI.
+    Returns the run id.
+    """
+    import math
+    import re
+    import tempfile
+
+    from hilma import tracking
+
+    uri = tracking_uri or tracking.default_tracking_uri(artifacts)
+    policies = [str(r.get("policy", "?")) for r in out["results"]]
+    run = tracking.Run.create(uri, EVAL_EXPERIMENT, Path(artifacts), f"eval {out['suite']}",
+                              {"hilma.suite": out["suite"], "hilma.policies": ", ".join(policies)[:5000],
+                               "hilma.smoke": str(out.get("smoke", False)),
+                               "hilma.git_commit": tracking.git_commit(), "hilma.job_kind": "eval"})
+    try:
+        for i, (name, res) in enumerate(zip(policies, out["results"])):
+            tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{i}-{name}")
+            run.metrics({f"{tag}/{k}": v for k, v in res.items() if isinstance(v, (int, float))
+                         and not isinstance(v, bool) and math.isfinite(v)}, 0)
+            if res.get("video"):
+                run.artifact(res["video"], "video")
+        if plots is not None:
+            run.artifact(plots, "plots")
+        with tempfile.TemporaryDirectory() as tmp:
+            atomic_write_json(Path(tmp) / "eval.json", out)
+            run.artifact(Path(tmp) / "eval.json")
+        run.end()
+    except BaseException:
+        run.end("FAILED")
+        raise
+    return run.run_id

@@ -58,7 +58,7 @@ def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray]
         from hilma.eval.video import write_video
 
         video = str(write_video(env.ctrl.model, np.asarray(recorded), Path(video_path), policy_dt_s=env.dt_ctrl))
-    env.ctrl.sim.close()
+    env.close()
     done = [r for r in rows if r is not None]
     wins = [r for r in done if r["success"]]
     return {"policy": policy_name, "task": "navload", "domain": domain_name,

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import inspect
+from typing import Any, Callable
+
 from pydantic import Field
 
 from hilma.spec.base import Finite, Spec
@@ -16,3 +19,43 @@ class RewardTerm(Spec):
 
 def term(weight: float, **params: float) -> RewardTerm:
     return RewardTerm(weight=weight, params=params)
+
+
+def merge_terms(defaults: dict[str, RewardTerm], given: Any) -> Any:
+    """A spec's `rewards:` overrides the default terms one by one: `close_load: {weight: 0.5}` changes that
+    weight and keeps the term's parameters and every other term. Weight 0 switches a term off."""
+    if not isinstance(given, dict):
+        return given  # pydantic reports the type error
+    out: dict[str, Any] = {k: v.model_dump() for k, v in defaults.items()}
+    for name, t in given.items():
+        if isinstance(t, dict) and name in out:
+            params = t.get("params")
+            out[name] = {**out[name], **t,
+                         "params": {**out[name]["params"], **params} if isinstance(params, dict) else
+                         (out[name]["params"] if params is None else params)}
+        elif isinstance(t, RewardTerm) and name in out:
+            out[name] = t.model_dump()
+        else:
+            out[name] = t
+    return out
+
+
+def check_terms(terms: dict[str, Any], registry: dict[str, Callable[..., Any]], what: str = "reward term") -> None:
+    """Every term names a function of `registry` and gives exactly the parameters it takes (after the state)."""
+    problems = []
+    for name, t in terms.items():
+        fn = registry.get(name)
+        if fn is None:
+            problems.append(f"{name}: unknown {what} (known: {', '.join(sorted(registry))})")
+            continue
+        params = t.params if isinstance(t, RewardTerm) else t
+        sig = list(inspect.signature(fn).parameters.values())[1:]
+        required = {p.name for p in sig if p.default is inspect.Parameter.empty}
+        missing, unknown = sorted(required - set(params)), sorted(set(params) - {p.name for p in sig})
+        if missing:
+            problems.append(f"{name}: missing parameter(s) {', '.join(missing)}")
+        if unknown:
+            problems.append(f"{name}: unknown parameter(s) {', '.join(unknown)} "
+                            f"(takes: {', '.join(p.name for p in sig) or 'none'})")
+    if problems:
+        raise ValueError("; ".join(problems))

@@ -49,7 +49,7 @@ class NavLoadSuite(Spec):
         timestep_s=0.001, substeps=20, cone="elliptic", impratio=10.0, foot_condim=6,
         iterations=50, floor_friction=0.8,
     )
-    load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.34, 0.28, 0.24)
+    load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.28, 0.22, 0.17)
     load_mass_kg: PositiveFloat = 2.0
     load_friction: PositiveFloat = 0.65
     load_chamfer: bool = Field(default=True, description="Not a perfect cube: bevelled edges (a mesh-free hull).")

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Range, Spec, rng, tagged_union
-from hilma.spec.reward import RewardTerm, term
+from hilma.spec.reward import RewardTerm, check_terms, merge_terms, term
+
+
+def _default_rewards(cls) -> dict[str, RewardTerm]:
+    return cls.model_fields["rewards"].default_factory()
 
 
 class LocomotionTask(Spec):
@@ -48,14 +52,37 @@ class LocomotionTask(Spec):
         }
     )
 
+    @field_validator("rewards", mode="before")
+    @classmethod
+    def _merge_rewards(cls, v):
+        return merge_terms(_default_rewards(cls), v)
+
+    @field_validator("rewards")
+    @classmethod
+    def _check_rewards(cls, v):
+        from hilma.envs import locomotion_terms
+
+        check_terms(v, locomotion_terms.REWARD_TERMS)
+        return v
+
+    @field_validator("terminations")
+    @classmethod
+    def _check_terminations(cls, v):
+        from hilma.envs import locomotion_terms
+
+        check_terms(v, locomotion_terms.TERMINATION_TERMS, "termination term")
+        return v
+
 
 class NavLoadTask(Spec):
     """Push a load (a box) into a goal disc (paper Sec. V-A)."""
 
     kind: Literal["navload"] = "navload"
     episode_length_s: PositiveFloat = 30.0
-    # [choice] A box a Go1 can push with its front legs and body: knee-high, light enough to slide.
-    load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.30, 0.30, 0.25)
+    # [choice] "A small yet relatively heavy box" pushed with the front legs (Sec. III): 15 cm tall, so the
+    # trunk (its underside ~0.23 m up) clears it. A 25 cm box meets the trunk's lower edge and the robot
+    # climbs onto it and falls at any walking speed (measured with the shipped controller).
+    load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.25, 0.25, 0.15)
     load_mass_kg: PositiveFloat = 1.5
     load_friction: PositiveFloat = 0.5
     robot_start_behind_load_m: PositiveFloat = 1.0
@@ -64,9 +91,24 @@ class NavLoadTask(Spec):
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "move_load": term(10.0),  # d_{k-1} - d_k, metres per planner step
-            "close_load": term(0.1, sigma_per_m=1.0),  # exp(-sigma_load * d_robot_load)
+            # exp(-sigma_load * d_robot_load). [choice] weight 0.5: at 0.1 the approach signal is lost under
+            # DroQ's entropy bonus and the base planner learned ~3x slower (measured, BENCHMARKS.md).
+            "close_load": term(0.5, sigma_per_m=1.0),
         }
     )
+
+    @field_validator("rewards", mode="before")
+    @classmethod
+    def _merge_rewards(cls, v):
+        return merge_terms(_default_rewards(cls), v)
+
+    @field_validator("rewards")
+    @classmethod
+    def _check_rewards(cls, v):
+        from hilma.envs import navload_terms
+
+        check_terms(v, navload_terms.REWARD_TERMS)
+        return v
 
 
 class DribbleTask(Spec):

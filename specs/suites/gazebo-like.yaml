@@ -12,7 +12,7 @@ sim:
   foot_condim: 6
   iterations: 50
   floor_friction: 0.8
-load_size_m: [0.34, 0.28, 0.24]
+load_size_m: [0.28, 0.22, 0.17]
 load_mass_kg: 2.0
 load_friction: 0.65
 load_chamfer: true

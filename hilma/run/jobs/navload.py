@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from functools import partial
 from pathlib import Path
@@ -11,6 +12,7 @@ import numpy as np
 import torch
 
 from hilma.envs.navload import NavLoadDomain, NavLoadEnv
+from hilma.envs.subproc import SubprocEnv
 from hilma.errors import HilmaUserError, NotImplementedInHilma
 from hilma.eval.navload import plot_paths, results_table, run_protocol
 from hilma.eval.policy_ref import controller_stage, load_policy
@@ -67,6 +69,14 @@ def env_factory(job_spec: dict, controller_dir: Path, domain: NavLoadDomain, tas
                    seed=int(job_spec["seed"]))
 
 
+def make_planner_env(job_spec: dict, controller_dir: Path, domain: NavLoadDomain, task: NavLoadTask,
+                     observation: ObservationSpec, num_envs: int, sim_threads: int | None = None) -> NavLoadEnv:
+    """A NavLoadEnv from plain, picklable arguments (what a SubprocEnv child builds)."""
+    if sim_threads is not None:
+        domain = dataclasses.replace(domain, sim=domain.sim.model_copy(update={"threads": sim_threads}))
+    return env_factory(job_spec, controller_dir, domain, task, observation)(num_envs=num_envs)
+
+
 def require_navload(stage) -> None:
     if stage.task.kind != "navload":
         raise NotImplementedInHilma(f"job {stage.name!r}: {stage.task.kind} planners are not implemented yet")
@@ -103,9 +113,21 @@ def run_planner_job(ctx: JobContext) -> dict[str, Any]:
     if alg.kind == "ppo":
         raise NotImplementedInHilma(f"job {stage.name!r}: PPO planners (Dribble, StepOStone) are not implemented yet")
     controller = ctx.inputs[stage.controller]
-    make_env = env_factory(ctx.job.spec, Path(controller["dir"]), domain_for(ctx.job.spec, stage.domain, stage.task),
-                           stage.task, stage.observation)
-    env = make_env(num_envs=stage.budget.num_envs)
+    env_args = dict(job_spec=ctx.job.spec, controller_dir=Path(controller["dir"]),
+                    domain=domain_for(ctx.job.spec, stage.domain, stage.task), task=stage.task,
+                    observation=stage.observation, num_envs=stage.budget.num_envs)
+    # With two cores the env steps in a child process while the learner updates: the same numbers, sooner.
+    pipelined = ctx.num_cpus >= 2
+    env = SubprocEnv(make_planner_env, **env_args, sim_threads=1) if pipelined else make_planner_env(**env_args)
+    try:
+        return _train_planner(ctx, env, controller, pipelined)
+    finally:
+        env.close()
+
+
+def _train_planner(ctx: JobContext, env, controller: dict, pipelined: bool) -> dict[str, Any]:
+    stage = ctx.stage
+    alg = stage.algorithm
     agent = DroQ(env.obs_dim, env.act_dim, alg, seed=ctx.seed)
     rlpd = alg.kind == "rlpd"
     total = alg.online_steps if rlpd else (stage.budget.env_steps or 1)
@@ -138,7 +160,17 @@ def run_planner_job(ctx: JobContext) -> dict[str, Any]:
             action = rng.uniform(-1, 1, size=(env.num_envs, env.act_dim)).astype(np.float32)
         else:
             action = agent.act(obs).numpy()
-        next_obs, reward, terminated, truncated, info = env.step(action)
+        # The update sees the transitions collected so far, not the one of this step (that one is still in
+        # flight when pipelined): pipelined and in-process runs are the same computation.
+        if pipelined:
+            env.step_async(action)
+        else:
+            result = env.step(action)
+        if step >= alg.warmup_steps and len(online) >= 1:
+            losses = agent.update(sample)
+        if pipelined:
+            result = env.step_wait()
+        next_obs, reward, terminated, truncated, info = result
         online.add(obs, action, reward, info["final_obs"], terminated.astype(np.float32))
         ep_return += reward
         for i in np.nonzero(terminated | truncated)[0]:
@@ -148,8 +180,6 @@ def run_planner_job(ctx: JobContext) -> dict[str, Any]:
             ep_return[i] = 0.0
         obs = next_obs
         step += 1
-        if step >= alg.warmup_steps and len(online) >= 1:
-            losses = agent.update(sample)
         if step % stage.budget.checkpoint_every == 0 or step == total:
             stats["wall_s"] += time.time() - t0
             t0 = time.time()
@@ -169,7 +199,6 @@ def run_planner_job(ctx: JobContext) -> dict[str, Any]:
                     f"return(last 20) {np.mean(stats['returns'][-20:]) if stats['returns'] else 0:.2f}  "
                     f"{rate:.1f} steps/s  ETA {(total - step) / max(rate, 1e-9) / 60:.1f} min")
     save_planner(ctx.dir / PLANNER_FILE, agent, env.obs_dim, env.act_dim)
-    env.ctrl.sim.close()
     samples = step * env.num_envs
     return {"samples": samples, "planner_steps": step, "train_wall_s": round(stats["wall_s"], 1),
             "episodes": stats["episodes"], "train_success_rate": stats["successes"] / max(stats["episodes"], 1),
@@ -214,7 +243,7 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
             atomic_torch_save(buffer.state_dict(), ckpt)
             ctx.log(f"{len(buffer):,}/{stage.transitions:,} transitions in {stage.domain}")
     atomic_torch_save(buffer.state_dict(), ctx.dir / PRIOR_FILE)
-    env.ctrl.sim.close()
+    env.close()
     return {"transitions": len(buffer), "samples": len(buffer), "domain": stage.domain, "episodes": episodes,
             "episode_successes": successes, "collect_wall_s": round(time.time() - t0, 1),
             "summary": f"{len(buffer):,} transitions from {stage.policy} in {stage.domain}"}
