@@ -8,7 +8,9 @@ stages:
   - name: base_planner
     kind: train_planner
     controller: controller
-    task: {kind: navload}
+    # [choice] robot_frame_obs: the paper's global-frame positions plus load - robot and goal - load in the
+    # robot's heading frame (the frame of the CPG commands); see NavLoadTask.robot_frame_obs.
+    task: {kind: navload, robot_frame_obs: true}
     # [choice] init_temperature 0.01 (WITP: 0.1): NavLoad's rewards are ~0.1-0.5 per planner step, and at
     # 0.1 the entropy bonus made up ~90% of Q for the first 6,000 updates (the policy stayed random).
     algorithm: {kind: droq, init_temperature: 0.01, warmup_steps: 100, buffer_size: 500000}
@@ -24,7 +26,7 @@ stages:
   - name: rlpd_planner
     kind: train_planner
     controller: controller
-    task: {kind: navload}
+    task: {kind: navload, robot_frame_obs: true}  # must observe what the prior data holds
     # RLPD starts from prior data, so it learns from its first online step (no random warm-up).
     algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01}
     domain: gazebo-like

@@ -20,9 +20,9 @@ from hilma.spec.sim import SimSpec
 from hilma.spec.task import NavLoadTask
 
 
-def make_env(domain: NavLoadDomain | None = None, num_envs=2, **kw) -> NavLoadEnv:
+def make_env(domain: NavLoadDomain | None = None, num_envs=2, task: NavLoadTask | None = None, **kw) -> NavLoadEnv:
     stage = ControllerStage(name="c")
-    task = NavLoadTask()
+    task = task or NavLoadTask()
     return NavLoadEnv(robot=RobotSpec(), gait=GaitSpec(), residual=ResidualSpec(), task=task,
                       observation=ObservationSpec(history_steps=0, privileged_critic=False),
                       controller_task=stage.task, controller_observation=stage.observation,
@@ -54,6 +54,20 @@ def test_planner_step_lasts_one_swing_and_observes_the_layout():
     t0 = env.ctrl.clock
     env.step(np.zeros((2, 17)))
     assert 0.2 <= env.ctrl.clock - t0 <= 0.3  # one swing phase, T_g / 2 = 0.25 s
+
+
+def test_robot_frame_observation_rotates_the_global_positions():
+    from hilma.envs.navload import Episode
+
+    # robot at the origin facing +y (yaw 90 deg), load 1 m along +x, goal 1 m beyond the load along +y
+    ep = Episode(robot_xy_yaw=(0.0, 0.0, np.pi / 2), load_xy=(1.0, 0.0), goal_xy=(1.0, 1.0))
+    env = make_env(task=NavLoadTask(robot_frame_obs=True), num_envs=1, episodes=[ep])
+    obs = env.reset()
+    sl = env.obs_layout.slices()
+    assert obs.shape == (1, 20) and env.obs_layout.size == 20
+    np.testing.assert_allclose(obs[0, sl["load_minus_robot_heading_frame"]], [0.0, -1.0], atol=0.02)  # on the right
+    np.testing.assert_allclose(obs[0, sl["goal_minus_load_heading_frame"]], [1.0, 0.0], atol=0.02)  # straight ahead
+    np.testing.assert_allclose(obs[0, sl["goal_pos"]], [1.0, 1.0])  # the paper's global frame is still there
 
 
 def test_reward_terms():

@@ -35,4 +35,7 @@ def test_navload_rlpd_smoke_run(tmp_path):
 
     ev = hilma("eval", "--suite", "gazebo-like", "--artifacts", art, "--smoke", "--json")
     assert ev.returncode == 0, ev.stderr[-2000:]
-    assert [r["policy"] for r in json.loads(ev.stdout)["results"]] == ["base_planner", "rlpd_planner"]
+    data = json.loads(ev.stdout)
+    assert [r["policy"] for r in data["results"]] == ["base_planner", "rlpd_planner"]
+    run = client.get_run(data["mlflow_run_id"])  # the evaluation is logged too
+    assert run.data.tags["hilma.suite"] == "gazebo-like" and "0-base_planner/success_rate" in run.data.metrics

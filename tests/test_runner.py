@@ -201,3 +201,21 @@ def test_extending_the_budget_continues_training(tmp_path):
     results = [json.loads(p.read_text()) for p in art.glob("jobs/*/result.json")]
     assert sorted(r["iterations"] for r in results) == [2, 3]
     assert [r["continued_from"] for r in results if r["iterations"] == 3][0] is not None
+
+
+def test_ship_leaves_big_files_behind_and_says_so(tmp_path, monkeypatch):
+    from hilma.run import ship as ship_mod
+    from hilma.storage import atomic_write_json
+
+    job = tmp_path / "art" / "jobs" / "abc"
+    (job / "policy").mkdir(parents=True)
+    (job / "checkpoints").mkdir()
+    atomic_write_json(job / "result.json", {"status": "completed", "job": "p", "kind": "train_planner",
+                                            "hash": "abc", "samples": 10})
+    atomic_write_json(job / "spec.json", {"seed": 3})
+    (job / "policy" / "planner.pt").write_bytes(b"x" * 1000)
+    (job / "checkpoints" / "planner.pt").write_bytes(b"x" * 300_000)
+    monkeypatch.setattr(ship_mod, "MAX_FILE_MB", 0.1)
+    dst = ship_mod.ship(str(job), "p", tmp_path / "art", "specs/x.yaml", to=tmp_path / "zoo")
+    assert (dst / "policy" / "planner.pt").exists() and not (dst / "checkpoints" / "planner.pt").exists()
+    assert "`checkpoints/planner.pt` (0 MB)" in (dst / "REPORT.md").read_text()

@@ -105,8 +105,7 @@ def _controller_graphs(exp: Experiment, stage) -> tuple[EnvGraph, LearnerGraph]:
 
 def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tuple[EnvGraph, LearnerGraph]:
     task = stage.task
-    hist = getattr(task, "position_history_steps", 4)
-    obs_layout = spaces.planner_obs_layout(task.kind, stage.observation, hist)
+    obs_layout = spaces.planner_obs_layout(task, stage.observation)
     obs = {"actor": _space(obs_layout)}
     if task.kind == "stepostone":
         d = stage.observation.depth

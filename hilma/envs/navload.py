@@ -12,7 +12,7 @@ import torch
 from hilma.compile import spaces
 from hilma.envs import navload_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
-from hilma.envs.frames import quat_to_rpy
+from hilma.envs.frames import quat_to_rpy, rotate_yaw
 from hilma.errors import HilmaUserError
 from hilma.sim.scene import SceneObject
 from hilma.spec.gait import GaitSpec
@@ -109,7 +109,7 @@ class NavLoadEnv:
         self.load_qpos = int(m.jnt_qposadr[jid])
         self.res_low, self.res_high = np.asarray(residual.lows()), np.asarray(residual.highs())
         self.cmd_low, self.cmd_high = self.ctrl.cmd_low, self.ctrl.cmd_high
-        self.obs_layout = spaces.planner_obs_layout("navload", observation)
+        self.obs_layout = spaces.planner_obs_layout(task, observation)
         self.act_dim = spaces.planner_action_layout().size
         self.obs_dim = self.obs_layout.size
         self.dt_ctrl = self.ctrl.dt
@@ -198,8 +198,11 @@ class NavLoadEnv:
         parts = [rpy, c.ang_vel]
         if self.obs_layout.slices().get("phase_sin_cos"):
             parts.append(np.stack([np.sin(c.phi), np.cos(c.phi)], axis=1))
-        parts += [np.stack([c.sim.qpos[:, 0], c.sim.qpos[:, 1], np.sin(rpy[:, 2]), np.cos(rpy[:, 2])], axis=1),
-                  self._observed_load(), self.goal]
+        robot_xy, load = c.sim.qpos[:, :2], self._observed_load()
+        parts += [np.stack([robot_xy[:, 0], robot_xy[:, 1], np.sin(rpy[:, 2]), np.cos(rpy[:, 2])], axis=1),
+                  load, self.goal]
+        if self.task.robot_frame_obs:
+            parts += [rotate_yaw(load - robot_xy, rpy[:, 2]), rotate_yaw(self.goal - load, rpy[:, 2])]
         return np.concatenate(parts, axis=1).astype(np.float32)
 
     # ------------------------------------------------------------------ action mapping

@@ -55,6 +55,12 @@ class SubprocEnv:
         info = self._recv()
         self.obs_dim, self.act_dim, self.num_envs = info["obs_dim"], info["act_dim"], info["num_envs"]
 
+    def _send(self, msg) -> None:
+        try:
+            self._conn.send(msg)
+        except (BrokenPipeError, ConnectionError, OSError):
+            raise EnvWorkerError(f"the env worker process died (exit code {self._proc.exitcode})") from None
+
     def _recv(self):
         try:
             status, value = self._conn.recv()
@@ -66,11 +72,11 @@ class SubprocEnv:
         return value
 
     def reset(self) -> np.ndarray:
-        self._conn.send(("reset", None))
+        self._send(("reset", None))
         return self._recv()
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._conn.send(("step", np.asarray(actions)))
+        self._send(("step", np.asarray(actions)))
         self._pending = True
 
     def step_wait(self):
@@ -86,7 +92,7 @@ class SubprocEnv:
             try:
                 if self._pending:
                     self._recv()
-                self._conn.send(("close", None))
+                self._send(("close", None))
                 self._recv()
             except (EnvWorkerError, OSError):
                 pass

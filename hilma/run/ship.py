@@ -12,6 +12,7 @@ from hilma.storage import atomic_write_bytes, read_json
 
 SHIPPED = ("result.json", "spec.json", "progress.json", "policy", "eval", "checkpoints", "table.md", "table.csv",
            "results.json", "plots", "prior_data.pt")
+MAX_FILE_MB = 25.0  # a repo carries shipped jobs: a replay buffer of 10^5+ transitions stays behind
 
 
 def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None = None, note: str = "") -> Path:
@@ -25,18 +26,32 @@ def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None =
     if dst.exists():
         shutil.rmtree(dst)
     dst.mkdir(parents=True)
+    left: list[str] = []
+
+    def too_big(folder: str, names: list[str]) -> list[str]:
+        big = [n for n in names if (Path(folder) / n).is_file() and _mb(Path(folder) / n) > MAX_FILE_MB]
+        left.extend(f"`{(Path(folder) / n).relative_to(src)}` ({_mb(Path(folder) / n):.0f} MB)" for n in big)
+        return big
+
     for item in SHIPPED:
         p = src / item
         if p.is_dir():
-            shutil.copytree(p, dst / item)
-        elif p.exists():
+            shutil.copytree(p, dst / item, ignore=too_big)
+        elif p.exists() and not too_big(str(src), [item]):
             shutil.copy2(p, dst / item)
     seed = (read_json(src / "spec.json") or {}).get("seed", "?")
     text = report(result, seed, name, spec_file) + lineage_section(src, store)
+    if left:
+        text += (f"\n## Not shipped\n\nFiles over {MAX_FILE_MB:.0f} MB stay in the job directory: "
+                 + ", ".join(left) + ". The policy does not need them; resuming or extending this job does.\n")
     if note:
         text += f"\n## Notes\n\n{note}\n"
     atomic_write_bytes(dst / "REPORT.md", text.encode())
     return dst
+
+
+def _mb(path: Path) -> float:
+    return path.stat().st_size / 2**20
 
 
 def lineage_section(src: Path, store: ArtifactStore) -> str:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Callable, ClassVar, Literal
 
 from pydantic import Field, field_validator
 
@@ -10,11 +10,38 @@ from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Range, Spec
 from hilma.spec.reward import RewardTerm, check_terms, merge_terms, term
 
 
-def _default_rewards(cls) -> dict[str, RewardTerm]:
-    return cls.model_fields["rewards"].default_factory()
+def _locomotion_terms():
+    from hilma.envs import locomotion_terms
+
+    return locomotion_terms
 
 
-class LocomotionTask(Spec):
+def _navload_terms():
+    from hilma.envs import navload_terms
+
+    return navload_terms
+
+
+class TaskWithTerms(Spec):
+    """A task's `rewards:` override its default terms one by one, and name terms (with exactly their
+    parameters) of the registry the env computes them with (None: the env is not built yet)."""
+
+    terms_module: ClassVar[Callable[[], Any] | None] = None
+
+    @field_validator("rewards", mode="before", check_fields=False)
+    @classmethod
+    def _merge_rewards(cls, v):
+        return merge_terms(cls.model_fields["rewards"].default_factory(), v)
+
+    @field_validator("rewards", check_fields=False)
+    @classmethod
+    def _check_rewards(cls, v):
+        if cls.terms_module is not None:
+            check_terms(v, cls.terms_module().REWARD_TERMS)
+        return v
+
+
+class LocomotionTask(TaskWithTerms):
     """The controller's task (paper Sec. IV-B): track CPG + Bezier swing-foot references and base commands."""
 
     kind: Literal["locomotion"] = "locomotion"
@@ -52,29 +79,16 @@ class LocomotionTask(Spec):
         }
     )
 
-    @field_validator("rewards", mode="before")
-    @classmethod
-    def _merge_rewards(cls, v):
-        return merge_terms(_default_rewards(cls), v)
-
-    @field_validator("rewards")
-    @classmethod
-    def _check_rewards(cls, v):
-        from hilma.envs import locomotion_terms
-
-        check_terms(v, locomotion_terms.REWARD_TERMS)
-        return v
+    terms_module = staticmethod(_locomotion_terms)
 
     @field_validator("terminations")
     @classmethod
     def _check_terminations(cls, v):
-        from hilma.envs import locomotion_terms
-
-        check_terms(v, locomotion_terms.TERMINATION_TERMS, "termination term")
+        check_terms(v, _locomotion_terms().TERMINATION_TERMS, "termination term")
         return v
 
 
-class NavLoadTask(Spec):
+class NavLoadTask(TaskWithTerms):
     """Push a load (a box) into a goal disc (paper Sec. V-A)."""
 
     kind: Literal["navload"] = "navload"
@@ -88,6 +102,12 @@ class NavLoadTask(Spec):
     robot_start_behind_load_m: PositiveFloat = 1.0
     goal_distance_m: Range = rng(0.8, 1.2)
     success_radius_m: PositiveFloat = 0.6
+    robot_frame_obs: bool = Field(
+        default=False,
+        description="[choice] Besides the paper's global-frame positions, observe load - robot and goal - load "
+        "rotated into the robot's heading frame (the same information; the commands are in that frame, and a "
+        "small MLP learns the rotation slowly).",
+    )
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "move_load": term(10.0),  # d_{k-1} - d_k, metres per planner step
@@ -97,21 +117,10 @@ class NavLoadTask(Spec):
         }
     )
 
-    @field_validator("rewards", mode="before")
-    @classmethod
-    def _merge_rewards(cls, v):
-        return merge_terms(_default_rewards(cls), v)
-
-    @field_validator("rewards")
-    @classmethod
-    def _check_rewards(cls, v):
-        from hilma.envs import navload_terms
-
-        check_terms(v, navload_terms.REWARD_TERMS)
-        return v
+    terms_module = staticmethod(_navload_terms)
 
 
-class DribbleTask(Spec):
+class DribbleTask(TaskWithTerms):
     """Dribble a ball at a commanded speed and direction (paper Sec. V; DribbleBot, FACTS.md section 4)."""
 
     kind: Literal["dribble"] = "dribble"
@@ -133,7 +142,7 @@ class DribbleTask(Spec):
     )
 
 
-class StepOStoneTask(Spec):
+class StepOStoneTask(TaskWithTerms):
     """Walk over scattered wood blocks without touching them (paper Sec. V, VI-C)."""
 
     kind: Literal["stepostone"] = "stepostone"

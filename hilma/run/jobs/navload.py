@@ -135,6 +135,11 @@ def _train_planner(ctx: JobContext, env, controller: dict, pipelined: bool) -> d
     gen = torch.Generator().manual_seed(ctx.seed + 11)
     if rlpd:
         prior_state = load_checkpoint(Path(ctx.inputs[stage.prior_data]["dir"]) / PRIOR_FILE)
+        prior_obs_dim = int(prior_state["obs"].shape[1])
+        if prior_obs_dim != env.obs_dim:
+            raise HilmaUserError(f"job {stage.name!r}: its prior data ({stage.prior_data}) has {prior_obs_dim}-dim "
+                                 f"observations, this planner observes {env.obs_dim}: give both planner stages "
+                                 "the same task observation settings (e.g. robot_frame_obs)")
         prior = ReplayBuffer(int(prior_state["capacity"]), env.obs_dim, env.act_dim)
         prior.load_state_dict(prior_state)
         sample = mixed_sampler(prior, online, alg.offline_ratio, gen)
