@@ -10,7 +10,7 @@ from typing import Optional
 
 import typer
 
-from hilma.errors import USER_ERROR_EXIT_CODE, HilmaUserError
+from hilma.errors import USER_ERROR_EXIT_CODE, HilmaJobError, HilmaUserError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="HiLMa-Res experiments: validate, compile, run, evaluate, compare.")
@@ -218,6 +218,10 @@ def main() -> None:
         for line in exc.lines:
             print(line, file=sys.stderr)
         sys.exit(USER_ERROR_EXIT_CODE)
+    except HilmaJobError as exc:
+        for line in exc.lines:
+            print(line, file=sys.stderr)
+        sys.exit(exc.exit_code)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except (typer.Abort, KeyboardInterrupt):

@@ -13,5 +13,17 @@ class HilmaUserError(Exception):
         super().__init__("\n".join(self.lines))
 
 
+class HilmaJobError(Exception):
+    """A job failed (an exception, or its worker was killed more often than the runner retries): one line
+    on the console, exit code 2 like a user error; a traceback goes to the job's error.log, and completed
+    jobs and checkpoints are kept."""
+
+    exit_code = USER_ERROR_EXIT_CODE
+
+    def __init__(self, line: str):
+        self.lines = [line]
+        super().__init__(line)
+
+
 class NotImplementedInHilma(HilmaUserError):
     """A capability the schema describes but the compiler or runner does not build yet."""

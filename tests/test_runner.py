@@ -70,12 +70,13 @@ def test_smoke_run_is_tracked_and_then_cached(tmp_path):
     assert f"stand            stand             {h}  completed" in listing.stdout
 
 
-def _start_long_stand(tmp_path, write, **popen_kw):
+def _start_long_stand(tmp_path, write, *args, **popen_kw):
     """A `hilma run` of a long stand job in the background, returned once its first checkpoint exists."""
     spec = write("long_stand.yaml", LONG_STAND)
     art = tmp_path / "art"
     job_dir = art / "jobs" / _job_hash(spec, "stand")
-    proc = subprocess.Popen([sys.executable, "-m", "hilma", "run", str(spec), "--artifacts", str(art)], **popen_kw)
+    proc = subprocess.Popen([sys.executable, "-m", "hilma", "run", str(spec), "--artifacts", str(art), *args],
+                            **popen_kw)
     try:
         _wait_for(lambda: (job_dir / "checkpoints" / "stand.pt").exists(), 120, "first checkpoint")
     except BaseException:
@@ -97,6 +98,22 @@ def test_killed_worker_is_retried_and_resumes(tmp_path, write):
     assert len((job_dir / "attempts.log").read_text().splitlines()) == 2
     assert "resuming from checkpoint at t =" in output
     assert (job_dir / "result.json").exists()
+
+
+def test_job_killed_past_its_retries_is_one_line_and_keeps_its_checkpoint(tmp_path, write):
+    runner = write("no_retries.yaml", "name: no_retries\nmax_retries: 0\n")
+    spec, art, job_dir, proc = _start_long_stand(tmp_path, write, "--runner", str(runner),
+                                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        pid = int((job_dir / "attempts.log").read_text().split("pid=")[1].split()[0])
+        os.kill(pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 2 and "Traceback" not in err, err[-3000:]
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("[failed] stand: ") and "checkpoints are kept" in line
+    assert (job_dir / "checkpoints" / "stand.pt").exists() and not (job_dir / "result.json").exists()
 
 
 def test_killed_run_resumes_from_checkpoint(tmp_path, write):

@@ -44,6 +44,7 @@ class NavLoadDomain:
     noise_far_std_m: float = 0.0
     noise_near_std_m: float = 0.0
     noise_near_radius_m: float = 0.6
+    trunk_contact_is_fall: bool = True  # the controller's base_contact termination (training: as trained)
 
     @classmethod
     def training(cls, sim: SimSpec, task: NavLoadTask) -> "NavLoadDomain":
@@ -57,7 +58,8 @@ class NavLoadDomain:
                    zero_torque_speed_rad_s=m.zero_torque_speed_rad_s if m.enabled else None,
                    stall_torque_scale=m.stall_torque_scale, latency_s=suite.action_latency_s,
                    noise_far_std_m=suite.position_noise.far_std_m, noise_near_std_m=suite.position_noise.near_std_m,
-                   noise_near_radius_m=suite.position_noise.near_radius_m)
+                   noise_near_radius_m=suite.position_noise.near_radius_m,
+                   trunk_contact_is_fall=suite.trunk_contact_is_fall)
 
     def load_object(self) -> SceneObject:
         half = tuple(x / 2 for x in self.load_size_m)
@@ -98,6 +100,9 @@ class NavLoadEnv:
             raise HilmaUserError(bad)
         no_rand = RandomizationSpec().model_copy(
             update={"dynamics": RandomizationSpec().dynamics.model_copy(update={"enabled": False})})
+        if not domain.trunk_contact_is_fall:
+            controller_task = controller_task.model_copy(update={"terminations": {
+                k: v for k, v in controller_task.terminations.items() if k != "base_contact"}})
         self.ctrl = ControllerEnv(ControllerEnvConfig(
             robot=robot, sim=domain.sim, gait=gait, residual=residual, task=controller_task,
             observation=controller_observation, randomization=no_rand, num_envs=n, seed=seed,

@@ -4,16 +4,20 @@ from __future__ import annotations
 
 import os
 import time
+import traceback
 from pathlib import Path
 from typing import Any
 
 from hilma.compile.graph import Job, JobGraph
-from hilma.errors import HilmaUserError
+from hilma.errors import HilmaJobError, HilmaUserError
 from hilma import tracking
 from hilma.run.executors import check_buildable, executor_for
 from hilma.run.store import ArtifactStore
 from hilma.storage import atomic_write_json
 from hilma.spec.runner import RunnerSpec
+
+
+ERROR_LOG = "error.log"  # a failed attempt's traceback, next to attempts.log
 
 
 def _job_tags(job: Job, experiment: str, commit: str) -> dict[str, str]:
@@ -47,7 +51,10 @@ def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, p
     started = time.time()
     try:
         result = executor_for(job)(ctx)
-    except BaseException:
+    except BaseException as exc:
+        if not isinstance(exc, HilmaUserError):
+            with open(job_dir / ERROR_LOG, "a") as f:
+                f.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S%z')} pid={os.getpid()}\n{traceback.format_exc()}")
         run.end("FAILED")
         raise
     result.update({"job": job.name, "kind": job.kind, "hash": job.hash, "status": "completed",
@@ -213,7 +220,11 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
                 cause = _cause(exc)
                 if isinstance(cause, HilmaUserError):
                     raise cause from None
-                raise
+                what = (str(cause).strip().splitlines() or [""])[0][:300]
+                log_file = store.job_dir(job.hash) / ERROR_LOG
+                where = f" (traceback: {log_file})" if log_file.exists() else ""
+                raise HilmaJobError(f"[failed] {job.name}: {type(cause).__name__}: {what}{where}; completed "
+                                    "jobs and checkpoints are kept, run again to resume") from None
             log(f"[done] {job.name} in {results[job.name]['wall_s']:.1f} s -> {results[job.name]['dir']}")
     except KeyboardInterrupt:
         status = "KILLED"

@@ -56,6 +56,12 @@ class NavLoadSuite(Spec):
     position_noise: PositionNoise = PositionNoise()
     explicit_pd: bool = Field(default=True, description="PD every physics step on torque motors (not actuators).")
     action_latency_s: NonNegFloat = 0.02
+    trunk_contact_is_fall: bool = Field(
+        default=False,
+        description="[choice] False: only the controller's tilt and base-height terminations end an attempt; "
+        "the trunk touching the load (a tipped box, a push with the body) is part of pushing. Measured: every "
+        "early 'fall' of the base planner here was an upright robot whose trunk touched a tipped load.",
+    )
     motor: MotorModel = MotorModel()
     goals_relative_to_load_m: tuple[tuple[float, float], ...] = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
     attempts_per_goal: PositiveInt = 2
