@@ -27,8 +27,8 @@ def test_navload_rlpd_dag():
     rlpd = g.job("rlpd_planner")
     assert rlpd.env.physics["timestep_s"] == 0.001 and rlpd.env.physics["cone"] == "elliptic"
     assert g.job("base_planner").env.physics["timestep_s"] == 0.005
-    assert rlpd.learner.networks["actor"]["layers"] == [16, 128, 64, 34]
-    assert rlpd.learner.networks["q0"]["layers"] == [33, 256, 128, 1]
+    assert rlpd.learner.networks["actor"]["layers"] == [20, 128, 64, 34]  # obs 20 (robot-frame features)
+    assert rlpd.learner.networks["q0"]["layers"] == [37, 256, 128, 1]
 
 
 def test_controller_graph_matches_paper_network():

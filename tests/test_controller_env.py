@@ -10,7 +10,6 @@ from conftest import SPECS
 from hilma.compile import compile_experiment
 from hilma.envs import locomotion_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
-from hilma.errors import HilmaUserError
 from hilma.spec.catalog import load_experiment
 from hilma.spec.experiment import ControllerStage
 from hilma.spec.gait import GaitSpec
@@ -73,10 +72,11 @@ def test_reward_terms_on_hand_built_states():
     assert terms.base_too_low(s, min_height_m=0.2).tolist() == [False, True]
 
 
-def test_unknown_reward_term_is_a_user_error():
-    task = LocomotionTask(rewards={"foot_trackin": {"weight": 1.0}})
-    with pytest.raises(HilmaUserError, match="task.rewards.foot_trackin: unknown reward term"):
-        make_env(task=task)
+def test_unknown_reward_term_is_refused_with_the_spec():
+    import pydantic
+
+    with pytest.raises(pydantic.ValidationError, match="foot_trackin: unknown reward term"):
+        LocomotionTask(rewards={"foot_trackin": {"weight": 1.0}})  # before any env is built (file:line: test_spec)
 
 
 def test_same_seed_same_rollout():

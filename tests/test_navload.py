@@ -49,8 +49,10 @@ def test_action_mapping_spans_and_clips_to_the_residual_ranges():
 def test_planner_step_lasts_one_swing_and_observes_the_layout():
     env = make_env()
     obs = env.reset()
-    assert obs.shape == (2, env.obs_layout.size) == (2, 16)
-    np.testing.assert_allclose(obs[:, -2:], env.goal)
+    assert obs.shape == (2, env.obs_layout.size) == (2, 20)
+    np.testing.assert_allclose(obs[:, env.obs_layout.slices()["goal_pos"]], env.goal)
+    paper = make_env(task=NavLoadTask(robot_frame_obs=False))  # the paper's layout: global frame only
+    assert paper.reset().shape == (2, 16) and paper.obs_layout.slices()["goal_pos"] == slice(14, 16)
     t0 = env.ctrl.clock
     env.step(np.zeros((2, 17)))
     assert 0.2 <= env.ctrl.clock - t0 <= 0.3  # one swing phase, T_g / 2 = 0.25 s

@@ -103,10 +103,11 @@ class NavLoadTask(TaskWithTerms):
     goal_distance_m: Range = rng(0.8, 1.2)
     success_radius_m: PositiveFloat = 0.6
     robot_frame_obs: bool = Field(
-        default=False,
+        default=True,
         description="[choice] Besides the paper's global-frame positions, observe load - robot and goal - load "
         "rotated into the robot's heading frame (the same information; the commands are in that frame, and a "
-        "small MLP learns the rotation slowly).",
+        "small MLP learns the rotation slowly). Measured with the shipped budget: 75% vs 25% training-sim "
+        "success. False: the paper's layout exactly.",
     )
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
