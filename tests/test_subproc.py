@@ -27,7 +27,7 @@ class CountingEnv:
         return self.t[:, None].copy(), action.sum(axis=1), self.t >= 3, np.zeros(self.num_envs, bool), {"t": self.t}
 
     def close(self):
-        pass
+        self.t[:] = -1  # closed
 
 
 def failing_env(num_envs: int):
