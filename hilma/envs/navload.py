@@ -163,6 +163,13 @@ class NavLoadEnv:
     def close(self) -> None:
         self.ctrl.sim.close()
 
+    # The SubprocEnv interface, in process: the step runs at step_wait.
+    def step_async(self, action: np.ndarray) -> None:
+        self._pending_action = action
+
+    def step_wait(self):
+        return self.step(self._pending_action)
+
     def reset(self) -> np.ndarray:
         self.ctrl.reset_all()
         self._start(np.arange(self.num_envs))

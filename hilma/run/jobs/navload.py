@@ -120,12 +120,12 @@ def run_planner_job(ctx: JobContext) -> dict[str, Any]:
     pipelined = ctx.num_cpus >= 2
     env = SubprocEnv(make_planner_env, **env_args, sim_threads=1) if pipelined else make_planner_env(**env_args)
     try:
-        return _train_planner(ctx, env, controller, pipelined)
+        return _train_planner(ctx, env, controller)
     finally:
         env.close()
 
 
-def _train_planner(ctx: JobContext, env, controller: dict, pipelined: bool) -> dict[str, Any]:
+def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
     stage = ctx.stage
     alg = stage.algorithm
     agent = DroQ(env.obs_dim, env.act_dim, alg, seed=ctx.seed)
@@ -166,16 +166,11 @@ def _train_planner(ctx: JobContext, env, controller: dict, pipelined: bool) -> d
         else:
             action = agent.act(obs).numpy()
         # The update sees the transitions collected so far, not the one of this step (that one is still in
-        # flight when pipelined): pipelined and in-process runs are the same computation.
-        if pipelined:
-            env.step_async(action)
-        else:
-            result = env.step(action)
+        # flight in a SubprocEnv): pipelined and in-process runs are the same computation.
+        env.step_async(action)
         if step >= alg.warmup_steps and len(online) >= 1:
             losses = agent.update(sample)
-        if pipelined:
-            result = env.step_wait()
-        next_obs, reward, terminated, truncated, info = result
+        next_obs, reward, terminated, truncated, info = env.step_wait()
         online.add(obs, action, reward, info["final_obs"], terminated.astype(np.float32))
         ep_return += reward
         for i in np.nonzero(terminated | truncated)[0]:
