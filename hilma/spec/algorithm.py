@@ -56,6 +56,12 @@ class DroQSpec(Spec):
     target_entropy: float | None = Field(default=None, description="None = -dim(A)/2.")
     warmup_steps: PositiveInt = 1000
     buffer_size: PositiveInt = 200_000
+    mirror_augmentation: bool = Field(
+        default=False,
+        description="[choice] Replace each sampled transition by its left-right mirror with probability 1/2 "
+        "(hilma.compile.symmetry): the robot, the trot and NavLoad are mirror-symmetric, so a planner that "
+        "learned to push a load to the right also learns the left. Off = the paper's DroQ.",
+    )
 
     @model_validator(mode="after")
     def _shapes(self):

@@ -11,11 +11,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from hilma.compile.symmetry import planner_action_mirror, planner_obs_mirror
 from hilma.envs.navload import NavLoadDomain, NavLoadEnv
 from hilma.envs.subproc import SubprocEnv
 from hilma.errors import HilmaUserError, NotImplementedInHilma
 from hilma.eval.navload import plot_paths, results_table, run_protocol
 from hilma.eval.policy_ref import controller_stage, load_policy
+from hilma.learn.augment import mirrored_sampler
 from hilma.learn.droq import DroQ
 from hilma.learn.networks import TanhGaussianActor
 from hilma.learn.replay import ReplayBuffer
@@ -146,6 +148,11 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
         ctx.log(f"RLPD: {len(prior):,} prior transitions, {100 * alg.offline_ratio:.0f}% of each batch")
     else:
         sample = partial(online.sample, generator=gen)
+    if alg.mirror_augmentation:
+        sample = mirrored_sampler(sample, planner_obs_mirror(stage.task, stage.observation),
+                                  planner_action_mirror(ResidualSpec.model_validate(ctx.job.spec["residual"]),
+                                                        GaitSpec.model_validate(ctx.job.spec["gait"])), gen)
+        ctx.log("mirror augmentation: half of each batch is mirrored left-right")
     ckpt_path = ctx.checkpoint_dir / "planner.pt"
     step, stats = 0, {"episodes": 0, "successes": 0, "returns": [], "wall_s": 0.0}
     if ckpt_path.exists():

@@ -1,0 +1,76 @@
+"""Left-right mirror of planner observations and actions, as signed permutations over `spaces` layouts.
+
+The mirror reflects the world across its x-z plane (y -> -y). The Go1, the trot and NavLoad's goal
+distribution and rewards are symmetric under it, so a mirrored transition is another valid transition.
+Mirroring swaps left and right legs: FL <-> FR and RL <-> RR, i.e. diagonal pair 0 (FL, RR) <-> pair 1
+(FR, RL). The pairs swing half a gait cycle apart, so the mirrored gait phase is phi + pi.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from hilma.compile import spaces
+from hilma.errors import NotImplementedInHilma
+from hilma.gait.go1 import TROT_PHASE_OFFSETS
+from hilma.spec.gait import GaitSpec
+from hilma.spec.observation import ObservationSpec
+from hilma.spec.residual import BEZIER_PARAM_NAMES, ResidualSpec
+
+# Per-element signs of each block under y -> -y (vectors: (x, +), (y, -); yaw and yaw rates flip; roll flips).
+_PLANAR = (1.0, -1.0)
+_OBS_BLOCK_SIGNS = {
+    "attitude_rpy": (-1.0, 1.0, -1.0),
+    "base_ang_vel": (-1.0, 1.0, -1.0),
+    "phase_sin_cos": (-1.0, -1.0),  # phi + pi
+    "robot_pose": (1.0, -1.0, -1.0, 1.0),  # x, y, sin yaw, cos yaw
+    "load_pos": _PLANAR,
+    "goal_pos": _PLANAR,
+    "load_minus_robot_heading_frame": _PLANAR,
+    "goal_minus_load_heading_frame": _PLANAR,
+}
+_BEZIER_SIGNS = tuple(-1.0 if name.endswith("_y") else 1.0 for name in BEZIER_PARAM_NAMES)
+_COMMAND_SIGNS = (1.0, -1.0, -1.0)  # vx, vy, yaw rate
+
+
+@dataclass(frozen=True)
+class SignedPermutation:
+    """y[..., i] = sign[i] * x[..., index[i]]; an involution for a mirror (applying it twice is the identity)."""
+
+    index: np.ndarray
+    sign: np.ndarray
+
+    def __call__(self, x):
+        if isinstance(x, torch.Tensor):
+            return x[..., torch.as_tensor(self.index)] * torch.as_tensor(self.sign, dtype=x.dtype)
+        return np.asarray(x)[..., self.index] * self.sign.astype(np.asarray(x).dtype, copy=False)
+
+
+def planner_obs_mirror(task, obs: ObservationSpec) -> SignedPermutation:
+    """The mirror of `spaces.planner_obs_layout(task, obs)`; NavLoad only (its layout has no per-leg blocks)."""
+    if task.kind != "navload":
+        raise NotImplementedInHilma(f"mirror augmentation of {task.kind} observations is not implemented")
+    if not np.allclose(np.sort(TROT_PHASE_OFFSETS)[[0, -1]], (0.0, np.pi)):
+        raise NotImplementedInHilma("the phase mirror assumes a trot (pairs half a cycle apart)")
+    layout = spaces.planner_obs_layout(task, obs)
+    signs = [s for name, n in layout.blocks for s in _OBS_BLOCK_SIGNS[name]]
+    return SignedPermutation(np.arange(layout.size), np.asarray(signs))
+
+
+def planner_action_mirror(residual: ResidualSpec, gait: GaitSpec) -> SignedPermutation:
+    """The mirror of the planner action in [-1, 1]^17: pairs swapped, y parts negated, vy and yaw rate negated.
+
+    Negating a normalised action negates the physical value only where the range is symmetric about zero.
+    """
+    ranges = [getattr(residual, n) for n in BEZIER_PARAM_NAMES if n.endswith("_y")]
+    ranges += [gait.vy_m_s, gait.yaw_rate_rad_s]
+    if any(not np.isclose(r.low, -r.high) for r in ranges):
+        raise NotImplementedInHilma("mirror augmentation needs the y residual, vy and yaw-rate ranges symmetric "
+                                    "about zero")
+    k = len(BEZIER_PARAM_NAMES)
+    index = np.concatenate([np.arange(k, 2 * k), np.arange(k), 2 * k + np.arange(3)])
+    assert len(index) == spaces.planner_action_layout().size
+    return SignedPermutation(index, np.asarray(_BEZIER_SIGNS * 2 + _COMMAND_SIGNS))
