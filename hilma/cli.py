@@ -182,12 +182,17 @@ def ship(job: str = typer.Argument(..., help="A job hash under ARTIFACTS/jobs, o
 
 
 @bench_app.command("env")
-def bench_env(num_envs: int = 128, threads: int = 2, seconds: float = 5.0,
+def bench_env(num_envs: Optional[int] = typer.Option(None, help="Default: the controller spec's training envs."),
+              threads: int = 2, seconds: float = 5.0,
+              actions: str = typer.Option("policy", help="policy: the shipped controller walks; noise: an "
+                                          "untrained PPO learner's random actions (robots fall and reset)."),
               as_json: bool = typer.Option(False, "--json")) -> None:
     """Physics speed: raw mj_step vs the controller env (all overhead), and policy steps/s."""
-    from hilma.eval.bench import bench_env as run
+    from hilma.eval.bench import ACTION_SOURCES, bench_env as run
 
-    out = run(num_envs=num_envs, threads=threads, seconds=seconds)
+    if actions not in ACTION_SOURCES:
+        raise HilmaUserError(f"--actions: must be one of {', '.join(ACTION_SOURCES)}, got {actions!r}")
+    out = run(num_envs=num_envs, threads=threads, seconds=seconds, actions=actions)
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 

@@ -13,10 +13,7 @@ stages:
     task: {kind: navload, robot_frame_obs: true}
     # [choice] init_temperature 0.01 (WITP: 0.1): NavLoad's rewards are ~0.1-0.5 per planner step, and at
     # 0.1 the entropy bonus made up ~90% of Q for the first 6,000 updates (the policy stayed random).
-    # [choice] mirror_augmentation: half of each batch mirrored left-right (the task is symmetric); without it
-    # the planner of the same budget pushed to the right goal in 4 s and never reached the left one.
-    algorithm: {kind: droq, init_temperature: 0.01, warmup_steps: 100, buffer_size: 500000,
-                mirror_augmentation: true}
+    algorithm: {kind: droq, init_temperature: 0.01, warmup_steps: 100, buffer_size: 500000}
     # [choice] 32 envs x 14,000 steps (448,000 transitions, UTD 20 per step = 0.6 per transition): the
     # budget that fits ~26 of the 45 minutes on 2 CPU cores with the env pipelined beside the learner.
     # The sim is cheap next to the learner, so breadth of data beats the per-transition UTD here.
@@ -31,8 +28,7 @@ stages:
     controller: controller
     task: {kind: navload, robot_frame_obs: true}  # must observe what the prior data holds
     # RLPD starts from prior data, so it learns from its first online step (no random warm-up).
-    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01,
-                mirror_augmentation: true}
+    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01}
     domain: gazebo-like
     prior_data: collect
     budget: {num_envs: 1, env_steps: 1000, checkpoint_every: 250}

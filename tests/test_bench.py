@@ -12,7 +12,7 @@ from hilma.eval.bench import bench_env, bench_learner
 
 ENV_NUMBERS = ("raw_physics_steps_per_s", "env_physics_steps_per_s", "policy_steps_per_s", "env_over_raw",
                "num_envs", "threads", "substeps")
-ENV_KEYS = {*ENV_NUMBERS, "machine", "date", "mujoco", "peak_rss_mb"}
+ENV_KEYS = {*ENV_NUMBERS, "actions", "machine", "date", "mujoco", "peak_rss_mb"}
 LEARNER_NUMBERS = ("collection_samples_per_s", "update_samples_per_s", "total_samples_per_s",
                    "collection_fraction", "num_envs", "num_steps_per_env", "iterations")
 
@@ -27,9 +27,10 @@ def _machine(out: dict) -> None:
     assert out["date"][:2] == "20"
 
 
-def test_bench_env_reports_every_figure():
-    out = bench_env(num_envs=8, threads=2, seconds=0.3, windows=3)
-    assert set(out) == ENV_KEYS
+@pytest.mark.parametrize("actions", ["policy", "noise"])
+def test_bench_env_reports_every_figure(actions):
+    out = bench_env(num_envs=8, threads=2, seconds=0.3, windows=3, actions=actions)
+    assert set(out) == ENV_KEYS and out["actions"] == actions
     _positive_finite(out, ENV_NUMBERS)
     assert (out["num_envs"], out["threads"], out["substeps"]) == (8, 2, 4)
     assert math.isclose(out["env_physics_steps_per_s"], out["policy_steps_per_s"] * out["substeps"], rel_tol=1e-3)
@@ -51,7 +52,9 @@ def test_bench_env_cli_prints_json():
     out = json.loads(res.stdout)
     assert set(out) == ENV_KEYS
     _positive_finite(out, ENV_NUMBERS)
-    assert out["num_envs"] == 8
+    assert out["num_envs"] == 8 and out["actions"] == "policy"
+    bad = hilma("bench", "env", "--actions", "random", timeout=60)
+    assert bad.returncode == 2 and "--actions" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_bench_planner_reports_positive_rates():

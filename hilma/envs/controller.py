@@ -120,6 +120,9 @@ class ControllerEnv(VecEnv):
         self.last_action = np.zeros((n, self.nj))
         self.targets = np.tile(self.default_q, (n, 1))
         self.proprio_hist = np.zeros((n, self.hist + 1, self.proprio_dim))
+        feet = self.cfg.robot.foot_sites
+        self._foot_pos_cols = self.sim.sensor_columns([f"{s}_pos" for s in feet])
+        self._foot_touch_cols = self.sim.sensor_columns([f"{s}_touch" for s in feet])
         self.action_hist = np.zeros((n, max(self.hist, 1), self.nj))
         self.episode_sums = {k: np.zeros(n) for k in cfg.task.rewards}
         self.nan_resets = 0
@@ -186,9 +189,9 @@ class ControllerEnv(VecEnv):
         self.ang_vel = self.sim.sensor("imu_gyro")
         lin_world = qvel[:, :3]
         self.lin_vel_yaw = np.concatenate([rotate_yaw(lin_world[:, :2], self.rpy[:, 2]), lin_world[:, 2:3]], 1)
-        self.sensordata_feet = np.stack([self.sim.sensor(f"{s}_pos") for s in self.cfg.robot.foot_sites], axis=1)
-        touch = np.stack([self.sim.sensor(f"{s}_touch")[:, 0] for s in self.cfg.robot.foot_sites], axis=1)
-        self.contact = touch > TOUCH_THRESHOLD_N
+        sd = self.sim.sensordata
+        self.sensordata_feet = sd[:, self._foot_pos_cols].reshape(self.num_envs, -1, 3)
+        self.contact = sd[:, self._foot_touch_cols] > TOUCH_THRESHOLD_N
         self.trunk_contact = self.sim.sensor("trunk_touch")[:, 0] > TOUCH_THRESHOLD_N
         self.foot_fp = world_to_footprint(self.sensordata_feet, self.base_xy, self.rpy[:, 2])
 
@@ -328,16 +331,17 @@ class ControllerEnv(VecEnv):
             term_counts[name] = float(hit.sum())
             terminated |= hit
         # Simulator instability: reset that env, count it, never crash training.
-        bad = bad | ~np.isfinite(reward) | ~np.isfinite(self.sim.qpos).all(axis=1)
+        bad = bad | ~np.isfinite(reward)  # the sim flags non-finite states itself
         reward[bad] = 0.0
         self.nan_resets += int(bad.sum())
         time_out = self.episode_length_buf.numpy() >= self.max_episode_length
         done = terminated | time_out | bad
 
-        self.proprio_hist = np.roll(self.proprio_hist, 1, axis=1)
+        # Newest first: shift in place (np.roll would allocate a new array every step).
+        self.proprio_hist[:, 1:] = self.proprio_hist[:, :-1]
         self.proprio_hist[:, 0] = self._proprio()
         if self.hist:
-            self.action_hist = np.roll(self.action_hist, 1, axis=1)
+            self.action_hist[:, 1:] = self.action_hist[:, :-1]
             self.action_hist[:, 0] = a
 
         ids = np.nonzero(done)[0]

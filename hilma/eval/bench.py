@@ -116,17 +116,18 @@ class _RawReplay:
         self.ctrls: np.ndarray | None = None
         self._rollout = mj_rollout.Rollout(nthread=sim.threads if sim.threads > 1 else 0)
 
-    def record(self, env: ControllerEnv, actions: list[torch.Tensor], steps: int, k0: int) -> int:
-        """Step the env `steps` policy steps (untimed) and keep (state before, ctrl applied) of each."""
+    def record(self, env: ControllerEnv, next_action, obs, steps: int):
+        """Step the env `steps` policy steps (untimed) and keep (state before, ctrl applied) of each; returns
+        the last observation."""
         n, nu = env.num_envs, env.sim.nu
         states = np.empty((steps, n, env.sim.nstate))
         ctrls = np.empty((steps, n, self.nsub, nu))
         for j in range(steps):
             states[j] = env.sim.state
-            env.step(actions[(k0 + j) % len(actions)])
+            obs = env.step(next_action(obs))[0]
             ctrls[j] = env.sim.ctrl[:, None, :]
         self.states, self.ctrls = states, ctrls
-        return k0 + steps
+        return obs
 
     def call(self, j: int) -> None:
         j %= len(self.states)
@@ -153,50 +154,84 @@ def _timed_calls(fn, seconds: float) -> tuple[int, float]:
             return n, dt
 
 
-def bench_env(num_envs: int = 128, threads: int = 2, seconds: float = 5.0, windows: int = 5,
-              action_std: float | None = None) -> dict[str, Any]:
+ACTION_SOURCES = ("policy", "noise")
+
+
+def _action_source(env: ControllerEnv, kind: str, std: float, seed: int):
+    """next_action(obs) -> actions. "policy": the shipped controller (pretrained:go1_trot) walking, the states
+    most of a training run sees; "noise": seeded N(0, std) actions, an untrained PPO learner's (robots fall
+    and reset almost every step)."""
+    if kind == "noise":
+        bank, k = _action_bank(env, std, seed=seed), [0]
+
+        def noise(_obs):
+            k[0] += 1
+            return bank[k[0] % len(bank)]
+
+        return noise
+    if kind != "policy":
+        raise ValueError(f"actions must be one of {ACTION_SOURCES}, got {kind!r}")
+    from hilma.eval.policy_ref import load_policy
+
+    policy, _ = load_policy("pretrained:go1_trot")
+
+    def walk(obs):
+        with torch.inference_mode():
+            return policy(obs["policy"])
+
+    return walk
+
+
+def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.0, windows: int = 5,
+              actions: str = "policy", action_std: float | None = None) -> dict[str, Any]:
     """Physics steps/s of the ControllerEnv (all its overhead) against bare mujoco.rollout on the same models.
 
-    The default controller spec's env (num_envs, threads) walks for WARMUP_S with seeded random actions
-    (N(0, action_std), default the PPO init_noise_std: the learner's first actions). Then `windows` rounds,
-    each of one env window and one raw window of seconds / windows wall seconds (so each side is timed
-    for `seconds` in all), alternating which goes first so that a drifting machine load hits both alike:
-    - env: ControllerEnv.step(actions) back to back (action -> targets, IK, physics, readout, rewards,
-      terminations, resets, observation tensors); policy_steps_per_s = step calls x num_envs per second,
-      env_physics_steps_per_s = that x substeps;
+    The controller spec's env (num_envs: its training budget's unless given; threads) walks for WARMUP_S
+    driven by `actions` (see _action_source; "noise" uses N(0, action_std), default the PPO init_noise_std).
+    Then `windows` rounds, each of one env window and one raw window of seconds / windows seconds (so each
+    side is timed for `seconds` in all), alternating which goes first so that a drifting machine load hits
+    both alike:
+    - env: ControllerEnv.step(actions) calls, each timed alone (action -> targets, IK, physics, readout,
+      rewards, terminations, resets, observation tensors; choosing the action is not timed);
+      policy_steps_per_s = steps x num_envs per timed second, env_physics_steps_per_s = that x substeps;
     - raw: just before it, the env steps SAMPLE_S more (untimed), recording each step's start states and
       controls; the raw window replays those states cyclically through a bare rollout (see _RawReplay).
     Figures are medians over windows; env_over_raw is the median of each round's env / raw ratio.
     """
     windows = max(1, int(windows))
     window_s = seconds / windows
+    exp, stage = controller_spec()
+    num_envs = int(num_envs or stage.budget.num_envs)
     env, exp, stage = make_controller_env(num_envs, threads)
     raw = None
+    # Policy inference on one torch thread, as training jobs run it (runners: torch_threads 1): idle OpenMP
+    # workers spin for a while after each op and would steal the cores the physics threads need.
+    torch_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     try:
         std = stage.algorithm.init_noise_std if action_std is None else action_std
-        actions = _action_bank(env, std, seed=exp.seed)
+        next_action = _action_source(env, actions, std, exp.seed)
         nsub = env.cfg.sim.substeps
-        k = 0
+        obs = env.get_observations()
         for _ in range(max(1, round(WARMUP_S / env.dt))):
-            env.step(actions[k % len(actions)])
-            k += 1
+            obs = env.step(next_action(obs))[0]
         raw = _RawReplay(env)
         sample_steps = max(1, round(SAMPLE_S / env.dt))
 
         def env_window() -> float:
-            nonlocal k
-            start = k
-
-            def one(i):
-                env.step(actions[(start + i) % len(actions)])
-
-            calls, dt = _timed_calls(one, window_s)
-            k = start + calls
-            return calls * num_envs * nsub / dt
+            nonlocal obs
+            calls, spent = 0, 0.0
+            while spent < window_s or calls == 0:
+                a = next_action(obs)
+                t0 = time.perf_counter()
+                obs = env.step(a)[0]
+                spent += time.perf_counter() - t0
+                calls += 1
+            return calls * num_envs * nsub / spent
 
         def raw_window() -> float:
-            nonlocal k
-            k = raw.record(env, actions, sample_steps, k)
+            nonlocal obs
+            obs = raw.record(env, next_action, obs, sample_steps)
             for j in range(3):  # warm the rollout's threads and caches
                 raw.call(j)
             calls, dt = _timed_calls(raw.call, window_s)
@@ -218,6 +253,7 @@ def bench_env(num_envs: int = 128, threads: int = 2, seconds: float = 5.0, windo
             "policy_steps_per_s": round(env_phys / nsub, 1),
             "env_over_raw": round(statistics.median(ratios), 4),
             "num_envs": num_envs,
+            "actions": actions,
             "threads": env.sim.threads,
             "substeps": nsub,
             "machine": machine_info(), "peak_rss_mb": peak_rss_mb(),
@@ -225,6 +261,7 @@ def bench_env(num_envs: int = 128, threads: int = 2, seconds: float = 5.0, windo
             "mujoco": mujoco.__version__,
         }
     finally:
+        torch.set_num_threads(torch_threads)
         if raw is not None:
             raw.close()
         env.sim.close()

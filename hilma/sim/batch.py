@@ -193,6 +193,12 @@ class BatchedSim:
         except KeyError:
             raise KeyError(f"no sensor named {name!r}; have {sorted(self._sensor_slices)}") from None
 
+    def sensor_columns(self, names) -> np.ndarray:
+        """sensordata column indices of the named sensors, concatenated in order (one fancy index per read)."""
+        for name in names:
+            self.sensor(name)  # a clear KeyError for an unknown name
+        return np.concatenate([np.arange(self._sensor_slices[n].start, self._sensor_slices[n].stop) for n in names])
+
     @property
     def sensor_names(self) -> list[str]:
         return list(self._sensor_slices)
@@ -218,7 +224,7 @@ class BatchedSim:
         self._ctrl[:] = ctrl
         cbuf[:] = ctrl[:, None, :]
         init = self._state
-        was_bad = self._bad_rows(init)
+        was_bad = self.bad.copy()  # kept current by step() and reset()
         if was_bad.any():
             init = init.copy()
             init[was_bad] = self._safe_state
@@ -362,7 +368,7 @@ class BatchedSim:
         ids = _as_ids(env_ids, self.num_envs)
         dv = np.broadcast_to(np.asarray(dv, dtype=np.float64), (ids.size, 3))
         cols = 1 + self.nq + self._root_dof + np.arange(3)
-        self._state[np.ix_(ids, cols)] += dv
+        self._state[np.ix_(ids, cols)] += dv  # finite and bounded: the next step's check covers it
 
     def close(self) -> None:
         """Stop the rollout thread pool."""

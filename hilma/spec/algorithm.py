@@ -58,9 +58,12 @@ class DroQSpec(Spec):
     buffer_size: PositiveInt = 200_000
     mirror_augmentation: bool = Field(
         default=False,
+        # Off is left out of the resolved spec, so specs resolved before this option existed keep their hashes.
+        exclude_if=lambda on: not on,
         description="[choice] Replace each sampled transition by its left-right mirror with probability 1/2 "
-        "(hilma.compile.symmetry): the robot, the trot and NavLoad are mirror-symmetric, so a planner that "
-        "learned to push a load to the right also learns the left. Off = the paper's DroQ.",
+        "(hilma.compile.symmetry; NavLoad, the robot and the trot are mirror-symmetric). Off = the paper's DroQ. "
+        "Measured once on NavLoad at the shipped budget: 25% training-sim success vs 75% without "
+        "(BENCHMARKS.md), so the shipped spec leaves it off.",
     )
 
     @model_validator(mode="after")
