@@ -216,3 +216,20 @@ def test_pipelined_planner_training_equals_in_process(tmp_path):
     assert out[1][0]["episodes"] == out[2][0]["episodes"]
     for k, v in out[1][1].items():
         assert torch.equal(v, out[2][1][k]), k
+
+
+def test_actor_steps_per_update_takes_that_many_actor_and_temperature_steps():
+    buf = ReplayBuffer(500, 5, 3)
+    _fill_random(buf, 500, 5, 3, seed=0)
+    g = torch.Generator().manual_seed(0)
+    steps = {}
+    for k in (1, 3):
+        agent = DroQ(5, 3, DroQSpec(**SMALL, utd_ratio=4, actor_steps_per_update=k), seed=0)
+        for _ in range(2):
+            agent.update(lambda n: buf.sample(n, g))
+        actor_step = [int(st["step"]) for st in agent.actor_opt.state.values()]
+        steps[k] = (set(actor_step), int(agent.temp_opt.state[agent.log_alpha]["step"]))
+    assert steps == {1: ({2}, 2), 3: ({6}, 6)}
+    assert "actor_steps_per_update" not in DroQSpec().model_dump()  # the default keeps earlier hashes
+    with pytest.raises(ValueError, match="actor_steps_per_update"):
+        DroQSpec(utd_ratio=2, actor_steps_per_update=3)

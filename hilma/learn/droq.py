@@ -15,7 +15,8 @@ BatchSampler = Callable[[int], dict[str, torch.Tensor]]  # n -> {obs, action, re
 
 
 class DroQ:
-    """One `update` = `utd_ratio` critic steps (each on its own minibatch), then one actor and one temperature step.
+    """One `update` = `utd_ratio` critic steps (each on its own minibatch), then `actor_steps_per_update` (WITP: 1)
+    actor and temperature steps, on the last `actor_steps_per_update` of those minibatches.
 
     Critic target: r + gamma * (1 - terminated) * (min_k Q'_k(s', a') - alpha * log pi(a'|s')), a' ~ pi(s'),
     k over `num_min_qs` target heads drawn at random each step. Dropout stays on in every critic evaluation
@@ -64,12 +65,13 @@ class DroQ:
         for k, b in enumerate(batches):
             rows = slice(k * s.batch_size, (k + 1) * s.batch_size)
             critic_losses.append(self._update_critic(b, next_act[rows], next_logp[rows], alpha))
-        b = batches[-1]
-        actor_loss, q_mean, entropy = self._update_actor(b, alpha)
-        temp_loss = self.log_alpha.exp() * (entropy - self.target_entropy)
-        self.temp_opt.zero_grad(set_to_none=True)
-        temp_loss.backward()
-        self.temp_opt.step()
+        for b in batches[len(batches) - s.actor_steps_per_update:]:  # the last minibatch when there is one step
+            actor_loss, q_mean, entropy = self._update_actor(b, alpha)
+            temp_loss = self.log_alpha.exp() * (entropy - self.target_entropy)
+            self.temp_opt.zero_grad(set_to_none=True)
+            temp_loss.backward()
+            self.temp_opt.step()
+            alpha = self.log_alpha.detach().exp()
         self.num_updates += 1
         return {"critic_loss": float(torch.stack(critic_losses).mean()), "actor_loss": float(actor_loss),
                 "q": float(q_mean), "entropy": float(entropy), "temperature": self.alpha,

@@ -46,6 +46,14 @@ class DroQSpec(Spec):
     num_qs: PositiveInt = 2
     num_min_qs: PositiveInt = 2
     utd_ratio: PositiveInt = 20
+    actor_steps_per_update: PositiveInt = Field(
+        default=1,
+        # The WITP/RLPD value (1) is left out of the resolved spec, so earlier specs keep their hashes.
+        exclude_if=lambda n: n == 1,
+        description="[choice] Actor (and temperature) steps per update, each on one of the utd_ratio critic "
+        "minibatches (at most utd_ratio). WITP and RLPD: 1. A policy trained from scratch in 1,000 RLPD steps "
+        "otherwise gets only 1,000 actor steps.",
+    )
     batch_size: PositiveInt = 256
     actor_lr: PositiveFloat = 3e-4
     critic_lr: PositiveFloat = 3e-4
@@ -68,6 +76,8 @@ class DroQSpec(Spec):
 
     @model_validator(mode="after")
     def _shapes(self):
+        if self.actor_steps_per_update > self.utd_ratio:
+            raise ValueError("actor_steps_per_update must be <= utd_ratio (each uses one critic minibatch)")
         if len(self.actor_activations) != len(self.actor_hidden):
             raise ValueError("actor_activations needs one activation per actor_hidden layer")
         if self.num_min_qs > self.num_qs:
