@@ -28,10 +28,7 @@ stages:
     controller: controller
     task: {kind: navload, robot_frame_obs: true}  # must observe what the prior data holds
     # RLPD starts from prior data, so it learns from its first online step (no random warm-up).
-    # [choice] actor_steps_per_update 20 (WITP/RLPD: 1): a policy trained from scratch in 1,000 steps would
-    # otherwise get 1,000 actor steps in all; here one per critic minibatch.
-    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01,
-                actor_steps_per_update: 20}
+    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01}
     domain: gazebo-like
     prior_data: collect
     budget: {num_envs: 1, env_steps: 1000, checkpoint_every: 250}

@@ -55,6 +55,15 @@ def test_hashes_follow_inputs_and_smoke():
     assert _graph("controller/go1_trot.yaml").job("controller").hash == base.job("controller").hash
 
 
+def test_a_stage_seed_reseeds_that_job_and_what_depends_on_it():
+    base = _graph()
+    reseeded = _graph(overrides=["stages.base_planner.seed=1"])
+    same = {j.name for a, j in zip(base.jobs, reseeded.jobs) if a.hash == j.hash}
+    assert same == {"controller"}  # the controller stays cached; base planner, collect, RLPD, evaluate rerun
+    assert reseeded.job("base_planner").spec["seed"] == 1 and reseeded.job("collect").spec["seed"] == 0
+    assert "seed" not in base.job("base_planner").spec["stage"]  # unset: earlier hashes hold
+
+
 def test_compile_json_cli():
     out = hilma("compile", SPECS / "navload_rlpd.yaml", "--json")
     assert out.returncode == 0, out.stderr

@@ -171,7 +171,8 @@ def compile_experiment(exp: Experiment, suites: Mapping[str, Suite], smoke: bool
     for stage in exp.stages:
         needs = _needs(stage)
         used_suites = sorted(n for n in referenced_suites(exp.model_copy(update={"stages": (stage,)})))
-        sub = {"schema": CODE_SCHEMA, "kind": stage.kind, "stage": stage.model_dump(mode="json"), **shared,
+        seed = {"seed": stage.seed} if stage.seed is not None else {}
+        sub = {"schema": CODE_SCHEMA, "kind": stage.kind, "stage": stage.model_dump(mode="json"), **shared, **seed,
                "suites": {n: suites[n].model_dump(mode="json") for n in used_suites},
                "inputs": {n: hashes[n] for n in needs}, "smoke": smoke}
         env = learner = None

@@ -22,7 +22,19 @@ NAME_PATTERN = r"^[a-z][a-z0-9_\-]*$"
 TRAIN_DOMAIN = "train"  # the training simulator, as opposed to a suite name
 
 
-class StandStage(Spec):
+class StageBase(Spec):
+    """What every stage has besides its kind and name."""
+
+    seed: NonNegInt | None = Field(
+        default=None,
+        # Unset is left out of the resolved spec, so specs resolved before this option keep their hashes.
+        exclude_if=lambda v: v is None,
+        description="This job's seed; unset = the experiment's. Lets a planner be retrained under other seeds "
+        "over the same (cached) controller.",
+    )
+
+
+class StandStage(StageBase):
     """The cheapest real job: the robot standing under PD for a few seconds (proves the runner)."""
 
     kind: Literal["stand"] = "stand"
@@ -31,7 +43,7 @@ class StandStage(Spec):
     num_envs: PositiveInt = 4
 
 
-class ControllerStage(Spec):
+class ControllerStage(StageBase):
     """Train the task-independent locomotion controller with PPO (paper Sec. IV)."""
 
     kind: Literal["train_controller"] = "train_controller"
@@ -44,7 +56,7 @@ class ControllerStage(Spec):
     eval_suite: str | None = Field(default="controller-tracking", description="Suite run after training.")
 
 
-class PlannerStage(Spec):
+class PlannerStage(StageBase):
     """Train a task planner over a frozen controller (paper Sec. V)."""
 
     kind: Literal["train_planner"] = "train_planner"
@@ -72,7 +84,7 @@ class PlannerStage(Spec):
         return self
 
 
-class CollectStage(Spec):
+class CollectStage(StageBase):
     """Roll a trained planner out in a domain and keep its transitions (RLPD's prior data)."""
 
     kind: Literal["collect"] = "collect"
@@ -82,7 +94,7 @@ class CollectStage(Spec):
     transitions: PositiveInt = 10_000
 
 
-class BaselineStage(Spec):
+class BaselineStage(StageBase):
     """An end-to-end baseline (Reward Shaping, AMP, Motion Tracking; paper Sec. VI-A1)."""
 
     kind: Literal["train_baseline"] = "train_baseline"
@@ -94,7 +106,7 @@ class BaselineStage(Spec):
     budget: Budget = Budget(num_envs=256, iterations=1500)
 
 
-class EvaluateStage(Spec):
+class EvaluateStage(StageBase):
     """Evaluate trained policies on suites (or the training sim) and write the comparison table."""
 
     kind: Literal["evaluate"] = "evaluate"
