@@ -182,8 +182,8 @@ def ship(job: str = typer.Argument(..., help="A job hash under ARTIFACTS/jobs, o
 
 
 @bench_app.command("env")
-def bench_env(num_envs: Optional[int] = typer.Option(None, help="Default: the controller spec's training envs."),
-              threads: int = 2, seconds: float = 5.0,
+def bench_env(num_envs: Optional[int] = typer.Option(None, min=1, help="Default: the controller spec's training envs."),
+              threads: int = typer.Option(2, min=1), seconds: float = typer.Option(5.0, min=0.01),
               actions: str = typer.Option("policy", help="policy: the shipped controller walks; noise: an "
                                           "untrained PPO learner's random actions (robots fall and reset)."),
               as_json: bool = typer.Option(False, "--json")) -> None:

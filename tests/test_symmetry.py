@@ -46,6 +46,38 @@ def test_observation_mirror_matches_the_mirrored_episode(robot_frame_obs):
     assert obs[0][env.obs_layout.slices()["goal_pos"]][1] > 0.5  # the episode is not its own mirror
 
 
+def _quat_from_rpy(roll, pitch, yaw):
+    """wxyz quaternion of ZYX Euler angles: qz(yaw) * qy(pitch) * qx(roll)."""
+    cr, sr, cp, sp = np.cos(roll / 2), np.sin(roll / 2), np.cos(pitch / 2), np.sin(pitch / 2)
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    return np.array([cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
+                     cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr])
+
+
+def test_observation_mirror_flips_roll_yaw_and_the_body_rates_of_a_tilted_spinning_robot():
+    task = NavLoadTask()
+    env = make_env(task=task, num_envs=2)
+    env.reset()
+    sim = env.ctrl.sim
+    qpos, qvel = sim.qpos.copy(), np.zeros((2, sim.nv))
+    qpos[1, 1] = -qpos[0, 1]
+    qpos[0, 3:7], qpos[1, 3:7] = _quat_from_rpy(0.2, -0.15, 0.5), _quat_from_rpy(-0.2, -0.15, -0.5)
+    qvel[0, 3:6], qvel[1, 3:6] = (0.4, -0.3, 0.6), (-0.4, -0.3, -0.6)  # free joint: body-frame rates
+    env.goal[1] = env.goal[0] * (1, -1)
+    load = env.load_qpos
+    qpos[1, load:load + 2] = qpos[0, load:load + 2] * (1, -1)
+    sim.reset(None, qpos, qvel)
+    env.ctrl._read()
+    obs = env.observe()
+    sl = env.obs_layout.slices()
+    np.testing.assert_allclose(obs[0, sl["attitude_rpy"]], [0.2, -0.15, 0.5], atol=1e-6)
+    assert np.abs(obs[0, sl["base_ang_vel"]]).min() > 0.2
+    mirrored = planner_obs_mirror(task, OBS)(obs[0])
+    for block in ("attitude_rpy", "base_ang_vel", "robot_pose", "load_pos", "goal_pos",
+                  "load_minus_robot_heading_frame", "goal_minus_load_heading_frame"):
+        np.testing.assert_allclose(mirrored[sl[block]], obs[1, sl[block]], atol=1e-5, err_msg=block)
+
+
 def test_action_mirror_mirrors_the_foot_references_half_a_cycle_later():
     env = make_env(num_envs=1)
     gait, mirror = GaitSpec(), planner_action_mirror(ResidualSpec(), GaitSpec())
@@ -67,9 +99,26 @@ def test_action_mirror_mirrors_the_foot_references_half_a_cycle_later():
         assert swing.any() and np.abs(pos[swing, 1] - pos[SWAP_LEFT_RIGHT][swing, 1]).max() > 0.01
 
 
-def test_action_mirror_refuses_asymmetric_ranges():
+def test_action_mirror_refuses_asymmetric_ranges_and_the_spec_leaves_off_out():
     with pytest.raises(NotImplementedInHilma, match="symmetric"):
         planner_action_mirror(ResidualSpec(), GaitSpec(vy_m_s=rng(-0.2, 0.3)))
+    from hilma.spec.algorithm import DroQSpec
+
+    assert "mirror_augmentation" not in DroQSpec().model_dump()  # off: earlier hashes hold
+    on = DroQSpec(mirror_augmentation=True).model_dump()
+    assert DroQSpec.model_validate(on).mirror_augmentation  # a stored spec loads back
+
+
+def test_mirror_augmentation_on_an_asymmetric_gait_is_a_compile_error():
+    from conftest import SPECS
+    from hilma.compile import compile_experiment
+    from hilma.errors import HilmaUserError
+    from hilma.spec.catalog import load_experiment
+
+    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", [
+        "stages.base_planner.algorithm.mirror_augmentation=true", "gait.vy_m_s={low: -0.2, high: 0.3}"])
+    with pytest.raises(HilmaUserError, match="base_planner.algorithm.mirror_augmentation: .*symmetric"):
+        compile_experiment(exp, suites)
 
 
 def test_mirrored_sampler_mirrors_about_half_of_the_rows_and_keeps_rewards():

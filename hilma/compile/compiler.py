@@ -6,6 +6,7 @@ from typing import Any, Mapping
 
 from hilma.compile import spaces
 from hilma.compile.graph import EnvGraph, Job, JobGraph, LearnerGraph
+from hilma.compile.symmetry import planner_action_mirror, planner_obs_mirror
 from hilma.errors import HilmaUserError
 from hilma.spec.experiment import STAGE_REFERENCES, TRAIN_DOMAIN, Experiment, referenced_suites
 from hilma.spec.load import spec_hash
@@ -103,7 +104,19 @@ def _controller_graphs(exp: Experiment, stage) -> tuple[EnvGraph, LearnerGraph]:
     return env, learner
 
 
+def _check_mirror(exp: Experiment, stage) -> None:
+    """Mirror augmentation needs a task and ranges with a mirror: say so before any job runs."""
+    if not getattr(stage.algorithm, "mirror_augmentation", False):
+        return
+    try:
+        planner_obs_mirror(stage.task, stage.observation)
+        planner_action_mirror(exp.residual, exp.gait)
+    except HilmaUserError as exc:
+        raise HilmaUserError(f"stages.{stage.name}.algorithm.mirror_augmentation: {exc}") from None
+
+
 def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tuple[EnvGraph, LearnerGraph]:
+    _check_mirror(exp, stage)
     task = stage.task
     obs_layout = spaces.planner_obs_layout(task, stage.observation)
     obs = {"actor": _space(obs_layout)}

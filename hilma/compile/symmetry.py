@@ -1,7 +1,9 @@
 """Left-right mirror of planner observations and actions, as signed permutations over `spaces` layouts.
 
-The mirror reflects the world across its x-z plane (y -> -y). The Go1, the trot and NavLoad's goal
-distribution and rewards are symmetric under it, so a mirrored transition is another valid transition.
+The mirror reflects the world across its x-z plane (y -> -y). The Go1 model, the trot and NavLoad's goal
+distribution and rewards are symmetric under it; the maps below are exact for observations and actions.
+The dynamics are only as symmetric as the frozen controller (a learned policy, not mirror-equivariant), so
+a mirrored transition is an approximate one (BENCHMARKS.md measures how approximate).
 Mirroring swaps left and right legs: FL <-> FR and RL <-> RR, i.e. diagonal pair 0 (FL, RR) <-> pair 1
 (FR, RL). The pairs swing half a gait cycle apart, so the mirrored gait phase is phi + pi.
 """
@@ -56,7 +58,11 @@ def planner_obs_mirror(task, obs: ObservationSpec) -> SignedPermutation:
     if not np.allclose(np.sort(TROT_PHASE_OFFSETS)[[0, -1]], (0.0, np.pi)):
         raise NotImplementedInHilma("the phase mirror assumes a trot (pairs half a cycle apart)")
     layout = spaces.planner_obs_layout(task, obs)
-    signs = [s for name, n in layout.blocks for s in _OBS_BLOCK_SIGNS[name]]
+    unknown = [name for name, _ in layout.blocks if name not in _OBS_BLOCK_SIGNS]
+    if unknown:
+        raise NotImplementedInHilma(f"no mirror for observation block(s) {', '.join(unknown)}")
+    signs = [s for name, _ in layout.blocks for s in _OBS_BLOCK_SIGNS[name]]
+    assert len(signs) == layout.size, "a block's sign tuple and its size disagree"
     return SignedPermutation(np.arange(layout.size), np.asarray(signs))
 
 

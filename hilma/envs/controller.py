@@ -337,7 +337,7 @@ class ControllerEnv(VecEnv):
         time_out = self.episode_length_buf.numpy() >= self.max_episode_length
         done = terminated | time_out | bad
 
-        # Newest first: shift in place (np.roll would allocate a new array every step).
+        # Newest first, shifted in place (cheaper than np.roll's index arithmetic and fresh array).
         self.proprio_hist[:, 1:] = self.proprio_hist[:, :-1]
         self.proprio_hist[:, 0] = self._proprio()
         if self.hist:

@@ -176,8 +176,7 @@ def _action_source(env: ControllerEnv, kind: str, std: float, seed: int):
     policy, _ = load_policy("pretrained:go1_trot")
 
     def walk(obs):
-        with torch.inference_mode():
-            return policy(obs["policy"])
+        return policy(obs["policy"])
 
     return walk
 
@@ -201,7 +200,7 @@ def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.
     windows = max(1, int(windows))
     window_s = seconds / windows
     exp, stage = controller_spec()
-    num_envs = int(num_envs or stage.budget.num_envs)
+    num_envs = int(stage.budget.num_envs if num_envs is None else num_envs)
     env, exp, stage = make_controller_env(num_envs, threads)
     raw = None
     # Policy inference on one torch thread, as training jobs run it (runners: torch_threads 1): idle OpenMP

@@ -224,7 +224,7 @@ class BatchedSim:
         self._ctrl[:] = ctrl
         cbuf[:] = ctrl[:, None, :]
         init = self._state
-        was_bad = self.bad.copy()  # kept current by step() and reset()
+        was_bad = self._bad_rows(init)
         if was_bad.any():
             init = init.copy()
             init[was_bad] = self._safe_state
@@ -368,7 +368,7 @@ class BatchedSim:
         ids = _as_ids(env_ids, self.num_envs)
         dv = np.broadcast_to(np.asarray(dv, dtype=np.float64), (ids.size, 3))
         cols = 1 + self.nq + self._root_dof + np.arange(3)
-        self._state[np.ix_(ids, cols)] += dv  # finite and bounded: the next step's check covers it
+        self._state[np.ix_(ids, cols)] += dv
 
     def close(self) -> None:
         """Stop the rollout thread pool."""

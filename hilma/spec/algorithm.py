@@ -69,7 +69,8 @@ class DroQSpec(Spec):
         # Off is left out of the resolved spec, so specs resolved before this option existed keep their hashes.
         exclude_if=lambda on: not on,
         description="[choice] Replace each sampled transition by its left-right mirror with probability 1/2 "
-        "(hilma.compile.symmetry; NavLoad, the robot and the trot are mirror-symmetric). Off = the paper's DroQ. "
+        "(hilma.compile.symmetry; exact for observations and actions, approximate for the frozen controller's "
+        "dynamics). Off = the paper's DroQ. "
         "Measured once on NavLoad at the shipped budget: 25% training-sim success vs 75% without "
         "(BENCHMARKS.md), so the shipped spec leaves it off.",
     )

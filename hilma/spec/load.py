@@ -306,5 +306,6 @@ def canonical_json(obj: Any) -> str:
 
 
 def spec_hash(obj: Any, length: int = 12) -> str:
-    """sha256 of the canonical JSON of a resolved spec (defaults filled in, keys sorted)."""
+    """sha256 of the canonical JSON of a resolved spec (defaults filled in, except options whose off value is
+    left out so that older specs keep their hashes; keys sorted)."""
     return hashlib.sha256(canonical_json(obj).encode()).hexdigest()[:length]
