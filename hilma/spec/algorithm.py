@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Probability, Spec, tagged_union
+from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Probability, Spec, added_field, tagged_union
 
 Activation = Literal["elu", "relu", "tanh", "selu", "gelu"]
 
@@ -46,10 +46,8 @@ class DroQSpec(Spec):
     num_qs: PositiveInt = 2
     num_min_qs: PositiveInt = 2
     utd_ratio: PositiveInt = 20
-    actor_steps_per_update: PositiveInt = Field(
-        default=1,
-        # The WITP/RLPD value (1) is left out of the resolved spec, so earlier specs keep their hashes.
-        exclude_if=lambda n: n == 1,
+    actor_steps_per_update: PositiveInt = added_field(
+        1,
         description="[choice] Actor (and temperature) steps per update, each on one of the utd_ratio critic "
         "minibatches (at most utd_ratio). WITP and RLPD: 1. A policy trained from scratch in 1,000 RLPD steps "
         "otherwise gets only 1,000 actor steps.",
@@ -64,10 +62,8 @@ class DroQSpec(Spec):
     target_entropy: float | None = Field(default=None, description="None = -dim(A)/2.")
     warmup_steps: PositiveInt = 1000
     buffer_size: PositiveInt = 200_000
-    mirror_augmentation: bool = Field(
-        default=False,
-        # Off is left out of the resolved spec, so specs resolved before this option existed keep their hashes.
-        exclude_if=lambda on: not on,
+    mirror_augmentation: bool = added_field(
+        False,
         description="[choice] Replace each sampled transition by its left-right mirror with probability 1/2 "
         "(hilma.compile.symmetry; exact for observations and actions, approximate for the frozen controller's "
         "dynamics). Off = the paper's DroQ. "

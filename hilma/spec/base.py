@@ -61,6 +61,13 @@ class Range(Spec):
         return (self.low, self.high)
 
 
+def added_field(default: Any, *, description: str) -> Any:
+    """A field added after specs were first hashed: at its default (the behaviour from before it existed)
+    it is left out of model_dump, so resolved specs, job hashes and shipped artifacts from before keep
+    matching."""
+    return Field(default=default, exclude_if=lambda v: v == default, description=description)
+
+
 def rng(low: float, high: float) -> Range:
     """Shorthand for defaults: `rng(-1, 1)`."""
     return Range(low=low, high=high)

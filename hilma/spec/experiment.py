@@ -8,7 +8,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from hilma.spec.algorithm import BaselineAlgorithm, ControllerAlgorithm, PlannerAlgorithm, PPOSpec, RLPDSpec
-from hilma.spec.base import FieldPathError, NonNegInt, PositiveFloat, PositiveInt, Spec, tagged_union
+from hilma.spec.base import FieldPathError, NonNegInt, PositiveFloat, PositiveInt, Spec, added_field, tagged_union
 from hilma.spec.budget import Budget
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
@@ -25,10 +25,8 @@ TRAIN_DOMAIN = "train"  # the training simulator, as opposed to a suite name
 class StageBase(Spec):
     """What every stage has besides its kind and name."""
 
-    seed: NonNegInt | None = Field(
-        default=None,
-        # Unset is left out of the resolved spec, so specs resolved before this option keep their hashes.
-        exclude_if=lambda v: v is None,
+    seed: NonNegInt | None = added_field(
+        None,
         description="This job's seed; unset = the experiment's. Lets a planner be retrained under other seeds "
         "over the same (cached) controller.",
     )
