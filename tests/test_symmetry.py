@@ -18,7 +18,7 @@ from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
 from hilma.spec.residual import ResidualSpec
 from hilma.spec.task import NavLoadTask
-from tests.test_navload import make_env
+from test_navload import make_env
 
 OBS = ObservationSpec(history_steps=0, privileged_critic=False)
 SWAP_LEFT_RIGHT = [1, 0, 3, 2]  # FL, FR, RL, RR -> FR, FL, RR, RL
