@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import os
 import statistics
 import tempfile
@@ -73,12 +74,15 @@ def controller_spec(overrides: list[str] | None = None) -> tuple[Experiment, Con
     return exp, stage
 
 
-def make_controller_env(num_envs: int, threads: int | None = None) -> tuple[ControllerEnv, Experiment, ControllerStage]:
-    """A ControllerEnv built from the shipped spec as the train_controller job builds it (threads overridden)."""
+def make_controller_env(num_envs: int | None, threads: int | None = None) -> tuple[ControllerEnv, Experiment,
+                                                                               ControllerStage]:
+    """A ControllerEnv built from the shipped spec as the train_controller job builds it (threads overridden;
+    num_envs None = the spec's training budget)."""
     exp, stage = controller_spec([f"sim.threads={int(threads)}"] if threads is not None else None)
+    n = stage.budget.num_envs if num_envs is None else int(num_envs)
     env = ControllerEnv(ControllerEnvConfig(
         robot=exp.robot, sim=exp.sim, gait=exp.gait, residual=exp.residual, task=stage.task,
-        observation=stage.observation, randomization=stage.randomization, num_envs=num_envs, seed=exp.seed))
+        observation=stage.observation, randomization=stage.randomization, num_envs=n, seed=exp.seed))
     return env, exp, stage
 
 
@@ -162,13 +166,8 @@ def _action_source(env: ControllerEnv, kind: str, std: float, seed: int):
     most of a training run sees; "noise": seeded N(0, std) actions, an untrained PPO learner's (robots fall
     and reset almost every step)."""
     if kind == "noise":
-        bank, k = _action_bank(env, std, seed=seed), [0]
-
-        def noise(_obs):
-            k[0] += 1
-            return bank[k[0] % len(bank)]
-
-        return noise
+        bank = itertools.cycle(_action_bank(env, std, seed=seed))
+        return lambda _obs: next(bank)
     if kind != "policy":
         raise ValueError(f"actions must be one of {ACTION_SOURCES}, got {kind!r}")
     from hilma.eval.policy_ref import load_policy
@@ -199,9 +198,8 @@ def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.
     """
     windows = max(1, int(windows))
     window_s = seconds / windows
-    exp, stage = controller_spec()
-    num_envs = int(stage.budget.num_envs if num_envs is None else num_envs)
     env, exp, stage = make_controller_env(num_envs, threads)
+    num_envs = env.num_envs
     raw = None
     # Policy inference on one torch thread, as training jobs run it (runners: torch_threads 1): idle OpenMP
     # workers spin for a while after each op and would steal the cores the physics threads need.
