@@ -114,3 +114,11 @@ def test_nan_state_resets_that_env_only():
     assert done.tolist() == [0, 1, 0] and env.nan_resets == 1
     assert torch.isfinite(obs["policy"]).all() and torch.isfinite(rew).all()
     assert env.episode_length_buf.tolist() == [6, 0, 6]
+
+
+def test_assigned_episode_lengths_drive_time_outs():
+    env = make_env(num_envs=3)  # rsl-rl assigns random lengths at the start of training
+    env.episode_length_buf = torch.tensor([0, env.max_episode_length - 1, 7])
+    _, _, done, extras = env.step(torch.zeros(3, 12))
+    assert done.tolist() == [0, 1, 0] and extras["time_outs"].tolist() == [False, True, False]
+    assert env.episode_length_buf.tolist() == [1, 0, 8]

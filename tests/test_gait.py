@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from hilma.gait import (
+    FootReferences,
     L1,
     L2,
     L3,
@@ -279,3 +280,20 @@ def test_reference_to_joints_pipeline_shapes():
     pos, _, _ = reference_foot_targets(rng.uniform(0, 6, n), rng.uniform(-0.5, 0.5, (n, 3)), params, **GAIT)
     q = joint_targets_from_feet(footprint_to_base(pos, np.full(n, 0.27), np.zeros(n), np.zeros(n)))
     assert q.shape == (n, 12) and np.all(np.isfinite(q))
+
+
+def test_foot_references_with_updated_goals_equal_the_pure_function():
+    rng = _rng()
+    n = 6
+    cmd, params = rng.uniform(-0.5, 0.5, (n, 3)), pair_params_to_legs(rng.uniform(-0.03, 0.03, (n, 2, 7)))
+    refs = FootReferences(np.zeros((n, 3)), np.zeros((n, 4, 7)), **GAIT)
+    refs.update(np.arange(n), cmd, params)
+    new_cmd, new_params = rng.uniform(-0.5, 0.5, (2, 3)), pair_params_to_legs(rng.uniform(-0.03, 0.03, (2, 2, 7)))
+    refs.update(np.array([1, 4]), new_cmd, new_params)  # two envs get new goals, the rest keep theirs
+    cmd[[1, 4]], params[[1, 4]] = new_cmd, new_params
+    phi = rng.uniform(0, 2 * np.pi, n)
+    for got, want in zip(refs.at(phi), reference_foot_targets(phi, cmd, params, **GAIT)):
+        np.testing.assert_array_equal(got, want)
+    ids = np.array([4, 0])
+    for got, want in zip(refs.at(phi[ids], ids), reference_foot_targets(phi[ids], cmd[ids], params[ids], **GAIT)):
+        np.testing.assert_array_equal(got, want)

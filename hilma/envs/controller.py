@@ -14,7 +14,7 @@ from hilma.compile import spaces
 from hilma.envs import locomotion_terms as terms
 from hilma.envs.frames import quat_to_rpy, rotate_yaw, world_to_footprint, footprint_to_world, wrap_angle
 from hilma.errors import HilmaUserError
-from hilma.gait.bezier import pair_params_to_legs, reference_foot_targets
+from hilma.gait.bezier import FootReferences, pair_params_to_legs
 from hilma.gait.cpg import gait_phase
 from hilma.gait.go1 import NEUTRAL_FOOT_XY
 from hilma.gait.kinematics import footprint_to_base, joint_targets_from_feet
@@ -65,7 +65,9 @@ class ControllerEnv(VecEnv):
         robot, sim = cfg.robot, cfg.sim
         self.dt = sim.policy_dt_s
         self.max_episode_length = int(round(cfg.task.episode_length_s / self.dt))
-        self.episode_length_buf = torch.zeros(n, dtype=torch.long)
+        # Steps since each env's reset: numpy for the env, shared with the torch view rsl-rl reads and sets.
+        self._episode_length = np.zeros(n, dtype=np.int64)
+        self._episode_length_view = torch.from_numpy(self._episode_length)
         self.rng = np.random.default_rng(cfg.seed)
         self._check_terms(cfg.task)
 
@@ -106,11 +108,15 @@ class ControllerEnv(VecEnv):
         self.clock = 0.0  # time since construction (s); the shared gait clock when cfg.shared_clock
         self.bezier_pairs = np.zeros((n, 2, 7))
         self.command = np.zeros((n, 3))
+        self.foot_refs = FootReferences(self.command, pair_params_to_legs(self.bezier_pairs),
+                                        period_s=cfg.gait.period_s, step_height_m=cfg.gait.step_height_m,
+                                        stance_z_m=cfg.robot.foot_radius_m, neutral_xy=NEUTRAL_FOOT_XY)
         self.resample_timer = np.zeros(n)
         self.push_timer = np.zeros(n)
         self.desired_yaw = np.zeros(n)
         self.friction = np.ones(n)
         self.latched_world = np.zeros((n, 4, 3))
+        self.latched_fp = np.zeros((n, 4, 3))  # latched_world in the footprint frame at the last readout
         self.was_swing = np.zeros((n, 4), dtype=bool)
         self._refs_ahead: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # see _update_targets_fp
         self.is_swing = np.zeros((n, 4), dtype=bool)
@@ -119,15 +125,34 @@ class ControllerEnv(VecEnv):
         self.action = np.zeros((n, self.nj))
         self.last_action = np.zeros((n, self.nj))
         self.targets = np.tile(self.default_q, (n, 1))
-        self.proprio_hist = np.zeros((n, self.hist + 1, self.proprio_dim))
+        # The observation vectors live in float32 buffers laid out as spaces says: the histories shift in
+        # place there, and each step writes only the newest parts (no concatenation per step).
+        self._actor_obs = np.zeros((n, self.actor_layout.size), dtype=np.float32)
+        self._actor_slices = self.actor_layout.slices()
+        self._priv_obs = np.zeros((n, self.priv_layout.size), dtype=np.float32)
+        self._priv_slices = self.priv_layout.slices()
         feet = self.cfg.robot.foot_sites
         self._foot_pos_cols = self.sim.sensor_columns([f"{s}_pos" for s in feet])
         self._foot_touch_cols = self.sim.sensor_columns([f"{s}_touch" for s in feet])
-        self.action_hist = np.zeros((n, max(self.hist, 1), self.nj))
-        self.episode_sums = {k: np.zeros(n) for k in cfg.task.rewards}
+        # Reward terms are summed as one (terms, N) array per step; episode_sums names its rows.
+        self._reward_terms = [(terms.REWARD_TERMS[k], t.params) for k, t in cfg.task.rewards.items()]
+        self._reward_weights = np.array([t.weight for t in cfg.task.rewards.values()])[:, None]
+        self._episode_sum_rows = np.zeros((len(cfg.task.rewards), n))
+        self.episode_sums = dict(zip(cfg.task.rewards, self._episode_sum_rows))
         self.nan_resets = 0
+        self._nan_resets_logged = (0, torch.tensor(0.0))  # the count and its tensor, rebuilt when it changes
         self.extras: dict = {}
         self.reset_all()
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """(N,) policy steps since each env's reset (a torch view of the env's own counter)."""
+        return self._episode_length_view
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value) -> None:
+        # rsl-rl assigns random lengths at the start of training (init_at_random_ep_len).
+        self._episode_length[:] = torch.as_tensor(value).detach().cpu().numpy()
 
     # ------------------------------------------------------------------ set-up helpers
 
@@ -149,8 +174,9 @@ class ControllerEnv(VecEnv):
         cmd[self.rng.random(k) < tr.zero_command_prob] = 0.0
         self.bezier_pairs[ids] = pairs
         self.command[ids] = cmd
+        self.foot_refs.update(ids, cmd, pair_params_to_legs(pairs))
         self.resample_timer[ids] = tr.resample_interval_s
-        self.desired_yaw[ids] = self._rpy()[ids, 2]
+        self.desired_yaw[ids] = self.rpy[ids, 2]  # read this step (callers run _read first)
 
     def _randomize_dynamics(self, ids: np.ndarray) -> None:
         dyn = self.cfg.randomization.dynamics
@@ -173,10 +199,7 @@ class ControllerEnv(VecEnv):
         """CPG + Bezier foot references (footprint frame) of envs `ids` at their gait clock (or at `t`):
         (ref, is_swing, phi)."""
         phi = gait_phase(self.t[ids] if t is None else t, self.cfg.gait.period_s)
-        legs = pair_params_to_legs(self.bezier_pairs[ids])
-        ref, is_swing, s = reference_foot_targets(
-            phi, self.command[ids], legs, period_s=self.cfg.gait.period_s, step_height_m=self.cfg.gait.step_height_m,
-            stance_z_m=self.cfg.robot.foot_radius_m, neutral_xy=NEUTRAL_FOOT_XY)
+        ref, is_swing, _ = self.foot_refs.at(phi, ids)
         return ref, is_swing, phi
 
     def _read(self) -> None:
@@ -202,8 +225,8 @@ class ControllerEnv(VecEnv):
         touchdown = self.was_swing & ~is_swing
         # Stance feet should not move: their reference is where the foot touched down (world frame).
         self.latched_world[touchdown] = self.sensordata_feet[touchdown]
-        latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
-        self.target_fp = np.where(is_swing[..., None], ref, latched_fp)
+        self.latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
+        self.target_fp = np.where(is_swing[..., None], ref, self.latched_fp)
         self.is_swing, self.phi = is_swing, phi
         self.was_swing = is_swing.copy()
 
@@ -234,7 +257,7 @@ class ControllerEnv(VecEnv):
             self.t[ids] = self.clock
         else:
             self.t[ids] = self.rng.uniform(0, self.cfg.gait.period_s, size=k)
-        self.episode_length_buf[torch.as_tensor(ids)] = 0
+        self._episode_length[ids] = 0
         self.action[ids] = 0
         self.last_action[ids] = 0
         self.targets[ids] = ctrl
@@ -245,11 +268,12 @@ class ControllerEnv(VecEnv):
         ref, is_swing, phi = self._references(ids)
         self.was_swing[ids] = self.is_swing[ids] = is_swing
         self.phi[ids] = phi
-        latched_fp = world_to_footprint(self.latched_world[ids], self.base_xy[ids], self.rpy[ids, 2])
-        self.target_fp[ids] = np.where(is_swing[..., None], ref, latched_fp)
-        obs = self._proprio()
-        self.proprio_hist[ids] = obs[ids, None, :]
-        self.action_hist[ids] = 0
+        self.latched_fp[ids] = world_to_footprint(self.latched_world[ids], self.base_xy[ids], self.rpy[ids, 2])
+        self.target_fp[ids] = np.where(is_swing[..., None], ref, self.latched_fp[ids])
+        proprio = self._proprio()
+        self._actor_obs[ids, self._actor_slices["proprio_history"]] = np.tile(proprio[ids], self.hist + 1)
+        if self.hist:
+            self._actor_obs[ids, self._actor_slices["action_history"]] = 0.0
 
     # ------------------------------------------------------------------ observations
 
@@ -260,21 +284,30 @@ class ControllerEnv(VecEnv):
         return np.concatenate([self.rpy + u(nz.attitude_rad, 3), self.ang_vel + u(nz.ang_vel_rad_s, 3),
                                self.q + u(nz.joint_pos_rad, self.nj), self.dq + u(nz.joint_vel_rad_s, self.nj)], 1)
 
+    def _push_history(self, block: str, newest: np.ndarray) -> None:
+        """Shift a history block of the actor observation one step older and write the newest entry first."""
+        sl, k = self._actor_slices[block], newest.shape[1]
+        buf = self._actor_obs
+        buf[:, sl.start + k:sl.stop] = buf[:, sl.start:sl.stop - k]  # numpy buffers overlapping copies
+        buf[:, sl.start:sl.start + k] = newest
+
     def _observations(self) -> TensorDict:
-        parts = [self.proprio_hist.reshape(self.num_envs, -1)]
-        if self.hist:
-            parts.append(self.action_hist.reshape(self.num_envs, -1))
+        n, actor, sl = self.num_envs, self._actor_obs, self._actor_slices
         if self.cfg.observation.phase:
-            parts.append(np.stack([np.sin(self.phi), np.cos(self.phi)], axis=1))
-        parts += [self.bezier_pairs.reshape(self.num_envs, -1), self.command]
-        actor = np.concatenate(parts, axis=1)
-        groups = {"policy": torch.as_tensor(actor, dtype=torch.float32)}
+            actor[:, sl["phase_sin_cos"]] = np.stack([np.sin(self.phi), np.cos(self.phi)], axis=1)
+        actor[:, sl["bezier_params"]] = self.bezier_pairs.reshape(n, -1)
+        actor[:, sl["command"]] = self.command
+        groups = {"policy": torch.from_numpy(actor.copy())}
         if self.cfg.observation.privileged_critic:
-            priv = np.concatenate([self.lin_vel_yaw, self.base_z[:, None], self.foot_fp.reshape(self.num_envs, -1),
-                                   self.target_fp.reshape(self.num_envs, -1), self.contact.astype(np.float64),
-                                   self.friction[:, None]], axis=1)
-            groups["privileged"] = torch.as_tensor(priv, dtype=torch.float32)
-        return TensorDict(groups, batch_size=[self.num_envs])
+            priv, ps = self._priv_obs, self._priv_slices
+            priv[:, ps["base_lin_vel"]] = self.lin_vel_yaw
+            priv[:, ps["base_height"]] = self.base_z[:, None]
+            priv[:, ps["foot_pos_footprint"]] = self.foot_fp.reshape(n, -1)
+            priv[:, ps["foot_ref_footprint"]] = self.target_fp.reshape(n, -1)
+            priv[:, ps["foot_contact"]] = self.contact
+            priv[:, ps["friction"]] = self.friction[:, None]
+            groups["privileged"] = torch.from_numpy(priv.copy())
+        return TensorDict(groups, batch_size=[n])
 
     def get_observations(self) -> TensorDict:
         return self._observations()
@@ -293,19 +326,19 @@ class ControllerEnv(VecEnv):
     def target_fp_next(self) -> np.ndarray:
         self._refs_ahead = self._references(t=self.t + self.dt)
         ref, is_swing, _ = self._refs_ahead
-        latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
-        # A foot about to touch down keeps its swing reference; one about to lift off its stance point.
-        return np.where(is_swing[..., None], ref, np.where(self.is_swing[..., None], ref, latched_fp))
+        # A foot about to touch down keeps its swing reference; one about to lift off its stance point
+        # (latched_fp: from the end of the last step, the robot has not moved since).
+        return np.where(is_swing[..., None], ref, np.where(self.is_swing[..., None], ref, self.latched_fp))
 
     def step(self, actions: torch.Tensor):
         clip = self.cfg.task.action_clip
-        a = np.clip(actions.detach().cpu().numpy().astype(np.float64), -clip, clip)
+        a = np.clip(np.asarray(actions.detach().cpu(), dtype=np.float64), -clip, clip)
         self.last_action, self.action = self.action, a
         self.targets = self._joint_targets(a)
         bad = self.sim.step(self.targets, self.cfg.sim.substeps)
         self.t += self.dt
         self.clock += self.dt
-        self.episode_length_buf += 1
+        self._episode_length += 1
         self.resample_timer -= self.dt
         self._read()
         self._update_targets_fp()
@@ -319,11 +352,9 @@ class ControllerEnv(VecEnv):
             torque=np.clip(self.kp * (self.targets - self.q) - self.kd * self.dq, -self.torque_limit,
                            self.torque_limit),
             trunk_contact=self.trunk_contact)
-        reward = np.zeros(self.num_envs)
-        for name, term in self.cfg.task.rewards.items():
-            r = term.weight * terms.REWARD_TERMS[name](state, **term.params)
-            reward += r
-            self.episode_sums[name] += r
+        weighted = self._reward_weights * np.stack([fn(state, **params) for fn, params in self._reward_terms])
+        reward = weighted.sum(axis=0)  # row by row, in the spec's order
+        self._episode_sum_rows += weighted
         terminated = np.zeros(self.num_envs, dtype=bool)
         term_counts = {}
         for name, params in self.cfg.task.terminations.items():
@@ -334,20 +365,17 @@ class ControllerEnv(VecEnv):
         bad = bad | ~np.isfinite(reward)  # the sim flags non-finite states itself
         reward[bad] = 0.0
         self.nan_resets += int(bad.sum())
-        time_out = self.episode_length_buf.numpy() >= self.max_episode_length
+        time_out = self._episode_length >= self.max_episode_length
         done = terminated | time_out | bad
 
-        # Newest first, shifted in place (cheaper than np.roll's index arithmetic and fresh array).
-        self.proprio_hist[:, 1:] = self.proprio_hist[:, :-1]
-        self.proprio_hist[:, 0] = self._proprio()
+        self._push_history("proprio_history", self._proprio())
         if self.hist:
-            self.action_hist[:, 1:] = self.action_hist[:, :-1]
-            self.action_hist[:, 0] = a
+            self._push_history("action_history", a)
 
         ids = np.nonzero(done)[0]
         episode = {}
         if len(ids):
-            dur = np.maximum(self.episode_length_buf.numpy()[ids] * self.dt, self.dt)
+            dur = np.maximum(self._episode_length[ids] * self.dt, self.dt)
             for name in self.episode_sums:
                 episode[f"Episode_Reward/{name}"] = torch.tensor(float(np.mean(self.episode_sums[name][ids] / dur)))
                 self.episode_sums[name][ids] = 0.0
@@ -355,16 +383,20 @@ class ControllerEnv(VecEnv):
                 episode[f"Episode_Termination/{name}"] = torch.tensor(count / len(ids))
             episode["Episode_Termination/time_out"] = torch.tensor(float(time_out[ids].mean()))
             self._reset(ids)
-        episode["Sim/nan_resets_total"] = torch.tensor(float(self.nan_resets))
+        if self._nan_resets_logged[0] != self.nan_resets:
+            self._nan_resets_logged = (self.nan_resets, torch.tensor(float(self.nan_resets)))
+        episode["Sim/nan_resets_total"] = self._nan_resets_logged[1]
         self._resample_and_push()
-        self.extras = {"time_outs": torch.as_tensor(time_out & ~terminated & ~bad), "log": episode}
-        return (self._observations(), torch.as_tensor(reward, dtype=torch.float32),
-                torch.as_tensor(done, dtype=torch.long), self.extras)
+        # torch.from_numpy wraps without a dispatcher round trip (each torch op costs tens of us here).
+        self.extras = {"time_outs": torch.from_numpy(time_out & ~terminated & ~bad), "log": episode}
+        return (self._observations(), torch.from_numpy(reward.astype(np.float32)),
+                torch.from_numpy(done.astype(np.int64)), self.extras)
 
     def set_goals(self, bezier_pairs: np.ndarray, command: np.ndarray) -> None:
         """A planner's goal for every env: Bezier points (N,2,7) of both pairs and the CPG command (N,3)."""
         self.bezier_pairs[:] = bezier_pairs
         self.command[:] = command
+        self.foot_refs.update(slice(None), self.command, pair_params_to_legs(self.bezier_pairs))
         self._refs_ahead = None
 
     def _resample_and_push(self) -> None:

@@ -25,6 +25,7 @@ Conventions (all functions are float64 numpy, batched over a leading env dimensi
 
 from hilma.gait.bezier import (
     NUM_BEZIER_PARAMS,
+    FootReferences,
     bezier_points,
     bezier_residual,
     pair_params_to_legs,
@@ -69,6 +70,7 @@ from hilma.gait.kinematics import (
 )
 
 __all__ = [
+    "FootReferences",
     "DIAGONAL_PAIRS",
     "HIP_POS",
     "HIP_XY",

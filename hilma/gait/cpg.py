@@ -66,6 +66,36 @@ def swing_height_profile(s: np.ndarray) -> np.ndarray:
     return 64.0 * s**3 * (1.0 - s) ** 3
 
 
+def command_terms(command: np.ndarray, neutral_xy: np.ndarray, period_s: float) -> tuple[np.ndarray, ...]:
+    """The parts of the nominal trajectories that depend only on the command: stance travel d (N,4,2) and
+    the lift-off and touchdown points (N,4,2). Envs compute them once per goal (see nominal_from_terms)."""
+    d = stance_displacement(command, neutral_xy, period_s)
+    return d, neutral_xy - 0.5 * d, neutral_xy + 0.5 * d
+
+
+def nominal_from_terms(
+    phi: np.ndarray,
+    terms: tuple[np.ndarray, ...],
+    *,
+    step_height_m: float,
+    stance_z_m: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """nominal_foot_targets at phase phi (N,) from command_terms(...) of the same N envs."""
+    d, lift_off, touchdown = terms
+    leg_phase = leg_phases(phi)
+    is_swing = swing_mask(leg_phase)
+    s = segment_time(leg_phase)
+    swing_xy = lift_off + quintic_blend(s)[..., None] * d
+    swing_z = stance_z_m + step_height_m * swing_height_profile(s)
+    # Constant velocity -d/(T_g/2) relative to the base while on the ground.
+    stance_xy = touchdown - s[..., None] * d
+    stance_z = np.full_like(s, stance_z_m)
+    xy = np.where(is_swing[..., None], swing_xy, stance_xy)
+    z = np.where(is_swing, swing_z, stance_z)
+    pos = np.concatenate([xy, z[..., None]], axis=-1)
+    return pos, is_swing, s
+
+
 def nominal_foot_targets(
     phi: np.ndarray,
     command: np.ndarray,
@@ -84,20 +114,5 @@ def nominal_foot_targets(
     64 s^3 (1-s)^3 height bump, so the path is continuous at both transitions.
     """
     neutral_xy = NEUTRAL_FOOT_XY if neutral_xy is None else np.asarray(neutral_xy, dtype=np.float64)
-    leg_phase = leg_phases(phi)
-    is_swing = swing_mask(leg_phase)
-    s = segment_time(leg_phase)
-    d = stance_displacement(command, neutral_xy, period_s)
-    lift_off = neutral_xy - 0.5 * d
-    touchdown = neutral_xy + 0.5 * d
-
-    swing_xy = lift_off + quintic_blend(s)[..., None] * d
-    swing_z = stance_z_m + step_height_m * swing_height_profile(s)
-    # Constant velocity -d/(T_g/2) relative to the base while on the ground.
-    stance_xy = touchdown - s[..., None] * d
-    stance_z = np.full_like(s, stance_z_m)
-
-    xy = np.where(is_swing[..., None], swing_xy, stance_xy)
-    z = np.where(is_swing, swing_z, stance_z)
-    pos = np.concatenate([xy, z[..., None]], axis=-1)
-    return pos, is_swing, s
+    return nominal_from_terms(phi, command_terms(command, neutral_xy, period_s),
+                              step_height_m=step_height_m, stance_z_m=stance_z_m)

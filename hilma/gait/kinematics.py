@@ -42,9 +42,9 @@ def leg_ik(p_hip: np.ndarray, side: np.ndarray) -> np.ndarray:
     b = L3 * np.sin(q3)
     q2 = np.arctan2(-x, r) - np.arctan2(b, a)
     q1 = np.arctan2(z, y) - np.arctan2(-r, side * L1)
-    # Difference of two atan2 spans (-2pi, 2pi); wrap to (-pi, pi].
-    q1 = np.angle(np.exp(1j * q1))
-    q2 = np.angle(np.exp(1j * q2))
+    # Difference of two atan2 spans (-2pi, 2pi); wrap to (-pi, pi] (both angles in one call).
+    q12 = np.stack([q1, q2])
+    q1, q2 = np.arctan2(np.sin(q12), np.cos(q12))
     return np.stack([q1, q2, q3], axis=-1)
 
 
@@ -68,10 +68,9 @@ def tilt_matrix(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
     pitch = np.asarray(pitch, dtype=np.float64)
     cr, sr = np.cos(roll), np.sin(roll)
     cp, sp = np.cos(pitch), np.sin(pitch)
-    zero, one = np.zeros_like(cr), np.ones_like(cr)
-    rx = np.stack([one, zero, zero, zero, cr, -sr, zero, sr, cr], axis=-1).reshape(roll.shape + (3, 3))
-    ry = np.stack([cp, zero, sp, zero, one, zero, -sp, zero, cp], axis=-1).reshape(pitch.shape + (3, 3))
-    return ry @ rx
+    # Ry(pitch) @ Rx(roll) written out: every entry is a single product, so this equals the matrix product.
+    rows = [cp, sp * sr, sp * cr, np.zeros_like(cr), cr, -sr, -sp, cp * sr, cp * cr]
+    return np.stack(rows, axis=-1).reshape(roll.shape + (3, 3))
 
 
 def footprint_to_base(

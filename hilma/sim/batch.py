@@ -246,6 +246,10 @@ class BatchedSim:
 
     def _bad_rows(self, state: np.ndarray) -> np.ndarray:
         """(n,) rows of a state array that are non-finite or move faster than max_qvel."""
+        # Fast path, two reductions: a finite sum means every entry is finite (NaN and inf propagate), and
+        # the max speed is then a number. Only a batch that fails it is checked row by row.
+        if np.isfinite(state.sum()) and np.abs(state[:, self._qvel_sl]).max(initial=0.0) <= self.max_qvel:
+            return np.zeros(state.shape[0], dtype=bool)
         with np.errstate(invalid="ignore"):
             fast = (np.abs(state[:, self._qvel_sl]) > self.max_qvel).any(axis=1)
         return fast | ~np.isfinite(state).all(axis=1)
