@@ -10,7 +10,7 @@ import pytest
 from conftest import hilma
 from hilma.eval.bench import bench_env, bench_learner
 
-ENV_NUMBERS = ("raw_physics_steps_per_s", "env_physics_steps_per_s", "policy_steps_per_s", "env_over_raw",
+ENV_NUMBERS = ("raw_physics_steps_per_s", "env_physics_steps_per_s", "policy_steps_per_s", "env_over_raw", "pairs",
                "num_envs", "threads", "substeps")
 ENV_KEYS = {*ENV_NUMBERS, "actions", "machine", "date", "mujoco", "peak_rss_mb"}
 LEARNER_NUMBERS = ("collection_samples_per_s", "update_samples_per_s", "total_samples_per_s",
@@ -29,7 +29,7 @@ def _machine(out: dict) -> None:
 
 @pytest.mark.parametrize("actions", ["policy", "noise"])
 def test_bench_env_reports_every_figure(actions):
-    out = bench_env(num_envs=8, threads=2, seconds=0.3, windows=3, actions=actions)
+    out = bench_env(num_envs=8, threads=2, seconds=0.3, actions=actions)
     assert set(out) == ENV_KEYS and out["actions"] == actions
     _positive_finite(out, ENV_NUMBERS)
     assert (out["num_envs"], out["threads"], out["substeps"]) == (8, 2, 4)

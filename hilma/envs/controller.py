@@ -224,7 +224,7 @@ class ControllerEnv(VecEnv):
         self._refs_ahead = None
         touchdown = self.was_swing & ~is_swing
         # Stance feet should not move: their reference is where the foot touched down (world frame).
-        self.latched_world[touchdown] = self.sensordata_feet[touchdown]
+        np.copyto(self.latched_world, self.sensordata_feet, where=touchdown[..., None])
         self.latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
         self.target_fp = np.where(is_swing[..., None], ref, self.latched_fp)
         self.is_swing, self.phi = is_swing, phi

@@ -27,7 +27,6 @@ from hilma.spec.experiment import ControllerStage, Experiment
 
 CONTROLLER_SPEC = PROJECT_ROOT / "specs" / "controller" / "go1_trot.yaml"
 WARMUP_S = 1.0  # simulated seconds of walking before anything is timed (two gait periods)
-SAMPLE_S = 1.0  # simulated seconds of env states recorded before each raw window
 
 
 # ------------------------------------------------------------------ shared helpers
@@ -100,9 +99,10 @@ class _RawReplay:
     """Bare mujoco.rollout over the env's own models (per-env randomised copies included), same thread
     count, nsub physics steps per call: the physics ceiling of one ControllerEnv.step.
 
-    Each call starts from a recorded env state (mjSTATE_FULLPHYSICS rows the env had just before one of its
-    policy steps) with the control the env applied in that step, so the contact load is the walking env's;
-    the last state is copied out, as BatchedSim does. Nothing else (no divergence check, no readout)."""
+    replay(start, controls) simulates again what one env step simulated: from the mjSTATE_FULLPHYSICS rows
+    that step started from, with the controls it applied (BatchedSim.step_controls), so the contact load is
+    exactly the env's; the last state is copied out, as BatchedSim does. Nothing else (no divergence check, no
+    readout)."""
 
     def __init__(self, env: ControllerEnv):
         sim = env.sim
@@ -116,27 +116,11 @@ class _RawReplay:
         self.out = np.empty((n, self.nsub, sim.nstate))
         self.sens = np.empty((n, self.nsub, sim.nsensordata))
         self.last = np.empty((n, sim.nstate))
-        self.states: np.ndarray | None = None
-        self.ctrls: np.ndarray | None = None
         self._rollout = mj_rollout.Rollout(nthread=sim.threads if sim.threads > 1 else 0)
 
-    def record(self, env: ControllerEnv, next_action, obs, steps: int):
-        """Step the env `steps` policy steps (untimed) and keep (state before, ctrl applied) of each; returns
-        the last observation."""
-        n, nu = env.num_envs, env.sim.nu
-        states = np.empty((steps, n, env.sim.nstate))
-        ctrls = np.empty((steps, n, self.nsub, nu))
-        for j in range(steps):
-            states[j] = env.sim.state
-            obs = env.step(next_action(obs))[0]
-            ctrls[j] = env.sim.ctrl[:, None, :]
-        self.states, self.ctrls = states, ctrls
-        return obs
-
-    def call(self, j: int) -> None:
-        j %= len(self.states)
+    def replay(self, start: np.ndarray, controls: np.ndarray) -> None:
         self._rollout.rollout(
-            self.models, self.datas, self.states[j], self.ctrls[j], control_spec=CTRL, skip_checks=True,
+            self.models, self.datas, start, controls, control_spec=CTRL, skip_checks=True,
             nstep=self.nsub, initial_warmstart=None, state=self.out, sensordata=self.sens,
             chunk_size=self.chunk_size)
         np.copyto(self.last, self.out[:, -1])
@@ -180,24 +164,22 @@ def _action_source(env: ControllerEnv, kind: str, std: float, seed: int):
     return walk
 
 
-def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.0, windows: int = 5,
-              actions: str = "policy", action_std: float | None = None) -> dict[str, Any]:
+def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.0, actions: str = "policy",
+              action_std: float | None = None) -> dict[str, Any]:
     """Physics steps/s of the ControllerEnv (all its overhead) against bare mujoco.rollout on the same models.
 
     The controller spec's env (num_envs: its training budget's unless given; threads) walks for WARMUP_S
     driven by `actions` (see _action_source; "noise" uses N(0, action_std), default the PPO init_noise_std).
-    Then `windows` rounds, each of one env window and one raw window of seconds / windows seconds (so each
-    side is timed for `seconds` in all), alternating which goes first so that a drifting machine load hits
-    both alike:
-    - env: ControllerEnv.step(actions) calls, each timed alone (action -> targets, IK, physics, readout,
-      rewards, terminations, resets, observation tensors; choosing the action is not timed);
-      policy_steps_per_s = steps x num_envs per timed second, env_physics_steps_per_s = that x substeps;
-    - raw: just before it, the env steps SAMPLE_S more (untimed), recording each step's start states and
-      controls; the raw window replays those states cyclically through a bare rollout (see _RawReplay).
-    Figures are medians over windows; env_over_raw is the median of each round's env / raw ratio.
+    Then paired rounds until the env has been timed for `seconds`. Each round chooses the env's next action
+    (not timed) and times, in alternating order from round to round,
+    - env: one ControllerEnv.step (action -> targets, IK, physics, readout, rewards, terminations, resets,
+      observation tensors);
+    - raw: the same physics again through a bare rollout (see _RawReplay): from the state that env step
+      started from, with the controls it applied; when raw goes first it replays the previous round's step.
+    Pairs, because the load on this shared machine moves either figure by 10% within seconds: both sides of
+    a pair see the same load and the same contacts. env_over_raw is the median over pairs of raw time / env
+    time; the steps/s figures are medians over pairs.
     """
-    windows = max(1, int(windows))
-    window_s = seconds / windows
     env, exp, stage = make_controller_env(num_envs, threads)
     num_envs = env.num_envs
     raw = None
@@ -213,42 +195,42 @@ def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.
         for _ in range(max(1, round(WARMUP_S / env.dt))):
             obs = env.step(next_action(obs))[0]
         raw = _RawReplay(env)
-        sample_steps = max(1, round(SAMPLE_S / env.dt))
 
-        def env_window() -> float:
+        def env_step() -> tuple[float, np.ndarray, np.ndarray]:
             nonlocal obs
-            calls, spent = 0, 0.0
-            while spent < window_s or calls == 0:
-                a = next_action(obs)
-                t0 = time.perf_counter()
-                obs = env.step(a)[0]
-                spent += time.perf_counter() - t0
-                calls += 1
-            return calls * num_envs * nsub / spent
+            a = next_action(obs)
+            start = env.sim.state.copy()
+            t0 = time.perf_counter()
+            obs = env.step(a)[0]
+            spent = time.perf_counter() - t0
+            return spent, start, env.sim.step_controls.copy()
 
-        def raw_window() -> float:
-            nonlocal obs
-            obs = raw.record(env, next_action, obs, sample_steps)
-            for j in range(3):  # warm the rollout's threads and caches
-                raw.call(j)
-            calls, dt = _timed_calls(raw.call, window_s)
-            return calls * num_envs * nsub / dt
+        def raw_step(start: np.ndarray, controls: np.ndarray) -> float:
+            t0 = time.perf_counter()
+            raw.replay(start, controls)
+            return time.perf_counter() - t0
 
-        env_rates, raw_rates = [], []
-        for r in range(windows):
-            if r % 2 == 0:
-                env_rates.append(env_window())
-                raw_rates.append(raw_window())
+        _, start, controls = env_step()
+        for _ in range(3):  # warm the rollout's threads and caches
+            raw_step(start, controls)
+        env_times, raw_times = [], []
+        while sum(env_times) < seconds or not env_times:
+            if len(env_times) % 2 == 0:
+                spent, start, controls = env_step()
+                env_times.append(spent)
+                raw_times.append(raw_step(start, controls))
             else:
-                raw_rates.append(raw_window())
-                env_rates.append(env_window())
-        ratios = [e / w for e, w in zip(env_rates, raw_rates)]
-        env_phys = statistics.median(env_rates)
+                raw_times.append(raw_step(start, controls))  # the previous round's env step
+                spent, start, controls = env_step()
+                env_times.append(spent)
+        per_call = num_envs * nsub
+        env_phys = per_call / statistics.median(env_times)
         return {
-            "raw_physics_steps_per_s": round(statistics.median(raw_rates), 1),
+            "raw_physics_steps_per_s": round(per_call / statistics.median(raw_times), 1),
             "env_physics_steps_per_s": round(env_phys, 1),
             "policy_steps_per_s": round(env_phys / nsub, 1),
-            "env_over_raw": round(statistics.median(ratios), 4),
+            "env_over_raw": round(statistics.median(r / e for r, e in zip(raw_times, env_times)), 4),
+            "pairs": len(env_times),
             "num_envs": num_envs,
             "actions": actions,
             "threads": env.sim.threads,

@@ -147,6 +147,7 @@ class BatchedSim:
         self._state = np.ascontiguousarray(np.tile(self._safe_state, (n, 1)))
         self._sensordata = np.zeros((n, self.nsensordata))
         self._ctrl = np.zeros((n, self.nu))
+        self._step_controls = np.zeros((n, 1, self.nu))
         self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.bad = np.zeros(n, dtype=bool)
         self._sensor_slices = {
@@ -180,6 +181,11 @@ class BatchedSim:
     def ctrl(self) -> np.ndarray:
         """(N, nu) the controls of the last step() (PD position targets for hilma scenes)."""
         return self._ctrl
+
+    @property
+    def step_controls(self) -> np.ndarray:
+        """(N, nsub, nu) the controls the last step() applied at each physics step (reset() leaves it)."""
+        return self._step_controls
 
     @property
     def state(self) -> np.ndarray:
@@ -223,6 +229,7 @@ class BatchedSim:
         cbuf, sbuf, dbuf = self._buffers_for(nsub)
         self._ctrl[:] = ctrl
         cbuf[:] = ctrl[:, None, :]
+        self._step_controls = cbuf
         init = self._state
         was_bad = self._bad_rows(init)
         if was_bad.any():
