@@ -111,6 +111,14 @@ def test_bad_values_name_the_field(write, text, expected):
     assert expected in str(err.value) and "bad.yaml:" in str(err.value)
 
 
+def test_partial_set_names_the_missing_field(write):
+    # The file does not set gait.vy_m_s, so --set builds it from `low` alone: the error names `high`.
+    path = write("p.yaml", "name: x\nstages:\n  - {name: s, kind: stand}\n")
+    with pytest.raises(HilmaUserError) as err:
+        load_spec(Experiment, path, ["gait.vy_m_s.low=-0.2"])
+    assert err.value.lines == ["--set: gait.vy_m_s.high: Field required"]
+
+
 def test_unordered_range_and_bad_reference(write):
     path = write("r.yaml", "name: x\ngait:\n  vx_m_s: [1.0, -1.0]\nstages:\n  - {name: s, kind: stand}\n")
     with pytest.raises(HilmaUserError) as err:

@@ -192,6 +192,8 @@ def apply_overrides(data: dict, locations: Located, overrides: list[str]) -> dic
                 if last:
                     node[part] = value
                 else:
+                    if part not in node:
+                        locations[at] = (SET_SOURCE, 0)  # a mapping made by this --set: its errors are the --set's
                     node = node.setdefault(part, {})
             else:
                 raise HilmaUserError(f"{SET_SOURCE}: {key}: {'.'.join(map(str, at))} is not a mapping")
@@ -213,12 +215,15 @@ def _list_index(items: list, part: str) -> int | None:
 # ---------------------------------------------------------------- validation and error lines
 
 
-def _data_path(data: Any, loc: tuple) -> tuple:
-    """Map a pydantic error location onto the data (dropping union tags pydantic inserts)."""
+def _data_path(data: Any, loc: tuple, missing: bool = False) -> tuple:
+    """Map a pydantic error location onto the data (dropping union tags pydantic inserts). For a missing
+    field (`missing`) the last part is that field's name, never a tag."""
     path: tuple = ()
     node = data
-    for part in loc:
-        if isinstance(node, dict) and part in node:
+    for i, part in enumerate(loc):
+        if missing and i == len(loc) - 1:
+            path += (part,)
+        elif isinstance(node, dict) and part in node:
             node = node[part]
             path += (part,)
         elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
@@ -259,7 +264,7 @@ def validation_lines(exc: ValidationError, data: Any, locations: Located, source
         inner = (err.get("ctx") or {}).get("error")
         if isinstance(inner, FieldPathError):
             loc = loc + inner.path
-        path = _data_path(data, loc)
+        path = _data_path(data, loc, missing=err["type"] == "missing")
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown field"
