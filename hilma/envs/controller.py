@@ -13,7 +13,6 @@ from tensordict import TensorDict
 from hilma.compile import spaces
 from hilma.envs import locomotion_terms as terms
 from hilma.envs.frames import quat_to_rpy, rotate_yaw, world_to_footprint, footprint_to_world, wrap_angle
-from hilma.errors import HilmaUserError
 from hilma.gait.bezier import FootReferences, pair_params_to_legs
 from hilma.gait.cpg import gait_phase
 from hilma.gait.go1 import NEUTRAL_FOOT_XY
@@ -69,7 +68,6 @@ class ControllerEnv(VecEnv):
         self._episode_length = np.zeros(n, dtype=np.int64)
         self._episode_length_view = torch.from_numpy(self._episode_length)
         self.rng = np.random.default_rng(cfg.seed)
-        self._check_terms(cfg.task)
 
         self.model = build_scene(robot, sim, cfg.objects, actuation="motor" if cfg.explicit_pd else "position")
         self.index = robot_index(self.model, robot)
@@ -155,15 +153,6 @@ class ControllerEnv(VecEnv):
         self._episode_length[:] = torch.as_tensor(value).detach().cpu().numpy()
 
     # ------------------------------------------------------------------ set-up helpers
-
-    @staticmethod
-    def _check_terms(task: LocomotionTask) -> None:
-        bad = [f"task.rewards.{k}: unknown reward term (known: {', '.join(terms.REWARD_TERMS)})"
-               for k in task.rewards if k not in terms.REWARD_TERMS]
-        bad += [f"task.terminations.{k}: unknown termination (known: {', '.join(terms.TERMINATION_TERMS)})"
-                for k in task.terminations if k not in terms.TERMINATION_TERMS]
-        if bad:
-            raise HilmaUserError(bad)
 
     def _sample_goals(self, ids: np.ndarray) -> None:
         k = len(ids)

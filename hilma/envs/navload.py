@@ -13,7 +13,6 @@ from hilma.compile import spaces
 from hilma.envs import navload_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
-from hilma.errors import HilmaUserError
 from hilma.sim.scene import SceneObject
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
@@ -94,10 +93,6 @@ class NavLoadEnv:
         self.next_episode = 0
         self.terminate_on_success = terminate_on_success
         self.success_radius = success_radius_m if success_radius_m is not None else task.success_radius_m
-        bad = [f"task.rewards.{k}: unknown reward term (known: {', '.join(terms.REWARD_TERMS)})"
-               for k in task.rewards if k not in terms.REWARD_TERMS]
-        if bad:
-            raise HilmaUserError(bad)
         no_rand = RandomizationSpec().model_copy(
             update={"dynamics": RandomizationSpec().dynamics.model_copy(update={"enabled": False})})
         if not domain.trunk_contact_is_fall:
