@@ -122,3 +122,20 @@ def test_assigned_episode_lengths_drive_time_outs():
     _, _, done, extras = env.step(torch.zeros(3, 12))
     assert done.tolist() == [0, 1, 0] and extras["time_outs"].tolist() == [False, True, False]
     assert env.episode_length_buf.tolist() == [1, 0, 8]
+
+
+def test_stance_targets_follow_a_state_written_through_the_sim():
+    from hilma.envs.frames import world_to_footprint
+
+    env = make_env(num_envs=2)
+    env.step(torch.zeros(2, 12))
+    qpos = env.sim.qpos.copy()
+    qpos[:, 0] += 0.3  # the robots move 30 cm behind the env's back; the stance feet stay latched in the world
+    env.sim.reset(None, qpos, env.sim.qvel.copy())
+    env._read()
+    target = env.target_fp_next()
+    _, next_swing, _ = env._refs_ahead
+    stance = ~env.is_swing & ~next_swing
+    assert stance.any()
+    latched = world_to_footprint(env.latched_world, env.base_xy, env.rpy[:, 2])
+    np.testing.assert_array_equal(target[stance], latched[stance])

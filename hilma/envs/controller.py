@@ -100,7 +100,6 @@ class ControllerEnv(VecEnv):
         self.actor_layout = spaces.controller_actor_layout(robot, cfg.observation)
         self.priv_layout = spaces.controller_privileged_layout(robot)
         self.hist = cfg.observation.history_steps
-        self.proprio_dim = sum(k for _, k in spaces.proprio_blocks(robot))
 
         self.t = np.zeros(n)  # per-env gait clock (s)
         self.clock = 0.0  # time since construction (s); the shared gait clock when cfg.shared_clock
@@ -114,7 +113,9 @@ class ControllerEnv(VecEnv):
         self.desired_yaw = np.zeros(n)
         self.friction = np.ones(n)
         self.latched_world = np.zeros((n, 4, 3))
-        self.latched_fp = np.zeros((n, 4, 3))  # latched_world in the footprint frame at the last readout
+        # latched_world in the footprint frame, from the end of the last step; None once _read() has run since
+        # (a reset, or a state written through sim.reset() and read): then target_fp_next recomputes it.
+        self._latched_fp: np.ndarray | None = None
         self.was_swing = np.zeros((n, 4), dtype=bool)
         self._refs_ahead: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # see _update_targets_fp
         self.is_swing = np.zeros((n, 4), dtype=bool)
@@ -165,7 +166,7 @@ class ControllerEnv(VecEnv):
         self.command[ids] = cmd
         self.foot_refs.update(ids, cmd, pair_params_to_legs(pairs))
         self.resample_timer[ids] = tr.resample_interval_s
-        self.desired_yaw[ids] = self.rpy[ids, 2]  # read this step (callers run _read first)
+        self.desired_yaw[ids] = self.rpy[ids, 2]  # both callers run _read() on the current state first
 
     def _randomize_dynamics(self, ids: np.ndarray) -> None:
         dyn = self.cfg.randomization.dynamics
@@ -193,6 +194,7 @@ class ControllerEnv(VecEnv):
 
     def _read(self) -> None:
         qpos, qvel = self.sim.qpos, self.sim.qvel
+        self._latched_fp = None
         self.rpy = self._rpy()
         self.base_xy = qpos[:, :2]
         self.base_z = qpos[:, 2]
@@ -214,8 +216,8 @@ class ControllerEnv(VecEnv):
         touchdown = self.was_swing & ~is_swing
         # Stance feet should not move: their reference is where the foot touched down (world frame).
         np.copyto(self.latched_world, self.sensordata_feet, where=touchdown[..., None])
-        self.latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
-        self.target_fp = np.where(is_swing[..., None], ref, self.latched_fp)
+        self._latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
+        self.target_fp = np.where(is_swing[..., None], ref, self._latched_fp)
         self.is_swing, self.phi = is_swing, phi
         self.was_swing = is_swing.copy()
 
@@ -257,8 +259,8 @@ class ControllerEnv(VecEnv):
         ref, is_swing, phi = self._references(ids)
         self.was_swing[ids] = self.is_swing[ids] = is_swing
         self.phi[ids] = phi
-        self.latched_fp[ids] = world_to_footprint(self.latched_world[ids], self.base_xy[ids], self.rpy[ids, 2])
-        self.target_fp[ids] = np.where(is_swing[..., None], ref, self.latched_fp[ids])
+        latched_fp = world_to_footprint(self.latched_world[ids], self.base_xy[ids], self.rpy[ids, 2])
+        self.target_fp[ids] = np.where(is_swing[..., None], ref, latched_fp)
         proprio = self._proprio()
         self._actor_obs[ids, self._actor_slices["proprio_history"]] = np.tile(proprio[ids], self.hist + 1)
         if self.hist:
@@ -277,7 +279,7 @@ class ControllerEnv(VecEnv):
         """Shift a history block of the actor observation one step older and write the newest entry first."""
         sl, k = self._actor_slices[block], newest.shape[1]
         buf = self._actor_obs
-        buf[:, sl.start + k:sl.stop] = buf[:, sl.start:sl.stop - k]  # numpy buffers overlapping copies
+        buf[:, sl.start + k:sl.stop] = buf[:, sl.start:sl.stop - k]  # overlapping: numpy copies via a temporary
         buf[:, sl.start:sl.start + k] = newest
 
     def _observations(self) -> TensorDict:
@@ -315,9 +317,11 @@ class ControllerEnv(VecEnv):
     def target_fp_next(self) -> np.ndarray:
         self._refs_ahead = self._references(t=self.t + self.dt)
         ref, is_swing, _ = self._refs_ahead
-        # A foot about to touch down keeps its swing reference; one about to lift off its stance point
-        # (latched_fp: from the end of the last step, the robot has not moved since).
-        return np.where(is_swing[..., None], ref, np.where(self.is_swing[..., None], ref, self.latched_fp))
+        latched_fp = self._latched_fp
+        if latched_fp is None:
+            latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
+        # A foot about to touch down keeps its swing reference; one about to lift off its stance point.
+        return np.where(is_swing[..., None], ref, np.where(self.is_swing[..., None], ref, latched_fp))
 
     def step(self, actions: torch.Tensor):
         clip = self.cfg.task.action_clip
@@ -342,7 +346,9 @@ class ControllerEnv(VecEnv):
                            self.torque_limit),
             trunk_contact=self.trunk_contact)
         weighted = self._reward_weights * np.stack([fn(state, **params) for fn, params in self._reward_terms])
-        reward = weighted.sum(axis=0)  # row by row, in the spec's order
+        reward = np.zeros(self.num_envs)
+        for row in weighted:  # one by one from zero, in the spec's order (sum() may add pairwise)
+            reward += row
         self._episode_sum_rows += weighted
         terminated = np.zeros(self.num_envs, dtype=bool)
         term_counts = {}

@@ -176,6 +176,9 @@ def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.
       observation tensors);
     - raw: the same physics again through a bare rollout (see _RawReplay): from the state that env step
       started from, with the controls it applied; when raw goes first it replays the previous round's step.
+      An env that reset during that step has its new episode's model parameters by then (dynamics
+      randomisation), so its replay is the same contact situation with slightly different gains, friction
+      and mass: rare when walking, most envs with noise actions.
     Pairs, because the load on this shared machine moves either figure by 10% within seconds: both sides of
     a pair see the same load and the same contacts. env_over_raw is the median over pairs of raw time / env
     time; the steps/s figures are medians over pairs.

@@ -70,8 +70,8 @@ from hilma.gait.kinematics import (
 )
 
 __all__ = [
-    "FootReferences",
     "DIAGONAL_PAIRS",
+    "FootReferences",
     "HIP_POS",
     "HIP_XY",
     "JOINT_NAMES",

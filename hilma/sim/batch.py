@@ -184,7 +184,8 @@ class BatchedSim:
 
     @property
     def step_controls(self) -> np.ndarray:
-        """(N, nsub, nu) the controls the last step() applied at each physics step (reset() leaves it)."""
+        """(N, nsub, nu) the controls the last step() applied at each physics step (reset() leaves it). The
+        array is reused: valid until the next step()."""
         return self._step_controls
 
     @property

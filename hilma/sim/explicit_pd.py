@@ -55,6 +55,12 @@ class ExplicitPDSim(BatchedSim):
         self.bad = bad
         return bad
 
+    @property
+    def step_controls(self) -> np.ndarray:
+        # The torques change at every physics step, one base step() each: the controls of a whole step()
+        # are not kept, and the base class's figure would hold only the last physics step's.
+        raise NotImplementedError("ExplicitPDSim does not keep the torques of a whole step()")
+
     def reset(self, env_ids, qpos, qvel=None, ctrl=None) -> None:
         # ctrl given by callers is a joint target; the motors' ctrl is a torque: start at zero.
         super().reset(env_ids, qpos, qvel, None if ctrl is None else np.zeros_like(np.atleast_2d(ctrl)))

@@ -215,13 +215,13 @@ def _list_index(items: list, part: str) -> int | None:
 # ---------------------------------------------------------------- validation and error lines
 
 
-def _data_path(data: Any, loc: tuple, missing: bool = False) -> tuple:
-    """Map a pydantic error location onto the data (dropping union tags pydantic inserts). For a missing
-    field (`missing`) the last part is that field's name, never a tag."""
+def _data_path(data: Any, loc: tuple, last_is_field: bool = False) -> tuple:
+    """Map a pydantic error location onto the data (dropping union tags pydantic inserts). With
+    `last_is_field` (a missing field, or a validator naming one) the last part is a field name, never a tag."""
     path: tuple = ()
     node = data
     for i, part in enumerate(loc):
-        if missing and i == len(loc) - 1:
+        if last_is_field and i == len(loc) - 1:
             path += (part,)
         elif isinstance(node, dict) and part in node:
             node = node[part]
@@ -264,7 +264,7 @@ def validation_lines(exc: ValidationError, data: Any, locations: Located, source
         inner = (err.get("ctx") or {}).get("error")
         if isinstance(inner, FieldPathError):
             loc = loc + inner.path
-        path = _data_path(data, loc, missing=err["type"] == "missing")
+        path = _data_path(data, loc, last_is_field=err["type"] == "missing" or isinstance(inner, FieldPathError))
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown field"
