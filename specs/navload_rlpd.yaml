@@ -10,7 +10,10 @@ stages:
     controller: controller
     # [choice] robot_frame_obs: the paper's global-frame positions plus load - robot and goal - load in the
     # robot's heading frame (the frame of the CPG commands); see NavLoadTask.robot_frame_obs.
-    task: {kind: navload, robot_frame_obs: true}
+    # [choice] episode_length_s 20 (task default 30): a push takes 2-25 s, and shorter episodes give the
+    # same budget more starts (5,704 episodes instead of 3,904). Measured at this budget: 100% vs 75% in the
+    # training sim, 58% vs 43% of training episodes ending in the goal (BENCHMARKS.md).
+    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0}
     # [choice] init_temperature 0.01 (WITP: 0.1): NavLoad's rewards are ~0.1-0.5 per planner step, and at
     # 0.1 the entropy bonus made up ~90% of Q for the first 6,000 updates (the policy stayed random).
     algorithm: {kind: droq, init_temperature: 0.01, warmup_steps: 100, buffer_size: 500000}
