@@ -236,8 +236,10 @@ class NavLoadEnv:
             _, _, done, extras = self.ctrl.step(act)
             if self.recorded_qpos is not None:
                 self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
-            self.ctrl.set_goals(pairs, cmd)  # a controller auto-reset resamples goals: keep the planner's
-            fell |= done.numpy().astype(bool) & ~extras["time_outs"].numpy().astype(bool)
+            done = done.numpy().astype(bool)
+            if done.any():
+                self.ctrl.set_goals(pairs, cmd)  # a controller auto-reset resampled goals: keep the planner's
+            fell |= done & ~extras["time_outs"].numpy().astype(bool)
             self.elapsed_s += self.dt_ctrl
             new_swing = (self.ctrl.is_swing & ~start_swing).any(axis=1)
             if k > 0 and new_swing.all():
