@@ -39,3 +39,29 @@ def test_pretrained_controller_acts():
     policy, resolved = load_policy("pretrained:go1_trot")
     actions = policy(torch.zeros(3, policy.obs_dim))
     assert actions.shape == (3, 12) and torch.isfinite(actions).all()
+
+
+
+def test_cli_evaluation_uses_the_evaluate_jobs_torch_threads(monkeypatch):
+    """Policy outputs depend on torch's thread count (a matrix product sums in another order), and a NavLoad
+    episode amplifies the last bit: `hilma eval` runs with an evaluate job's threads, so it reproduces the
+    job's table (checked bit for bit on the dev machine, BENCHMARKS.md)."""
+    if not (PRETRAINED / "navload_base").exists():
+        pytest.skip("pretrained:navload_base is not shipped in this checkout")
+    from hilma.eval.cli_eval import evaluate_cli
+
+    class Seen(Exception):
+        pass
+
+    def spy(*args, **kwargs):
+        raise Seen(torch.get_num_threads())
+
+    monkeypatch.setattr("hilma.run.jobs.navload.run_protocol", spy)
+    saved = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        with pytest.raises(Seen) as seen:
+            evaluate_cli("gazebo-like", ["pretrained:navload_base"], ROOT / "artifacts")
+        assert seen.value.args[0] == 1 and torch.get_num_threads() == 2  # the job's 1 thread, then restored
+    finally:
+        torch.set_num_threads(saved)

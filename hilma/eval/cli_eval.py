@@ -25,6 +25,24 @@ def _per_policy(path: Path | None, index: int, res, many: bool, folder: bool) ->
 
 def evaluate_cli(suite: str, policies: list[str], artifacts: Path, video: Path | None = None,
                  plots: Path | None = None, smoke: bool = False) -> dict[str, Any]:
+    import torch
+
+    from hilma.run.scheduler import torch_threads_for
+    from hilma.spec.catalog import load_runner
+
+    # The torch threads of an evaluate job on the local runner: the same numbers as the job's table.
+    runner = load_runner(None)
+    job_cpus = runner.resources["evaluate"].num_cpus if "evaluate" in runner.resources else 1.0
+    saved = torch.get_num_threads()
+    torch.set_num_threads(torch_threads_for(runner.torch_threads, job_cpus))
+    try:
+        return _evaluate(suite, policies, artifacts, video, plots, smoke)
+    finally:
+        torch.set_num_threads(saved)
+
+
+def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | None, plots: Path | None,
+              smoke: bool) -> dict[str, Any]:
     from hilma.spec.catalog import load_suite
 
     spec = load_suite(suite)

@@ -25,6 +25,12 @@ def _job_tags(job: Job, experiment: str, commit: str) -> dict[str, str]:
             "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec["smoke"])}
 
 
+def torch_threads_for(torch_threads: int, num_cpus: float) -> int:
+    """Torch intra-op threads of a job: the runner's setting, at most the job's CPUs. Results depend on it (a
+    matrix product sums in another order on another thread count), so `hilma eval` uses it too."""
+    return max(1, min(int(torch_threads), int(num_cpus) or 1))
+
+
 def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, parent_run_id: str | None,
                 num_cpus: float, torch_threads: int, *input_results: dict) -> dict[str, Any]:
     """Body of one job (runs inside a Ray worker, or inline)."""
@@ -32,7 +38,7 @@ def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, p
 
     from hilma.run.context import JobContext
 
-    torch.set_num_threads(max(1, min(int(torch_threads), int(num_cpus) or 1)))
+    torch.set_num_threads(torch_threads_for(torch_threads, num_cpus))
     store = ArtifactStore(store_root)
     job_dir = store.job_dir(job.hash)
     job_dir.mkdir(parents=True, exist_ok=True)
