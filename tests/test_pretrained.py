@@ -51,7 +51,7 @@ def test_cli_evaluation_uses_the_evaluate_jobs_torch_threads(monkeypatch):
     from hilma.eval.cli_eval import evaluate_cli
 
     class Seen(Exception):
-        pass
+        """Carries the torch thread count the protocol ran with."""
 
     def spy(*args, **kwargs):
         raise Seen(torch.get_num_threads())
