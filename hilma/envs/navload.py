@@ -230,15 +230,17 @@ class NavLoadEnv:
         self.ctrl.set_goals(pairs, cmd)
         fell = np.zeros(self.num_envs, dtype=bool)
         start_swing = self.ctrl.is_swing.copy()
+        obs = self.ctrl.get_observations()
         for k in range(self.max_ctrl_steps):
             with torch.inference_mode():
-                act = self.policy(self.ctrl.get_observations()["policy"])
-            _, _, done, extras = self.ctrl.step(act)
+                act = self.policy(obs["policy"])
+            obs, _, done, extras = self.ctrl.step(act)
             if self.recorded_qpos is not None:
                 self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
             done = done.numpy().astype(bool)
             if done.any():
                 self.ctrl.set_goals(pairs, cmd)  # a controller auto-reset resampled goals: keep the planner's
+                obs = self.ctrl.get_observations()  # the step's observation holds the resampled ones
             fell |= done & ~extras["time_outs"].numpy().astype(bool)
             self.elapsed_s += self.dt_ctrl
             new_swing = (self.ctrl.is_swing & ~start_swing).any(axis=1)
