@@ -72,6 +72,17 @@ def test_robot_frame_observation_rotates_the_global_positions():
     np.testing.assert_allclose(obs[0, sl["goal_pos"]], [1.0, 1.0])  # the paper's global frame is still there
 
 
+def test_training_randomization_draws_latency_per_env_and_fixed_domains_have_none():
+    from hilma.spec.randomization import RandomizationSpec
+    rand = RandomizationSpec.model_validate({"dynamics": {"latency_s": [0.0, 0.02], "push_max_vel_m_s": 0.0}})
+    env = make_env(num_envs=16, randomization=rand)
+    steps = env.ctrl.sim.latency_steps
+    assert steps.min() >= 0 and steps.max() <= 4 and len(set(steps.tolist())) > 1  # 0-20 ms at 5 ms steps
+    assert len({m.actuator_gainprm[0, 0] for m in env.ctrl.sim.models}) > 1  # PD gains randomised too
+    env.step(np.zeros((16, 17)))
+    assert not make_env().ctrl.sim.latency_steps.any()
+
+
 def test_reward_terms():
     s = terms.NavLoadState(load_goal_dist=np.array([0.9, 1.2]), prev_load_goal_dist=np.array([1.0, 1.0]),
                            robot_load_dist=np.array([0.0, 2.0]))
@@ -99,7 +110,7 @@ def test_gazebo_like_domain_differs_from_training_in_the_compiled_models():
     # PD: MuJoCo position actuators at 200 Hz in training; torque motors + explicit PD at 1 kHz in the suite
     assert mt.actuator_biastype[0] == mujoco.mjtBias.mjBIAS_AFFINE
     assert mg.actuator_biastype[0] == mujoco.mjtBias.mjBIAS_NONE
-    assert gaz.ctrl.sim.latency_steps == round(suite.action_latency_s / 0.001) and gaz.ctrl.sim.zero_torque_speed is not None
+    assert (gaz.ctrl.sim.latency_steps == round(suite.action_latency_s / 0.001)).all() and gaz.ctrl.sim.zero_torque_speed is not None
     assert gaz.ctrl.sim.available_torque(np.full(12, 15.0))[0] < 23.7 * 0.6  # torque falls with speed
     # load position noise, larger near the robot
     load = gaz.obs_layout.slices()["load_pos"]

@@ -222,6 +222,35 @@ def test_set_model_params_per_env(sim):
     shared.close()
 
 
+def test_latency_holds_previous_ctrl_per_env(model):
+    """An env with latency L applies the previous step()'s ctrl for its first L physics steps, others none."""
+    qpos, _ = home_state(model)
+    lat = BatchedSim(model, 3, threads=1)
+    ref = BatchedSim(model, 3, threads=1)
+    a = np.tile(ROBOT.default_joint_pos_rad, (3, 1))
+    b = a + 0.3
+    for s in (lat, ref):
+        s.reset(None, np.tile(qpos, (3, 1)), ctrl=a)
+    lat.set_latency([1, 2], [2, 4])
+    lat.step(b, 4)
+    np.testing.assert_array_equal(lat.step_controls[0], np.tile(b[0], (4, 1)))
+    np.testing.assert_array_equal(lat.step_controls[1], np.stack([a[1], a[1], b[1], b[1]]))
+    np.testing.assert_array_equal(lat.step_controls[2], np.tile(a[2], (4, 1)))  # a whole step late
+    # the same physics as a rollout of those controls by hand (two physics steps of a, then b)
+    ref.step(a, 2)
+    ref.step(b, 2)
+    np.testing.assert_allclose(lat.qpos[1], ref.qpos[1], atol=1e-9)
+    assert np.abs(lat.qpos[0] - ref.qpos[0]).max() > 1e-6  # env 0 had no latency: it differs
+    lat.step(a, 4)
+    np.testing.assert_array_equal(lat.step_controls[2], np.tile(b[2], (4, 1)))  # b arrives a step late
+    with pytest.raises(ValueError, match="more than one step"):
+        lat.step(a, 3)
+    with pytest.raises(ValueError, match=">= 0"):
+        lat.set_latency([0], -1)
+    lat.close()
+    ref.close()
+
+
 def test_bench_probes_run(model):
     raw = raw_physics_steps_per_s(model, 8, threads=2, seconds=0.1)
     batched = batched_sim_steps_per_s(model, 8, threads=2, seconds=0.1)

@@ -119,6 +119,20 @@ def test_partial_set_names_the_missing_field(write):
     assert err.value.lines == ["--set: gait.vy_m_s.high: Field required"]
 
 
+def test_planner_randomization_is_for_the_training_sim_only(write):
+    path = write("rz.yaml", "name: x\nstages:\n  - {name: c, kind: train_controller}\n  - name: p\n"
+                            "    kind: train_planner\n    controller: c\n    algorithm: {kind: droq}\n"
+                            "    domain: gazebo-like\n    randomization: {dynamics: {enabled: true}}\n")
+    with pytest.raises(HilmaUserError) as err:
+        load_spec(Experiment, path)
+    assert "stages[1]" in err.value.lines[0] and "meets that domain's physics as it is" in err.value.lines[0]
+    path = write("lat.yaml", "name: x\nstages:\n  - name: c\n    kind: train_controller\n"
+                             "    randomization: {dynamics: {latency_s: [-0.01, 0.02]}}\n")
+    with pytest.raises(HilmaUserError) as err:
+        load_spec(Experiment, path)
+    assert err.value.lines[0].startswith(f"{path}:5: stages[0].randomization.dynamics") and ">= 0" in err.value.lines[0]
+
+
 def test_unordered_range_and_bad_reference(write):
     path = write("r.yaml", "name: x\ngait:\n  vx_m_s: [1.0, -1.0]\nstages:\n  - {name: s, kind: stand}\n")
     with pytest.raises(HilmaUserError) as err:

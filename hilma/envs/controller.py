@@ -48,7 +48,7 @@ class ControllerEnvConfig:
     explicit_pd: bool = False  # PD every physics step in Python on torque motors (gazebo-like)
     zero_torque_speed_rad_s: tuple[float, ...] | None = None  # torque-speed limit (explicit PD only)
     stall_torque_scale: float = 1.0
-    latency_s: float = 0.0  # targets reach the motors this late (explicit PD only)
+    latency_s: float = 0.0  # targets reach the actuators this late (plus any randomised latency)
     resample_goals: bool = True  # False: the goal comes from set_goals() (a planner)
     shared_clock: bool = False  # reset envs join the others' gait clock (planners step all envs in sync)
     place_objects: Callable | None = field(default=None, compare=False)  # (env ids, qpos (k, nq), rng) -> None
@@ -78,10 +78,11 @@ class ControllerEnv(VecEnv):
                 kp=robot.kp_nm_per_rad, kd=robot.kd_nms_per_rad,
                 torque_limit=np.asarray(robot.torque_limit_nm) * cfg.stall_torque_scale,
                 zero_torque_speed=cfg.zero_torque_speed_rad_s,
-                latency_steps=int(round(cfg.latency_s / sim.timestep_s)),
                 joint_qpos=self.index.joint_qpos, joint_dof=self.index.joint_dof)
         else:
             self.sim = BatchedSim(self.model, n, threads=sim.threads, seed=cfg.seed, per_env_models=per_env)
+        self.latency_steps = int(round(cfg.latency_s / sim.timestep_s))
+        self.sim.set_latency(None, self.latency_steps)
         self.nj = len(robot.joint_names)
         self.num_actions = self.nj
         self.home_qpos = home_qpos(self.model, robot, self.index)
@@ -178,6 +179,9 @@ class ControllerEnv(VecEnv):
         self.sim.set_model_params(ids, kp_scale=u(dyn.kp_scale), kd_scale=u(dyn.kd_scale),
                                   friction_scale=self.friction[ids], base_mass_add_kg=u(dyn.base_mass_add_kg))
         self.push_timer[ids] = self.rng.uniform(0.5, 1.0, size=k) * dyn.push_interval_s
+        if dyn.latency_s.high > 0:
+            drawn = np.round(u(dyn.latency_s) / self.cfg.sim.timestep_s).astype(np.int64)
+            self.sim.set_latency(ids, self.latency_steps + drawn)
 
     # ------------------------------------------------------------------ state readout
 

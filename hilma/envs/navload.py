@@ -82,7 +82,8 @@ class NavLoadEnv:
     def __init__(self, *, robot: RobotSpec, gait: GaitSpec, residual: ResidualSpec, task: NavLoadTask,
                  observation: ObservationSpec, controller_task: LocomotionTask,
                  controller_observation: ObservationSpec, controller_policy: Callable[[torch.Tensor], torch.Tensor],
-                 domain: NavLoadDomain, num_envs: int = 1, seed: int = 0, episode_length_s: float | None = None,
+                 domain: NavLoadDomain, num_envs: int = 1, seed: int = 0,
+                 randomization: RandomizationSpec | None = None, episode_length_s: float | None = None,
                  terminate_on_success: bool = False, success_radius_m: float | None = None,
                  episodes: list[Episode] | None = None):
         self.task, self.domain = task, domain
@@ -93,14 +94,15 @@ class NavLoadEnv:
         self.next_episode = 0
         self.terminate_on_success = terminate_on_success
         self.success_radius = success_radius_m if success_radius_m is not None else task.success_radius_m
-        no_rand = RandomizationSpec().model_copy(
-            update={"dynamics": RandomizationSpec().dynamics.model_copy(update={"enabled": False})})
+        if randomization is None:  # a fixed domain: evaluation, collection, or a target domain
+            randomization = RandomizationSpec().model_copy(
+                update={"dynamics": RandomizationSpec().dynamics.model_copy(update={"enabled": False})})
         if not domain.trunk_contact_is_fall:
             controller_task = controller_task.model_copy(update={"terminations": {
                 k: v for k, v in controller_task.terminations.items() if k != "base_contact"}})
         self.ctrl = ControllerEnv(ControllerEnvConfig(
             robot=robot, sim=domain.sim, gait=gait, residual=residual, task=controller_task,
-            observation=controller_observation, randomization=no_rand, num_envs=n, seed=seed,
+            observation=controller_observation, randomization=randomization, num_envs=n, seed=seed,
             objects=(domain.load_object(),), explicit_pd=domain.explicit_pd,
             zero_torque_speed_rad_s=domain.zero_torque_speed_rad_s, stall_torque_scale=domain.stall_torque_scale,
             latency_s=domain.latency_s, resample_goals=False, shared_clock=True, place_objects=self._place))

@@ -148,6 +148,8 @@ class BatchedSim:
         self._sensordata = np.zeros((n, self.nsensordata))
         self._ctrl = np.zeros((n, self.nu))
         self._step_controls = np.zeros((n, 1, self.nu))
+        self.latency_steps = np.zeros(n, dtype=np.int64)  # per env, see set_latency
+        self._has_latency = False
         self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.bad = np.zeros(n, dtype=bool)
         self._sensor_slices = {
@@ -219,8 +221,19 @@ class BatchedSim:
             self._buffers[nsub] = buf
         return buf
 
+    def set_latency(self, env_ids, steps) -> None:
+        """Action latency of env_ids (None = all), in physics steps: step(ctrl, nsub) applies the previous
+        step()'s ctrl for the first `steps` of its nsub physics steps (at most nsub: one step() late)."""
+        ids = _as_ids(env_ids, self.num_envs)
+        steps = np.broadcast_to(np.asarray(steps), ids.shape)
+        if (steps < 0).any():
+            raise ValueError("latency steps must be >= 0")
+        self.latency_steps[ids] = steps
+        self._has_latency = bool(self.latency_steps.any())
+
     def step(self, ctrl: np.ndarray, nsub: int = 1) -> np.ndarray:
-        """Advance every env nsub physics steps with ctrl (N, nu) held; returns `bad` (N,) bool."""
+        """Advance every env nsub physics steps with ctrl (N, nu) held (after its latency, if any);
+        returns `bad` (N,) bool."""
         ctrl = np.asarray(ctrl, dtype=np.float64)
         if ctrl.shape != (self.num_envs, self.nu):
             raise ValueError(f"ctrl must have shape ({self.num_envs}, {self.nu}), got {ctrl.shape}")
@@ -228,8 +241,19 @@ class BatchedSim:
         if nsub < 1:
             raise ValueError("nsub must be >= 1")
         cbuf, sbuf, dbuf = self._buffers_for(nsub)
-        self._ctrl[:] = ctrl
         cbuf[:] = ctrl[:, None, :]
+        if self._has_latency:
+            latency = self.latency_steps
+            if latency.max() > nsub:
+                raise ValueError(f"latency of {latency.max()} physics steps is more than one step() of {nsub}")
+            late = np.arange(nsub)[None, :] < latency[:, None]  # (N, nsub): the previous ctrl still acts
+            cbuf[late] = np.broadcast_to(self._ctrl[:, None, :], cbuf.shape)[late]
+        self._ctrl[:] = ctrl
+        return self._advance(cbuf, sbuf, dbuf)
+
+    def _advance(self, cbuf: np.ndarray, sbuf: np.ndarray, dbuf: np.ndarray) -> np.ndarray:
+        """Roll every env through the controls cbuf (N, nsub, nu) into sbuf/dbuf; update state and `bad`."""
+        nsub = cbuf.shape[1]
         self._step_controls = cbuf
         init = self._state
         was_bad = self._bad_rows(init)

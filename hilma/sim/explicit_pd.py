@@ -28,7 +28,7 @@ class ExplicitPDSim(BatchedSim):
         self.kd = np.tile(self.kd_nominal, (n, 1))
         self.torque_limit = np.asarray(torque_limit, float)
         self.zero_torque_speed = None if zero_torque_speed is None else np.asarray(zero_torque_speed, float)
-        self.latency_steps = int(latency_steps)
+        self.set_latency(None, int(latency_steps))
         self.joint_qpos = np.asarray(joint_qpos) + 1  # +1: state rows start with time
         self.joint_dof = np.asarray(joint_dof) + 1 + self.nq
         self.torque = np.zeros((n, nu))
@@ -43,14 +43,22 @@ class ExplicitPDSim(BatchedSim):
         targets = np.asarray(ctrl, dtype=np.float64)
         if self.prev_targets is None:
             self.prev_targets = targets.copy()
+        nsub = int(nsub)
+        if self._has_latency and self.latency_steps.max() > nsub:
+            raise ValueError(f"latency of {self.latency_steps.max()} physics steps is more than one step() of {nsub}")
         bad = np.zeros(self.num_envs, dtype=bool)
-        for k in range(int(nsub)):
-            target = self.prev_targets if k < self.latency_steps else targets
+        cbuf, sbuf, dbuf = self._buffers_for(1)
+        for k in range(nsub):
+            # the previous targets still act during each env's latency
+            target = np.where((k < self.latency_steps)[:, None], self.prev_targets, targets) \
+                if self._has_latency else targets
             q = self._state[:, self.joint_qpos]
             dq = self._state[:, self.joint_dof]
             limit = self.available_torque(dq)
             self.torque = np.clip(self.kp * (target - q) - self.kd * dq, -limit, limit)
-            bad |= super().step(self.torque, 1)
+            self._ctrl[:] = self.torque
+            cbuf[:, 0] = self.torque
+            bad |= self._advance(cbuf, sbuf, dbuf)
         self.prev_targets = targets.copy()
         self.bad = bad
         return bad

@@ -12,7 +12,7 @@ from hilma.spec.base import FieldPathError, NonNegInt, PositiveFloat, PositiveIn
 from hilma.spec.budget import Budget
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
-from hilma.spec.randomization import RandomizationSpec
+from hilma.spec.randomization import DynamicsRandomization, RandomizationSpec
 from hilma.spec.residual import ResidualSpec
 from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
@@ -54,6 +54,9 @@ class ControllerStage(StageBase):
     eval_suite: str | None = Field(default="controller-tracking", description="Suite run after training.")
 
 
+PLANNER_RANDOMIZATION = RandomizationSpec(dynamics=DynamicsRandomization(enabled=False))
+
+
 class PlannerStage(StageBase):
     """Train a task planner over a frozen controller (paper Sec. V)."""
 
@@ -63,7 +66,12 @@ class PlannerStage(StageBase):
     task: PlannerTask = NavLoadTask()
     observation: ObservationSpec = ObservationSpec(history_steps=0, privileged_critic=False)
     algorithm: PlannerAlgorithm
-    randomization: RandomizationSpec = RandomizationSpec()
+    randomization: RandomizationSpec = Field(
+        default=PLANNER_RANDOMIZATION,
+        description="[choice] Dynamics randomization of the training sim (domain 'train' only; the task part "
+        "does not apply: the planner sets the goals). Default off: the paper randomises the controller's "
+        "training, and says nothing of the planner's.",
+    )
     budget: Budget = Budget(num_envs=1, env_steps=20_000, checkpoint_every=1000)
     domain: str = Field(default=TRAIN_DOMAIN, description="'train' or a suite name (the target domain).")
     prior_data: str | None = Field(default=None, description="A collect stage (RLPD's base-policy data).")
@@ -79,6 +87,13 @@ class PlannerStage(StageBase):
             raise ValueError("an rlpd planner needs prior_data: the name of a collect stage")
         if not isinstance(self.algorithm, RLPDSpec) and self.prior_data is not None:
             raise ValueError("prior_data is only used by the rlpd algorithm")
+        return self
+
+    @model_validator(mode="after")
+    def _randomize_training_only(self):
+        if self.domain != TRAIN_DOMAIN and self.randomization.dynamics.enabled:
+            raise ValueError(f"randomization.dynamics: a planner trained in {self.domain!r} meets that domain's "
+                             "physics as it is; set randomization.dynamics.enabled: false")
         return self
 
 

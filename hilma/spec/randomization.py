@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from hilma.spec.base import NonNegFloat, PositiveFloat, Range, Spec, rng
+from hilma.spec.base import NonNegFloat, PositiveFloat, Range, Spec, added_field, rng
 
 
 class DynamicsRandomization(Spec):
@@ -17,6 +17,18 @@ class DynamicsRandomization(Spec):
     base_mass_add_kg: Range = rng(-1.0, 1.0)
     push_interval_s: PositiveFloat = 8.0
     push_max_vel_m_s: NonNegFloat = 0.5
+    latency_s: Range = added_field(
+        rng(0.0, 0.0),
+        description="[choice] Action latency per env, drawn at reset and rounded to physics steps (at most one "
+        "policy step): joint targets reach the actuators this late. The paper randomises no latency (default "
+        "none); a planner trained for a target domain with latency can use it (specs/navload_rlpd.yaml).",
+    )
+
+    @model_validator(mode="after")
+    def _latency_non_negative(self):
+        if self.latency_s.low < 0:
+            raise ValueError("latency_s must be >= 0")
+        return self
 
 
 class TaskRandomization(Spec):

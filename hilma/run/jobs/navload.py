@@ -28,6 +28,7 @@ from hilma.spec.algorithm import DroQSpec
 from hilma.spec.experiment import TRAIN_DOMAIN
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
+from hilma.spec.randomization import RandomizationSpec
 from hilma.spec.residual import ResidualSpec
 from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
@@ -59,8 +60,9 @@ def controller_dir_for(planner_result: dict, store: ArtifactStore) -> Path:
 
 
 def env_factory(job_spec: dict, controller_dir: Path, domain: NavLoadDomain, task: NavLoadTask,
-                observation: ObservationSpec):
-    """make_env(**overrides) -> NavLoadEnv over the frozen controller of `controller_dir`."""
+                observation: ObservationSpec, randomization: RandomizationSpec | None = None):
+    """make_env(**overrides) -> NavLoadEnv over the frozen controller of `controller_dir` (randomization: the
+    training sim's dynamics randomization; None = the domain's fixed physics)."""
     policy, resolved = load_policy(str(controller_dir))
     cstage = controller_stage(resolved.spec)
     return partial(NavLoadEnv, robot=RobotSpec.model_validate(job_spec["robot"]),
@@ -68,15 +70,16 @@ def env_factory(job_spec: dict, controller_dir: Path, domain: NavLoadDomain, tas
                    residual=ResidualSpec.model_validate(job_spec["residual"]), task=task,
                    observation=observation, controller_task=cstage.task,
                    controller_observation=cstage.observation, controller_policy=policy, domain=domain,
-                   seed=int(job_spec["seed"]))
+                   randomization=randomization, seed=int(job_spec["seed"]))
 
 
 def make_planner_env(job_spec: dict, controller_dir: Path, domain: NavLoadDomain, task: NavLoadTask,
-                     observation: ObservationSpec, num_envs: int, sim_threads: int | None = None) -> NavLoadEnv:
+                     observation: ObservationSpec, num_envs: int, randomization: RandomizationSpec | None = None,
+                     sim_threads: int | None = None) -> NavLoadEnv:
     """A NavLoadEnv from plain, picklable arguments (what a SubprocEnv child builds)."""
     if sim_threads is not None:
         domain = dataclasses.replace(domain, sim=domain.sim.model_copy(update={"threads": sim_threads}))
-    return env_factory(job_spec, controller_dir, domain, task, observation)(num_envs=num_envs)
+    return env_factory(job_spec, controller_dir, domain, task, observation, randomization)(num_envs=num_envs)
 
 
 def require_navload(stage) -> None:
@@ -117,7 +120,9 @@ def run_planner_job(ctx: JobContext) -> dict[str, Any]:
     controller = ctx.inputs[stage.controller]
     env_args = dict(job_spec=ctx.job.spec, controller_dir=Path(controller["dir"]),
                     domain=domain_for(ctx.job.spec, stage.domain, stage.task), task=stage.task,
-                    observation=stage.observation, num_envs=stage.budget.num_envs)
+                    observation=stage.observation, num_envs=stage.budget.num_envs,
+                    # dynamics randomization belongs to the training sim; a target domain is what it is
+                    randomization=stage.randomization if stage.domain == TRAIN_DOMAIN else None)
     # With two cores the env steps in a child process while the learner updates: the same numbers, sooner.
     pipelined = ctx.num_cpus >= 2
     env = SubprocEnv(make_planner_env, **env_args, sim_threads=1) if pipelined else make_planner_env(**env_args)
