@@ -10,7 +10,7 @@ import torch
 from hilma.learn.droq import DroQ
 from hilma.learn.networks import QEnsemble, TanhGaussianActor, dropout_mask
 from hilma.learn.replay import ReplayBuffer
-from hilma.learn.rlpd import RLPD, mixed_sampler
+from hilma.learn.rlpd import mixed_sampler
 from hilma.spec.algorithm import DroQSpec, RLPDSpec
 
 torch.set_num_threads(1)
@@ -134,16 +134,19 @@ def test_droq_state_dict_round_trip_resumes_exactly(tmp_path):
 
 
 def test_rlpd_updates_on_mixed_data_and_resumes(tmp_path):
-    offline = ReplayBuffer(200, 4, 2)
+    offline, online = ReplayBuffer(200, 4, 2), ReplayBuffer(100, 4, 2)
     _fill_random(offline, 200, 4, 2, seed=1)
-    agent = RLPD(4, 2, RLPDSpec(**SMALL, utd_ratio=2, num_qs=4, num_min_qs=2, buffer_size=100), offline, seed=0)
-    assert len(agent.sample(64)["reward"]) == 64  # online still empty: all offline
-    _fill_random(agent.online, 30, 4, 2, seed=2)
-    info = agent.update()
+    spec = RLPDSpec(**SMALL, utd_ratio=2, num_qs=4, num_min_qs=2, buffer_size=100)
+    agent = DroQ(4, 2, spec, seed=0)
+    sample = mixed_sampler(offline, online, spec.offline_ratio, torch.Generator().manual_seed(0))
+    assert len(sample(64)["reward"]) == 64  # online still empty: all offline
+    _fill_random(online, 30, 4, 2, seed=2)
+    info = agent.update(sample)
     assert all(math.isfinite(v) for v in info.values())
-    other = RLPD(4, 2, RLPDSpec(**SMALL, utd_ratio=2, num_qs=4, num_min_qs=2, buffer_size=100), offline, seed=5)
+    other = DroQ(4, 2, spec, seed=5)
     other.load_state_dict(_save_load(agent.state_dict(), tmp_path))
-    assert len(other.online) == 30 and agent.update() == other.update()
+    g1, g2 = torch.Generator().manual_seed(1), torch.Generator().manual_seed(1)
+    assert agent.update(mixed_sampler(offline, online, 0.7, g1)) == other.update(mixed_sampler(offline, online, 0.7, g2))
 
 
 class PointEnv:
@@ -233,3 +236,33 @@ def test_actor_steps_per_update_takes_that_many_actor_and_temperature_steps():
     assert "actor_steps_per_update" not in DroQSpec().model_dump()  # the default keeps earlier hashes
     with pytest.raises(ValueError, match="actor_steps_per_update"):
         DroQSpec(utd_ratio=2, actor_steps_per_update=3)
+
+
+def test_rlpd_prior_updates_run_before_the_first_online_step(tmp_path):
+    """prior_updates: that many updates on the prior data alone, then the online steps; 0 (the paper) is off."""
+    from conftest import SPECS
+    from hilma.compile import compile_experiment
+    from hilma.run.context import JobContext
+    from hilma.run.jobs.navload import PRIOR_FILE, run_planner_job
+    from hilma.run.store import ArtifactStore
+    from hilma.spec.catalog import load_experiment
+    from hilma.storage import atomic_torch_save, load_checkpoint
+
+    prior = ReplayBuffer(64, 20, 17)
+    _fill_random(prior, 64, 20, 17, seed=3)
+    atomic_torch_save(prior.state_dict(), tmp_path / "collect" / PRIOR_FILE)
+    sets = ["budget.env_steps=3", "algorithm.online_steps=3", "algorithm.batch_size=16", "algorithm.utd_ratio=2",
+            "budget.checkpoint_every=1"]
+    updates = {}
+    for n in (0, 5):
+        exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", [f"stages.rlpd_planner.{s}" for s in sets]
+                                      + [f"stages.rlpd_planner.algorithm.prior_updates={n}"])
+        job = compile_experiment(exp, suites, smoke=False).job("rlpd_planner")
+        controller = ArtifactStore(tmp_path / "art").result(
+            compile_experiment(exp, suites, smoke=False).job("controller").hash)  # pretrained:go1_trot
+        ctx = JobContext(job=job, dir=tmp_path / f"p{n}", run=None, num_cpus=1,
+                         inputs={"controller": controller, "collect": {"dir": str(tmp_path / "collect")}})
+        assert run_planner_job(ctx)["planner_steps"] == 3
+        updates[n] = int(load_checkpoint(ctx.checkpoint_dir / "planner.pt")["agent"]["num_updates"])
+    assert updates == {0: 2, 5: 7}  # one update per online step once it holds a transition
+    assert "prior_updates" not in RLPDSpec().model_dump()  # the default keeps earlier hashes

@@ -73,6 +73,15 @@ def _space(layout: spaces.Layout) -> dict[str, Any]:
     return {"size": layout.size, "blocks": [[n, k] for n, k in layout.blocks]}
 
 
+def _randomization_wrappers(rand) -> tuple[str, ...]:
+    dyn = rand.dynamics
+    if not dyn.enabled:
+        return ()
+    if dyn.latency_s.high > 0:
+        return ("dynamics_randomization", f"latency({dyn.latency_s.low * 1e3:g}-{dyn.latency_s.high * 1e3:g} ms)")
+    return ("dynamics_randomization",)
+
+
 def _controller_graphs(exp: Experiment, stage) -> tuple[EnvGraph, LearnerGraph]:
     actor = spaces.controller_actor_layout(exp.robot, stage.observation)
     obs = {"actor": _space(actor)}
@@ -82,9 +91,8 @@ def _controller_graphs(exp: Experiment, stage) -> tuple[EnvGraph, LearnerGraph]:
         obs["privileged"] = _space(priv)
         critic_in += priv.size
     action = spaces.controller_action_layout(exp.robot)
-    wrappers = ["cpg_bezier_goal", f"history({stage.observation.history_steps})", "obs_noise"]
-    if stage.randomization.dynamics.enabled:
-        wrappers.append("dynamics_randomization")
+    wrappers = ["cpg_bezier_goal", f"history({stage.observation.history_steps})", "obs_noise",
+                *_randomization_wrappers(stage.randomization)]
     env = EnvGraph(
         world=(f"robot:{exp.robot.name}", "floor"),
         wrappers=tuple(wrappers),
@@ -131,7 +139,7 @@ def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tupl
     env = EnvGraph(
         world=(f"robot:{exp.robot.name}", "floor", objects[task.kind]),
         wrappers=("frozen_controller", f"planner_every:{stage.planner_interval}", "action_clip(residual ranges)")
-        + ((f"domain:{stage.domain}",) if stage.domain != TRAIN_DOMAIN else ()),
+        + ((f"domain:{stage.domain}",) if stage.domain != TRAIN_DOMAIN else _randomization_wrappers(stage.randomization)),
         observation=obs,
         action=_space(action),
         physics=_physics(domain),

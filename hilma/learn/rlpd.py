@@ -1,12 +1,14 @@
-"""RLPD: a fresh DroQ agent in the target domain whose every minibatch mixes prior (offline) and new (online) data."""
+"""RLPD: a fresh DroQ agent in the target domain whose every minibatch mixes prior (offline) and new (online) data.
+
+The agent is a plain DroQ; RLPD is its batch sampler (the planner job, hilma.run.jobs.navload, wires them).
+"""
 
 from __future__ import annotations
 
 import torch
 
-from hilma.learn.droq import BatchSampler, DroQ
+from hilma.learn.droq import BatchSampler
 from hilma.learn.replay import ReplayBuffer
-from hilma.spec.algorithm import RLPDSpec
 
 
 def mixed_sampler(offline: ReplayBuffer, online: ReplayBuffer, offline_ratio: float,
@@ -30,26 +32,3 @@ def mixed_sampler(offline: ReplayBuffer, online: ReplayBuffer, offline_ratio: fl
         return {key: torch.cat([p[key] for p in parts]) for key in parts[0]}
 
     return sample
-
-
-class RLPD(DroQ):
-    """DroQ from an RLPDSpec that adds its own transitions to `online` and updates on the offline/online mix."""
-
-    def __init__(self, obs_dim: int, act_dim: int, spec: RLPDSpec, offline: ReplayBuffer, seed: int = 0):
-        super().__init__(obs_dim, act_dim, spec, seed)
-        self.offline = offline
-        self.online = ReplayBuffer(spec.buffer_size, obs_dim, act_dim)
-        self.sample_gen = torch.Generator().manual_seed(seed + 2)
-        self.sample = mixed_sampler(offline, self.online, spec.offline_ratio, self.sample_gen)
-
-    def update(self, sample: BatchSampler | None = None) -> dict[str, float]:
-        return super().update(sample or self.sample)
-
-    def state_dict(self) -> dict:
-        """DroQ state plus the online buffer and the sampling RNG (the offline data is reloaded from its source)."""
-        return {**super().state_dict(), "online": self.online.state_dict(), "sample_rng": self.sample_gen.get_state()}
-
-    def load_state_dict(self, state: dict) -> None:
-        super().load_state_dict(state)
-        self.online.load_state_dict(state["online"])
-        self.sample_gen.set_state(state["sample_rng"])

@@ -6,7 +6,8 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Probability, Spec, added_field, tagged_union
+from hilma.spec.base import (NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Probability, Spec, added_field,
+                              tagged_union)
 
 Activation = Literal["elu", "relu", "tanh", "selu", "gelu"]
 
@@ -88,6 +89,12 @@ class RLPDSpec(DroQSpec):
     kind: Literal["rlpd"] = "rlpd"  # type: ignore[assignment]
     offline_ratio: Probability = 0.7
     online_steps: PositiveInt = Field(default=1000, description="Planner steps in the target domain (paper).")
+    prior_updates: NonNegInt = added_field(
+        0,
+        description="[choice] Updates (each utd_ratio critic steps and one actor step) on the prior data alone "
+        "before the first online step. RLPD and the paper: 0, every update mixes in online data. A new policy "
+        "otherwise gets only online_steps updates to learn from the prior data.",
+    )
 
 
 class RewardShapingSpec(PPOSpec):

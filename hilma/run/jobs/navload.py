@@ -160,13 +160,19 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
         ctx.log("mirror augmentation: half of each batch is mirrored left-right")
     ckpt_path = ctx.checkpoint_dir / "planner.pt"
     step, stats = 0, {"episodes": 0, "successes": 0, "returns": [], "wall_s": 0.0}
+    prior_done = False
     if ckpt_path.exists():
         ck = load_checkpoint(ckpt_path)
         agent.load_state_dict(ck["agent"])
         online.load_state_dict(ck["online"])
         step = int(ck["step"])
+        prior_done = bool(ck.get("prior_updates_done", False))
         stats.update(episodes=int(ck["episodes"]), successes=int(ck["successes"]), wall_s=float(ck["wall_s"]))
         ctx.log(f"resuming from checkpoint at step {step} ({len(online):,} transitions kept)")
+    if rlpd and alg.prior_updates and not prior_done:
+        _pretrain_on_prior(ctx, agent, partial(prior.sample, generator=gen), alg.prior_updates)
+        atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": 0, "episodes": 0,
+                           "successes": 0, "wall_s": 0.0, "prior_updates_done": True}, ckpt_path)
     obs = env.reset()
     ep_return = np.zeros(env.num_envs)
     rng = np.random.default_rng(ctx.seed + step)
@@ -197,7 +203,7 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
             t0 = time.time()
             atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": step,
                                "episodes": stats["episodes"], "successes": stats["successes"],
-                               "wall_s": stats["wall_s"]}, ckpt_path)
+                               "wall_s": stats["wall_s"], "prior_updates_done": True}, ckpt_path)
             recent = stats["returns"][-20:]
             metrics = {"planner/episode_return": float(np.mean(recent)) if recent else 0.0,
                        "planner/episodes": stats["episodes"],
@@ -218,6 +224,19 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
             "policy": PLANNER_FILE,
             "summary": f"{step} planner steps in {stage.domain}, {stats['episodes']} episodes, "
                        f"{stats['successes']} successes, {stats['wall_s'] / 60:.1f} min"}
+
+
+def _pretrain_on_prior(ctx: JobContext, agent: DroQ, sample, updates: int) -> None:
+    """RLPD's optional updates on the prior data alone (RLPDSpec.prior_updates), before any online step."""
+    t0, last_log = time.time(), time.time()
+    for k in range(1, updates + 1):
+        losses = agent.update(sample)
+        if time.time() - last_log > 30 or k == updates:
+            last_log = time.time()
+            rate = k / max(time.time() - t0, 1e-9)
+            ctx.log(f"prior updates {k}/{updates}  q {losses['q']:.2f}  critic loss {losses['critic_loss']:.4f}  "
+                    f"{rate:.1f} updates/s  ETA {(updates - k) / rate / 60:.1f} min")
+    ctx.metrics({f"planner/prior_{k}": v for k, v in losses.items()}, 0)
 
 
 # ---------------------------------------------------------------- collect
