@@ -258,7 +258,7 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
         ctx.log(f"resuming collection at {len(buffer):,} transitions")
     rng = np.random.default_rng(ctx.seed + len(buffer))
     obs = env.reset()
-    t0, successes, episodes = time.time(), 0, 0
+    t0, successes, episodes, falls = time.time(), 0, 0, 0
     while len(buffer) < stage.transitions:
         # The base policy with a little exploration noise: RLPD's prior data should cover its behaviour.
         action = np.clip(act(obs) + rng.normal(0, 0.1, size=(env.num_envs, env.act_dim)), -1, 1).astype(np.float32)
@@ -269,6 +269,7 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
         done = terminated | truncated
         episodes += int(done.sum())
         successes += int((info["success"] & done & ~info["fell"]).sum())
+        falls += int(info["fell"].sum())
         obs = next_obs
         if len(buffer) % 1000 < env.num_envs or len(buffer) >= stage.transitions:
             atomic_torch_save(buffer.state_dict(), ckpt)
@@ -276,8 +277,9 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     atomic_torch_save(buffer.state_dict(), ctx.dir / PRIOR_FILE)
     env.close()
     return {"transitions": len(buffer), "samples": len(buffer), "domain": stage.domain, "episodes": episodes,
-            "episode_successes": successes, "collect_wall_s": round(time.time() - t0, 1),
-            "summary": f"{len(buffer):,} transitions from {stage.policy} in {stage.domain}"}
+            "episode_successes": successes, "episode_falls": falls, "collect_wall_s": round(time.time() - t0, 1),
+            "summary": f"{len(buffer):,} transitions from {stage.policy} in {stage.domain}: {episodes} episodes, "
+                       f"{successes} ending in the goal, {falls} falls"}
 
 
 # ---------------------------------------------------------------- evaluate
