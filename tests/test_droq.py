@@ -265,4 +265,6 @@ def test_rlpd_prior_updates_run_before_the_first_online_step(tmp_path):
         assert run_planner_job(ctx)["planner_steps"] == 3
         updates[n] = int(load_checkpoint(ctx.checkpoint_dir / "planner.pt")["agent"]["num_updates"])
     assert updates == {0: 2, 5: 7}  # one update per online step once it holds a transition
+    run_planner_job(ctx)  # the same job again resumes from its checkpoint: no second round of prior updates
+    assert int(load_checkpoint(ctx.checkpoint_dir / "planner.pt")["agent"]["num_updates"]) == 7
     assert "prior_updates" not in RLPDSpec().model_dump()  # the default keeps earlier hashes

@@ -83,6 +83,25 @@ def test_training_randomization_draws_latency_per_env_and_fixed_domains_have_non
     assert not make_env().ctrl.sim.latency_steps.any()
 
 
+def test_explicit_pd_latency_is_per_env():
+    """Gazebo-like PD at 1 kHz: an env whose latency is one whole step applies only the previous targets."""
+    ctrl = make_env(NavLoadDomain.from_suite(load_suite("gazebo-like")), num_envs=2).ctrl
+    sim = ctrl.sim
+    nsub = int(sim.latency_steps[0])  # the suite's 20 ms = one 50-Hz step of 20 physics steps
+    qpos, a = np.tile(sim.qpos[0], (2, 1)), np.tile(ctrl.default_q + ctrl.q_gravity_offset, (2, 1))
+    b = a + 0.2
+    sim.step(a, nsub)  # a first step gives the sim targets to hold; reset() then sets them per env
+    sim.reset(None, qpos, ctrl=a)
+    sim.set_latency([0], 0)
+    sim.step(b, nsub)
+    late, prompt = sim.qpos[1].copy(), sim.qpos[0].copy()
+    sim.reset(None, qpos, ctrl=a)
+    sim.set_latency(None, 0)
+    sim.step(a, nsub)  # what env 1 should have done: hold a for the whole step
+    np.testing.assert_array_equal(late, sim.qpos[1])
+    assert np.abs(prompt - sim.qpos[0]).max() > 1e-4  # env 0 had no latency and moved toward b
+
+
 def test_reward_terms():
     s = terms.NavLoadState(load_goal_dist=np.array([0.9, 1.2]), prev_load_goal_dist=np.array([1.0, 1.0]),
                            robot_load_dist=np.array([0.0, 2.0]))

@@ -131,6 +131,17 @@ def test_planner_randomization_is_for_the_training_sim_only(write):
     with pytest.raises(HilmaUserError) as err:
         load_spec(Experiment, path)
     assert err.value.lines[0].startswith(f"{path}:5: stages[0].randomization.dynamics") and ">= 0" in err.value.lines[0]
+    path = write("part.yaml", "name: x\nstages:\n  - {name: c, kind: train_controller}\n  - name: p\n"
+                              "    kind: train_planner\n    controller: c\n    algorithm: {kind: droq}\n"
+                              "    randomization: {dynamics: {latency_s: [0.0, 0.02]}}\n")
+    with pytest.raises(HilmaUserError) as err:  # would switch on every default range: must choose
+        load_spec(Experiment, path)
+    assert "stages[1].randomization.dynamics.enabled: say true or false" in err.value.lines[0]
+    path = write("long.yaml", "name: x\nstages:\n  - name: c\n    kind: train_controller\n"
+                              "    randomization: {dynamics: {latency_s: [0.0, 0.05]}}\n")
+    with pytest.raises(HilmaUserError) as err:
+        load_spec(Experiment, path)
+    assert "stages[0].randomization.dynamics.latency_s: at most one policy step (0.02 s" in err.value.lines[0]
 
 
 def test_unordered_range_and_bad_reference(write):

@@ -346,6 +346,7 @@ class ControllerEnv(VecEnv):
             ang_vel_body=self.ang_vel, lin_vel_yaw=self.lin_vel_yaw, base_height=self.base_z,
             command=self.command, yaw_error=wrap_angle(self.desired_yaw - self.rpy[:, 2]), action=a,
             last_action=self.last_action,
+            # PD torque at the step's end toward the commanded targets (any latency has passed by then)
             torque=np.clip(self.kp * (self.targets - self.q) - self.kd * self.dq, -self.torque_limit,
                            self.torque_limit),
             trunk_contact=self.trunk_contact)

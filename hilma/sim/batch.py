@@ -181,7 +181,8 @@ class BatchedSim:
 
     @property
     def ctrl(self) -> np.ndarray:
-        """(N, nu) the controls of the last step() (PD position targets for hilma scenes)."""
+        """(N, nu) the controls the last step() was given (PD position targets for hilma scenes); with latency,
+        step_controls holds what was applied."""
         return self._ctrl
 
     @property

@@ -41,7 +41,7 @@ class ExplicitPDSim(BatchedSim):
 
     def step(self, ctrl: np.ndarray, nsub: int = 1) -> np.ndarray:
         targets = np.asarray(ctrl, dtype=np.float64)
-        if self.prev_targets is None:
+        if self.prev_targets is None:  # the first step after construction has nothing older to apply
             self.prev_targets = targets.copy()
         nsub = int(nsub)
         if self._has_latency and self.latency_steps.max() > nsub:

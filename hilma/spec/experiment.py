@@ -89,6 +89,18 @@ class PlannerStage(StageBase):
             raise ValueError("prior_data is only used by the rlpd algorithm")
         return self
 
+    @model_validator(mode="before")
+    @classmethod
+    def _dynamics_says_enabled(cls, data):
+        dyn = data.get("randomization", {}).get("dynamics") if isinstance(data, dict) and isinstance(
+            data.get("randomization"), dict) else None
+        if isinstance(dyn, dict) and "enabled" not in dyn:
+            # A planner's default is off, a DynamicsRandomization's own is on: a partial mapping must choose.
+            raise FieldPathError(("randomization", "dynamics", "enabled"),
+                                 "say true or false: planner stages default to no randomization, and a partial "
+                                 "dynamics mapping would otherwise switch every default range on")
+        return data
+
     @model_validator(mode="after")
     def _randomize_training_only(self):
         if self.domain != TRAIN_DOMAIN and self.randomization.dynamics.enabled:
@@ -173,6 +185,10 @@ class Experiment(Spec):
                             f"{ref!r} is a {by_name[ref]} stage, expected {' or '.join(allowed)}",
                         )
             by_name[stage.name] = stage.kind
+            rand = getattr(stage, "randomization", None)
+            if rand is not None and rand.dynamics.enabled and rand.dynamics.latency_s.high > self.sim.policy_dt_s:
+                raise FieldPathError(("stages", i, "randomization", "dynamics", "latency_s"),
+                                     f"at most one policy step ({self.sim.policy_dt_s:g} s at sim.policy_hz)")
         return self
 
     def stage(self, name: str):

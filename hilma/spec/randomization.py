@@ -21,7 +21,8 @@ class DynamicsRandomization(Spec):
         rng(0.0, 0.0),
         description="[choice] Action latency per env, drawn at reset and rounded to physics steps (at most one "
         "policy step): joint targets reach the actuators this late. The paper randomises no latency (default "
-        "none); a planner trained for a target domain with latency can use it (specs/navload_rlpd.yaml).",
+        "none). Measured for the NavLoad base planner with 0-20 ms: it stopped falling on gazebo-like, and "
+        "learned the task more slowly (BENCHMARKS.md).",
     )
 
     @model_validator(mode="after")

@@ -167,12 +167,16 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
         online.load_state_dict(ck["online"])
         step = int(ck["step"])
         prior_done = bool(ck.get("prior_updates_done", False))
+        if "sample_rng" in ck:
+            gen.set_state(ck["sample_rng"])
         stats.update(episodes=int(ck["episodes"]), successes=int(ck["successes"]), wall_s=float(ck["wall_s"]))
         ctx.log(f"resuming from checkpoint at step {step} ({len(online):,} transitions kept)")
     if rlpd and alg.prior_updates and not prior_done:
-        _pretrain_on_prior(ctx, agent, partial(prior.sample, generator=gen), alg.prior_updates)
+        # The online buffer is still empty, so `sample` draws prior rows only (mirrored too, if asked).
+        _pretrain_on_prior(ctx, agent, sample, alg.prior_updates)
         atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": 0, "episodes": 0,
-                           "successes": 0, "wall_s": 0.0, "prior_updates_done": True}, ckpt_path)
+                           "successes": 0, "wall_s": 0.0, "prior_updates_done": True,
+                           "sample_rng": gen.get_state()}, ckpt_path)
     obs = env.reset()
     ep_return = np.zeros(env.num_envs)
     rng = np.random.default_rng(ctx.seed + step)
@@ -203,7 +207,8 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
             t0 = time.time()
             atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": step,
                                "episodes": stats["episodes"], "successes": stats["successes"],
-                               "wall_s": stats["wall_s"], "prior_updates_done": True}, ckpt_path)
+                               "wall_s": stats["wall_s"], "prior_updates_done": True,
+                               "sample_rng": gen.get_state()}, ckpt_path)
             recent = stats["returns"][-20:]
             metrics = {"planner/episode_return": float(np.mean(recent)) if recent else 0.0,
                        "planner/episodes": stats["episodes"],
