@@ -137,21 +137,43 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _wait_for_port(port: int, timeout_s: float) -> bool:
+    end = time.time() + timeout_s
+    while time.time() < end:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return True
+        time.sleep(0.5)
+    return False
+
+
 def test_cluster_runner_against_loopback_head(tmp_path, write):
     ray_bin = Path(sys.executable).with_name("ray")
     port = _free_port()
-    start = subprocess.run([str(ray_bin), "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
-                            "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats"],
-                           capture_output=True, text=True, timeout=120)
-    assert start.returncode == 0, start.stderr[-2000:]
+    # --block keeps the head's processes in this process group, so the test stops only them (`ray stop`
+    # would kill every Ray on the machine, a researcher's running `hilma run` included).
+    head = subprocess.Popen([str(ray_bin), "start", "--head", "--block", "--node-ip-address=127.0.0.1",
+                             f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
+                             "--disable-usage-stats"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
     try:
+        assert _wait_for_port(port, 120), "the Ray head did not start"
         runner = write("cluster.yaml", f"name: loopback\naddress: 127.0.0.1:{port}\n")
         out = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", tmp_path / "art", "--runner", runner)
         assert out.returncode == 0, out.stderr[-3000:]
         assert "[done] stand" in out.stdout
         assert "Started a local Ray instance" not in out.stdout + out.stderr  # it used the cluster
     finally:
-        subprocess.run([str(ray_bin), "stop", "--force"], capture_output=True, timeout=120)
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait(timeout=60)
+    # The killed head leaves its cluster record behind; a local run starts its own Ray all the same.
+    out = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", tmp_path / "art2")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "Started a local Ray instance" in out.stdout + out.stderr
 
 
 def test_unreachable_cluster_is_a_user_error(tmp_path, write):

@@ -88,7 +88,9 @@ def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise HilmaUserError(f"runner {runner.name}: cannot connect to Ray at {runner.address}: {exc}") from None
     else:
-        ray.init(num_cpus=runner.num_cpus, include_dashboard=False, log_to_driver=True,
+        # address="local": a fresh instance even where `ray start` left a cluster record (ray.init() would join
+        # that cluster, or fail on a stale record, as a killed head leaves one).
+        ray.init(address="local", num_cpus=runner.num_cpus, include_dashboard=False, log_to_driver=True,
                  object_store_memory=runner.object_store_memory_mb * 1024 * 1024)
 
 
