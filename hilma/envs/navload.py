@@ -14,6 +14,7 @@ from hilma.envs import navload_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
 from hilma.sim.scene import SceneObject
+from hilma.spec.experiment import PLANNER_RANDOMIZATION
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
 from hilma.spec.randomization import RandomizationSpec
@@ -95,8 +96,7 @@ class NavLoadEnv:
         self.terminate_on_success = terminate_on_success
         self.success_radius = success_radius_m if success_radius_m is not None else task.success_radius_m
         if randomization is None:  # a fixed domain: evaluation, collection, or a target domain
-            randomization = RandomizationSpec().model_copy(
-                update={"dynamics": RandomizationSpec().dynamics.model_copy(update={"enabled": False})})
+            randomization = PLANNER_RANDOMIZATION
         if not domain.trunk_contact_is_fall:
             controller_task = controller_task.model_copy(update={"terminations": {
                 k: v for k, v in controller_task.terminations.items() if k != "base_contact"}})

@@ -232,6 +232,12 @@ class BatchedSim:
         self.latency_steps[ids] = steps
         self._has_latency = bool(self.latency_steps.any())
 
+    def _latency_within(self, nsub: int) -> np.ndarray:
+        """latency_steps, checked to be at most one step() of nsub physics steps."""
+        if self.latency_steps.max() > nsub:
+            raise ValueError(f"latency of {self.latency_steps.max()} physics steps is more than one step() of {nsub}")
+        return self.latency_steps
+
     def step(self, ctrl: np.ndarray, nsub: int = 1) -> np.ndarray:
         """Advance every env nsub physics steps with ctrl (N, nu) held (after its latency, if any);
         returns `bad` (N,) bool."""
@@ -244,9 +250,7 @@ class BatchedSim:
         cbuf, sbuf, dbuf = self._buffers_for(nsub)
         cbuf[:] = ctrl[:, None, :]
         if self._has_latency:
-            latency = self.latency_steps
-            if latency.max() > nsub:
-                raise ValueError(f"latency of {latency.max()} physics steps is more than one step() of {nsub}")
+            latency = self._latency_within(nsub)
             late = np.arange(nsub)[None, :] < latency[:, None]  # (N, nsub): the previous ctrl still acts
             cbuf[late] = np.broadcast_to(self._ctrl[:, None, :], cbuf.shape)[late]
         self._ctrl[:] = ctrl

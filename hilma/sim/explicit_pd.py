@@ -44,14 +44,12 @@ class ExplicitPDSim(BatchedSim):
         if self.prev_targets is None:  # the first step after construction has nothing older to apply
             self.prev_targets = targets.copy()
         nsub = int(nsub)
-        if self._has_latency and self.latency_steps.max() > nsub:
-            raise ValueError(f"latency of {self.latency_steps.max()} physics steps is more than one step() of {nsub}")
+        latency = self._latency_within(nsub) if self._has_latency else None
         bad = np.zeros(self.num_envs, dtype=bool)
         cbuf, sbuf, dbuf = self._buffers_for(1)
         for k in range(nsub):
             # the previous targets still act during each env's latency
-            target = np.where((k < self.latency_steps)[:, None], self.prev_targets, targets) \
-                if self._has_latency else targets
+            target = targets if latency is None else np.where((k < latency)[:, None], self.prev_targets, targets)
             q = self._state[:, self.joint_qpos]
             dq = self._state[:, self.joint_dof]
             limit = self.available_torque(dq)

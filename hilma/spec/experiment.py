@@ -54,6 +54,7 @@ class ControllerStage(StageBase):
     eval_suite: str | None = Field(default="controller-tracking", description="Suite run after training.")
 
 
+# A planner stage's default, and the fixed physics of evaluation, collection and target domains.
 PLANNER_RANDOMIZATION = RandomizationSpec(dynamics=DynamicsRandomization(enabled=False))
 
 
