@@ -14,6 +14,12 @@ stages:
     # same budget more starts (5,704 episodes instead of 3,904). Measured at this budget: 100% vs 75% in the
     # training sim, 58% vs 43% of training episodes ending in the goal (BENCHMARKS.md).
     task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0}
+    # [choice] Action latency of 0-10 ms per episode in the training sim, nothing else randomised (gazebo-like
+    # has 20 ms). Measured, one run each (BENCHMARKS.md): none -> base 100% / 50% (train / gazebo-like), RLPD
+    # 25% on gazebo-like; 0-10 ms -> base 100% / 25%, RLPD 62.5%; 0-20 ms -> base 37.5% / 50%, RLPD 0%.
+    randomization:
+      dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
+                 push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
     # [choice] init_temperature 0.01 (WITP: 0.1): NavLoad's rewards are ~0.1-0.5 per planner step, and at
     # 0.1 the entropy bonus made up ~90% of Q for the first 6,000 updates (the policy stayed random).
     algorithm: {kind: droq, init_temperature: 0.01, warmup_steps: 100, buffer_size: 500000}
