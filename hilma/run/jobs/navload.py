@@ -171,12 +171,17 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
             gen.set_state(ck["sample_rng"])
         stats.update(episodes=int(ck["episodes"]), successes=int(ck["successes"]), wall_s=float(ck["wall_s"]))
         ctx.log(f"resuming from checkpoint at step {step} ({len(online):,} transitions kept)")
+
+    def save_checkpoint() -> None:  # everything a resumed job needs, prior updates counted as done
+        atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": step,
+                           "episodes": stats["episodes"], "successes": stats["successes"],
+                           "wall_s": stats["wall_s"], "prior_updates_done": True,
+                           "sample_rng": gen.get_state()}, ckpt_path)
+
     if rlpd and alg.prior_updates and not prior_done:
         # The online buffer is still empty, so `sample` draws prior rows only (mirrored too, if asked).
         _pretrain_on_prior(ctx, agent, sample, alg.prior_updates)
-        atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": 0, "episodes": 0,
-                           "successes": 0, "wall_s": 0.0, "prior_updates_done": True,
-                           "sample_rng": gen.get_state()}, ckpt_path)
+        save_checkpoint()
     obs = env.reset()
     ep_return = np.zeros(env.num_envs)
     rng = np.random.default_rng(ctx.seed + step)
@@ -205,10 +210,7 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
         if step % stage.budget.checkpoint_every == 0 or step == total:
             stats["wall_s"] += time.time() - t0
             t0 = time.time()
-            atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": step,
-                               "episodes": stats["episodes"], "successes": stats["successes"],
-                               "wall_s": stats["wall_s"], "prior_updates_done": True,
-                               "sample_rng": gen.get_state()}, ckpt_path)
+            save_checkpoint()
             recent = stats["returns"][-20:]
             metrics = {"planner/episode_return": float(np.mean(recent)) if recent else 0.0,
                        "planner/episodes": stats["episodes"],
