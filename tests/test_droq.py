@@ -268,3 +268,20 @@ def test_rlpd_prior_updates_run_before_the_first_online_step(tmp_path):
     run_planner_job(ctx)  # the same job again resumes from its checkpoint: no second round of prior updates
     assert int(load_checkpoint(ctx.checkpoint_dir / "planner.pt")["agent"]["num_updates"]) == 7
     assert "prior_updates" not in RLPDSpec().model_dump()  # the default keeps earlier hashes
+
+
+def test_collection_exploration_noise_is_the_stages_std():
+    import numpy as np
+
+    from hilma.run.jobs.navload import with_exploration
+
+    actions = np.array([[0.5, -0.99, 0.0], [1.0, -1.0, 0.25]], dtype=np.float32)
+    rng = np.random.default_rng(0)
+    state = rng.bit_generator.state
+    same = with_exploration(actions, 0.0, rng)
+    assert same.dtype == np.float32 and np.array_equal(same, actions)
+    assert rng.bit_generator.state == state  # std 0 draws nothing: the collection RNG stream is untouched
+    noisy = with_exploration(actions, 0.1, rng)
+    assert noisy.dtype == np.float32 and not np.array_equal(noisy, actions)
+    assert noisy.min() >= -1 and noisy.max() <= 1
+    assert 0.01 < np.abs(noisy - actions)[:, 2].mean() < 0.3  # an unclipped column moved by ~std

@@ -12,7 +12,7 @@ from tensordict import TensorDict
 
 from hilma.compile import spaces
 from hilma.envs import locomotion_terms as terms
-from hilma.envs.frames import quat_to_rpy, rotate_yaw, world_to_footprint, footprint_to_world, wrap_angle
+from hilma.envs.frames import YawFrame, quat_to_rpy, world_to_footprint, wrap_angle
 from hilma.gait.bezier import FootReferences, pair_params_to_legs
 from hilma.gait.cpg import gait_phase
 from hilma.gait.go1 import NEUTRAL_FOOT_XY
@@ -30,6 +30,15 @@ from hilma.spec.sim import SimSpec
 from hilma.spec.task import LocomotionTask
 
 TOUCH_THRESHOLD_N = 1.0
+
+
+def columns(idx: np.ndarray) -> np.ndarray | slice:
+    """idx as a slice when it is evenly spaced: reading array[:, slice] is a view, not a gather."""
+    idx = np.asarray(idx)
+    step = int(idx[1] - idx[0]) if len(idx) > 1 else 1
+    if len(idx) and step > 0 and np.array_equal(idx, idx[0] + step * np.arange(len(idx))):
+        return slice(int(idx[0]), int(idx[-1]) + 1, step)
+    return idx
 
 
 @dataclass(frozen=True)
@@ -93,6 +102,8 @@ class ControllerEnv(VecEnv):
         self.joint_high = self.index.joint_range[:, 1]
         self.kp, self.kd = robot.kp_nm_per_rad, robot.kd_nms_per_rad
         self.torque_limit = np.asarray(robot.torque_limit_nm)
+        self._neg_torque_limit = -self.torque_limit
+        self._joint_qpos_cols, self._joint_dof_cols = columns(self.index.joint_qpos), columns(self.index.joint_dof)
         self.res_low = np.asarray(cfg.residual.lows())
         self.res_high = np.asarray(cfg.residual.highs())
         self.cmd_low = np.array([cfg.gait.vx_m_s.low, cfg.gait.vy_m_s.low, cfg.gait.yaw_rate_rad_s.low])
@@ -133,7 +144,7 @@ class ControllerEnv(VecEnv):
         self._priv_slices = self.priv_layout.slices()
         feet = self.cfg.robot.foot_sites
         self._foot_pos_cols = self.sim.sensor_columns([f"{s}_pos" for s in feet])
-        self._foot_touch_cols = self.sim.sensor_columns([f"{s}_touch" for s in feet])
+        self._foot_touch_cols = columns(self.sim.sensor_columns([f"{s}_touch" for s in feet]))
         # Reward terms are summed as one (terms, N) array per step; episode_sums names its rows.
         self._reward_terms = [(terms.REWARD_TERMS[k], t.params) for k, t in cfg.task.rewards.items()]
         self._reward_weights = np.array([t.weight for t in cfg.task.rewards.values()])[:, None]
@@ -202,16 +213,18 @@ class ControllerEnv(VecEnv):
         self.rpy = self._rpy()
         self.base_xy = qpos[:, :2]
         self.base_z = qpos[:, 2]
-        self.q = qpos[:, self.index.joint_qpos]
-        self.dq = qvel[:, self.index.joint_dof]
+        self.frame = YawFrame.of(self.base_xy, self.rpy[:, 2])
+        # copies: the sim overwrites its state in place at the next step
+        self.q = qpos[:, self._joint_qpos_cols].copy()
+        self.dq = qvel[:, self._joint_dof_cols].copy()
         self.ang_vel = self.sim.sensor("imu_gyro")
         lin_world = qvel[:, :3]
-        self.lin_vel_yaw = np.concatenate([rotate_yaw(lin_world[:, :2], self.rpy[:, 2]), lin_world[:, 2:3]], 1)
+        self.lin_vel_yaw = np.concatenate([self.frame.vectors_from_world(lin_world[:, :2]), lin_world[:, 2:3]], 1)
         sd = self.sim.sensordata
         self.sensordata_feet = sd[:, self._foot_pos_cols].reshape(self.num_envs, -1, 3)
         self.contact = sd[:, self._foot_touch_cols] > TOUCH_THRESHOLD_N
         self.trunk_contact = self.sim.sensor("trunk_touch")[:, 0] > TOUCH_THRESHOLD_N
-        self.foot_fp = world_to_footprint(self.sensordata_feet, self.base_xy, self.rpy[:, 2])
+        self.foot_fp = self.frame.points_from_world(self.sensordata_feet)
 
     def _update_targets_fp(self) -> None:
         # The IK feedforward computed these references one step ahead, at this very clock and command.
@@ -220,7 +233,7 @@ class ControllerEnv(VecEnv):
         touchdown = self.was_swing & ~is_swing
         # Stance feet should not move: their reference is where the foot touched down (world frame).
         np.copyto(self.latched_world, self.sensordata_feet, where=touchdown[..., None])
-        self._latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
+        self._latched_fp = self.frame.points_from_world(self.latched_world)
         self.target_fp = np.where(is_swing[..., None], ref, self._latched_fp)
         self.is_swing, self.phi = is_swing, phi
         self.was_swing = is_swing.copy()
@@ -289,7 +302,9 @@ class ControllerEnv(VecEnv):
     def _observations(self) -> TensorDict:
         n, actor, sl = self.num_envs, self._actor_obs, self._actor_slices
         if self.cfg.observation.phase:
-            actor[:, sl["phase_sin_cos"]] = np.stack([np.sin(self.phi), np.cos(self.phi)], axis=1)
+            col = sl["phase_sin_cos"].start
+            actor[:, col] = np.sin(self.phi)
+            actor[:, col + 1] = np.cos(self.phi)
         actor[:, sl["bezier_params"]] = self.bezier_pairs.reshape(n, -1)
         actor[:, sl["command"]] = self.command
         groups = {"policy": torch.from_numpy(actor.copy())}
@@ -323,13 +338,13 @@ class ControllerEnv(VecEnv):
         ref, is_swing, _ = self._refs_ahead
         latched_fp = self._latched_fp
         if latched_fp is None:
-            latched_fp = world_to_footprint(self.latched_world, self.base_xy, self.rpy[:, 2])
+            latched_fp = self.frame.points_from_world(self.latched_world)
         # A foot about to touch down keeps its swing reference; one about to lift off its stance point.
         return np.where(is_swing[..., None], ref, np.where(self.is_swing[..., None], ref, latched_fp))
 
     def step(self, actions: torch.Tensor):
         clip = self.cfg.task.action_clip
-        a = np.clip(np.asarray(actions.detach().cpu(), dtype=np.float64), -clip, clip)
+        a = np.clip(actions.detach().cpu().numpy().astype(np.float64), -clip, clip)
         self.last_action, self.action = self.action, a
         self.targets = self._joint_targets(a)
         bad = self.sim.step(self.targets, self.cfg.sim.substeps)
@@ -347,8 +362,8 @@ class ControllerEnv(VecEnv):
             command=self.command, yaw_error=wrap_angle(self.desired_yaw - self.rpy[:, 2]), action=a,
             last_action=self.last_action,
             # PD torque at the step's end toward the commanded targets (any latency has passed by then)
-            torque=np.clip(self.kp * (self.targets - self.q) - self.kd * self.dq, -self.torque_limit,
-                           self.torque_limit),
+            torque=np.minimum(np.maximum(self.kp * (self.targets - self.q) - self.kd * self.dq,
+                                         self._neg_torque_limit), self.torque_limit),  # np.clip, less overhead
             trunk_contact=self.trunk_contact)
         weighted = self._reward_weights * np.stack([fn(state, **params) for fn, params in self._reward_terms])
         reward = np.zeros(self.num_envs)

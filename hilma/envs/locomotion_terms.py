@@ -26,15 +26,25 @@ class LocoState:
     trunk_contact: np.ndarray  # (N,) bool
 
 
+def _sum_last(v: np.ndarray) -> np.ndarray:
+    """v.sum(axis=-1) for a short last axis (< 8, where numpy adds left to right: the same bits), without a
+    reduction's per-call overhead."""
+    total = v[..., 0].copy()
+    for k in range(1, v.shape[-1]):
+        total += v[..., k]
+    return total
+
+
 def foot_tracking(s: LocoState, sigma_per_m: float) -> np.ndarray:
     """exp(-sigma_e * ||x_e - (xi_n + xi_r)||), mean over feet (paper Sec. IV-B4)."""
-    err = np.linalg.norm(s.foot_pos_fp - s.foot_target_fp, axis=-1)
-    return np.exp(-sigma_per_m * err).mean(axis=1)
+    d = s.foot_pos_fp - s.foot_target_fp
+    err = np.sqrt(_sum_last(d * d))
+    return _sum_last(np.exp(-sigma_per_m * err)) / d.shape[1]
 
 
 def base_velocity_tracking(s: LocoState, sigma_m2_s2: float) -> np.ndarray:
-    err = np.sum((s.command[:, :2] - s.lin_vel_yaw[:, :2]) ** 2, axis=1)
-    return np.exp(-err / sigma_m2_s2)
+    d = s.command[:, :2] - s.lin_vel_yaw[:, :2]
+    return np.exp(-_sum_last(d * d) / sigma_m2_s2)
 
 
 def yaw_rate_tracking(s: LocoState, sigma_rad2_s2: float) -> np.ndarray:
@@ -47,7 +57,8 @@ def yaw_tracking(s: LocoState, sigma_rad: float) -> np.ndarray:
 
 
 def ang_vel_xy(s: LocoState) -> np.ndarray:
-    return np.sum(s.ang_vel_body[:, :2] ** 2, axis=1)
+    w = s.ang_vel_body[:, :2]
+    return _sum_last(w * w)
 
 
 def lin_vel_z(s: LocoState) -> np.ndarray:

@@ -26,7 +26,8 @@ def bezier_residual(params: np.ndarray, s: np.ndarray) -> np.ndarray:
 def bezier_at(pts: np.ndarray, s: np.ndarray) -> np.ndarray:
     """bezier_residual from control points (...,3,3) = bezier_points(params), which envs keep per goal."""
     s = np.asarray(s, dtype=np.float64)[..., None]
-    return (1.0 - s) ** 2 * pts[..., 0, :] + 2.0 * s * (1.0 - s) * pts[..., 1, :] + s**2 * pts[..., 2, :]
+    u = 1.0 - s
+    return u**2 * pts[..., 0, :] + 2.0 * s * u * pts[..., 1, :] + s**2 * pts[..., 2, :]
 
 
 def pair_params_to_legs(params: np.ndarray) -> np.ndarray:

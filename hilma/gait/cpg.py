@@ -89,9 +89,8 @@ def nominal_from_terms(
     swing_z = stance_z_m + step_height_m * swing_height_profile(s)
     # Constant velocity -d/(T_g/2) relative to the base while on the ground.
     stance_xy = touchdown - s[..., None] * d
-    stance_z = np.full_like(s, stance_z_m)
     xy = np.where(is_swing[..., None], swing_xy, stance_xy)
-    z = np.where(is_swing, swing_z, stance_z)
+    z = np.where(is_swing, swing_z, stance_z_m)
     pos = np.concatenate([xy, z[..., None]], axis=-1)
     return pos, is_swing, s
 

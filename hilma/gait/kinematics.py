@@ -31,13 +31,14 @@ def leg_ik(p_hip: np.ndarray, side: np.ndarray) -> np.ndarray:
     """
     # Derivation (checked by FK(IK(p)) tests): x^2 + z'^2 = l2^2 + l3^2 + 2 l2 l3 cos q3 gives q3;
     # (-x, r) = R (sin, cos)(q2 + atan2(B, A)) gives q2; (y, z) = Rx(q1) (s l1, -r) gives q1.
-    p_hip = np.asarray(p_hip, dtype=np.float64)
-    x, y, z = p_hip[..., 0], p_hip[..., 1], p_hip[..., 2]
+    # Components as contiguous arrays: every op below then runs on contiguous memory.
+    x, y, z = np.array(np.moveaxis(np.asarray(p_hip, dtype=np.float64), -1, 0), order="C")
     side = np.asarray(side, dtype=np.float64)
-    cos_q3 = (x * x + y * y + z * z - L1**2 - L2**2 - L3**2) / (2.0 * L2 * L3)
+    yy, zz = y * y, z * z
+    cos_q3 = (x * x + yy + zz - L1**2 - L2**2 - L3**2) / (2.0 * L2 * L3)
     q3 = -np.arccos(np.clip(cos_q3, -1.0, 1.0))
     # r = |z'|: depth of the foot in the leg plane after removing the abduction offset.
-    r = np.sqrt(np.maximum(y * y + z * z - L1**2, _EPS))
+    r = np.sqrt(np.maximum(yy + zz - L1**2, _EPS))
     a = L2 + L3 * np.cos(q3)
     b = L3 * np.sin(q3)
     q2 = np.arctan2(-x, r) - np.arctan2(b, a)

@@ -8,7 +8,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from hilma.spec.algorithm import BaselineAlgorithm, ControllerAlgorithm, PlannerAlgorithm, PPOSpec, RLPDSpec
-from hilma.spec.base import FieldPathError, NonNegInt, PositiveFloat, PositiveInt, Spec, added_field, tagged_union
+from hilma.spec.base import FieldPathError, NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Spec, added_field, tagged_union
 from hilma.spec.budget import Budget
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
@@ -118,6 +118,12 @@ class CollectStage(StageBase):
     policy: str = Field(description="Name of the train_planner stage to roll out.")
     domain: str = TRAIN_DOMAIN
     transitions: PositiveInt = 10_000
+    exploration_std: NonNegFloat = added_field(
+        0.1,
+        description="[choice] Std of the Gaussian noise added to the planner's deterministic actions (in [-1, 1], "
+        "then clipped), so that the prior data covers a little around its behaviour. 0 = the policy as "
+        "evaluated. The paper does not say.",
+    )
 
 
 class BaselineStage(StageBase):

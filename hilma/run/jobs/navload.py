@@ -249,6 +249,14 @@ def _pretrain_on_prior(ctx: JobContext, agent: DroQ, sample, updates: int) -> No
 # ---------------------------------------------------------------- collect
 
 
+def with_exploration(actions: np.ndarray, std: float, rng: np.random.Generator) -> np.ndarray:
+    """A planner's deterministic actions plus N(0, std) noise, clipped to [-1, 1]: RLPD's prior data then covers
+    a little around the policy's behaviour (std 0: the actions as they are, nothing drawn)."""
+    if std > 0:
+        actions = np.clip(actions + rng.normal(0, std, size=actions.shape), -1, 1)
+    return actions.astype(np.float32)
+
+
 def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     stage = ctx.stage
     planner = ctx.inputs[stage.policy]
@@ -267,8 +275,7 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     obs = env.reset()
     t0, successes, episodes, falls = time.time(), 0, 0, 0
     while len(buffer) < stage.transitions:
-        # The base policy with a little exploration noise: RLPD's prior data should cover its behaviour.
-        action = np.clip(act(obs) + rng.normal(0, 0.1, size=(env.num_envs, env.act_dim)), -1, 1).astype(np.float32)
+        action = with_exploration(act(obs), stage.exploration_std, rng)
         next_obs, reward, terminated, truncated, info = env.step(action)
         room = stage.transitions - len(buffer)
         buffer.add(obs[:room], action[:room], reward[:room], info["final_obs"][:room],
