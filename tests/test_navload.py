@@ -72,6 +72,21 @@ def test_robot_frame_observation_rotates_the_global_positions():
     np.testing.assert_allclose(obs[0, sl["goal_pos"]], [1.0, 1.0])  # the paper's global frame is still there
 
 
+def test_end_on_success_truncates_the_episode_when_the_load_reaches_the_goal():
+    from hilma.envs.navload import Episode
+
+    near = Episode(robot_xy_yaw=(0.0, 0.0, 0.0), load_xy=(1.0, 0.0), goal_xy=(1.3, 0.0))  # already in the disc
+    far = Episode(robot_xy_yaw=(0.0, 0.0, 0.0), load_xy=(1.0, 0.0), goal_xy=(1.0, 3.0))
+    next_start = Episode(robot_xy_yaw=(0.0, 0.0, 0.0), load_xy=(1.0, 0.0), goal_xy=(1.0, -3.0))
+    for end in (False, True):
+        env = make_env(task=NavLoadTask(end_on_success=end), num_envs=2, episodes=[near, far, next_start])
+        goals = env.goal.copy()
+        _, _, terminated, truncated, info = env.step(np.zeros((2, 17)))
+        assert list(info["success"]) == [True, False] and not terminated.any()
+        assert list(truncated) == [end, False]  # a truncation: the value past it is bootstrapped
+        assert (env.goal[0] != goals[0]).any() == end and (env.goal[1] == goals[1]).all()  # env 0 restarted
+
+
 def test_training_randomization_draws_latency_per_env_and_fixed_domains_have_none():
     from hilma.spec.randomization import RandomizationSpec
     rand = RandomizationSpec.model_validate({"dynamics": {"latency_s": [0.0, 0.02], "push_max_vel_m_s": 0.0}})

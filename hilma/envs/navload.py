@@ -261,7 +261,7 @@ class NavLoadEnv:
         reward[fell] = 0.0  # the controller reset these envs mid-step: the distances jumped
         success = terms.success(dist, self.success_radius)
         terminated = fell | (success & self.terminate_on_success)
-        truncated = ~terminated & (self.steps >= self.max_planner_steps)
+        truncated = ~terminated & ((self.steps >= self.max_planner_steps) | (success & self.task.end_on_success))
         self.prev_dist = dist.copy()  # _start() rewrites prev_dist of reset envs in place
         info = {"success": success, "fell": fell, "elapsed_s": self.elapsed_s.copy(), "reward_terms": parts,
                 "load_goal_dist": dist}

@@ -124,6 +124,11 @@ class CollectStage(StageBase):
         "then clipped), so that the prior data covers a little around its behaviour. 0 = the policy as "
         "evaluated. The paper does not say.",
     )
+    end_on_success: bool = added_field(
+        False,
+        description="[choice] Roll the policy out in attempts that end when the load reaches the goal "
+        "(NavLoadTask.end_on_success), as a Table I attempt does, instead of in the policy's training episodes.",
+    )
 
 
 class BaselineStage(StageBase):

@@ -6,7 +6,7 @@ from typing import Any, Callable, ClassVar, Literal
 
 from pydantic import Field, field_validator
 
-from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Range, Spec, rng, tagged_union
+from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Range, Spec, added_field, rng, tagged_union
 from hilma.spec.reward import RewardTerm, check_terms, merge_terms, term
 
 
@@ -108,6 +108,12 @@ class NavLoadTask(TaskWithTerms):
         "rotated into the robot's heading frame (the same information; the commands are in that frame, and a "
         "small MLP learns the rotation slowly). Measured with the shipped budget: 75% vs 25% training-sim "
         "success. False: the paper's layout exactly.",
+    )
+    end_on_success: bool = added_field(
+        False,
+        description="[choice] End an episode when the load reaches the goal disc, as a Table I attempt ends (and "
+        "as an attempt on a real robot would). The end is a truncation: the task goes on past it, so learners "
+        "bootstrap its value. False: episodes run to episode_length_s whatever the load does.",
     )
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {

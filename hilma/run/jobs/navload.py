@@ -262,6 +262,8 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     planner = ctx.inputs[stage.policy]
     act, pspec = load_planner(Path(planner["dir"]))
     task = NavLoadTask.model_validate(pspec["stage"]["task"])
+    if stage.end_on_success:
+        task = task.model_copy(update={"end_on_success": True})
     obs_spec = ObservationSpec.model_validate(pspec["stage"]["observation"])
     make_env = env_factory(ctx.job.spec, controller_dir_for(planner, ctx.store),
                            domain_for(ctx.job.spec, stage.domain, task), task, obs_spec)
