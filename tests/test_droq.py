@@ -285,3 +285,21 @@ def test_collection_exploration_noise_is_the_stages_std():
     assert noisy.dtype == np.float32 and not np.array_equal(noisy, actions)
     assert noisy.min() >= -1 and noisy.max() <= 1
     assert 0.01 < np.abs(noisy - actions)[:, 2].mean() < 0.3  # an unclipped column moved by ~std
+
+
+def test_bc_weight_pulls_the_policy_towards_the_batch_actions():
+    """Data whose actions are all 0.5, with one reward for all: only the BC term prefers an action."""
+    buf = ReplayBuffer(500, 5, 3)
+    g = torch.Generator().manual_seed(0)
+    buf.add(torch.randn(500, 5, generator=g), torch.full((500, 3), 0.5), torch.ones(500),
+            torch.randn(500, 5, generator=g), torch.zeros(500))
+    obs = torch.randn(64, 5, generator=g)
+    gap = {}
+    for w in (0.0, 5.0):
+        agent = DroQ(5, 3, DroQSpec(**SMALL, utd_ratio=1, bc_weight=w), seed=0)
+        sample_gen = torch.Generator().manual_seed(1)
+        for _ in range(150):
+            agent.update(lambda n: buf.sample(n, sample_gen))
+        gap[w] = float((agent.act(obs, deterministic=True) - 0.5).abs().mean())
+    assert gap[5.0] < 0.1 < gap[0.0]
+    assert "bc_weight" not in DroQSpec().model_dump()  # the default keeps earlier hashes

@@ -19,8 +19,9 @@ class DroQ:
     actor and temperature steps, on the last `actor_steps_per_update` of those minibatches.
 
     Critic target: r + gamma * (1 - terminated) * (min_k Q'_k(s', a') - alpha * log pi(a'|s')), a' ~ pi(s'),
-    k over `num_min_qs` target heads drawn at random each step. Dropout stays on in every critic evaluation
-    (target and actor loss included), as in WITP. All randomness (init, dropout, action noise, head subsets)
+    k over `num_min_qs` target heads drawn at random each step. Actor loss: alpha * log pi - mean_k Q_k, plus
+    an optional behaviour-cloning term (`bc_weight`, TD3+BC's form) toward the minibatch's actions. Dropout
+    stays on in every critic evaluation (target and actor loss included), as in WITP. All randomness (init, dropout, action noise, head subsets)
     comes from `seed`; the runtime generator is part of `state_dict`, so a resumed agent continues exactly.
     """
 
@@ -95,6 +96,9 @@ class DroQ:
         act, logp = self.actor.sample(b["obs"], self.gen)
         q = self.critic(b["obs"], act, generator=self.gen).mean(0)
         loss = (alpha * logp - q).mean()
+        if self.spec.bc_weight > 0:  # TD3+BC's term on the deterministic action, scaled by the batch's |Q|
+            bc = (self.actor.deterministic(b["obs"]) - b["action"]).square().mean()
+            loss = loss + self.spec.bc_weight * q.detach().abs().mean() * bc
         self.actor_opt.zero_grad(set_to_none=True)
         loss.backward(inputs=self._actor_params)  # critic grads are not needed (nor accumulated)
         self.actor_opt.step()

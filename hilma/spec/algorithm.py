@@ -53,6 +53,13 @@ class DroQSpec(Spec):
         "minibatches (at most utd_ratio). WITP and RLPD: 1. A policy trained from scratch in 1,000 RLPD steps "
         "otherwise gets only 1,000 actor steps.",
     )
+    bc_weight: NonNegFloat = added_field(
+        0.0,
+        description="[choice] A behaviour-cloning term in the actor loss: bc_weight * mean|Q| * the mean squared "
+        "distance of the policy's deterministic action from the batch's actions (TD3+BC's form, whose alpha "
+        "2.5 is bc_weight 0.4; the mean|Q| factor makes it independent of the reward scale). Keeps a policy "
+        "learned mostly from prior data near the actions the critic has seen. 0 = the paper's DroQ and RLPD.",
+    )
     batch_size: PositiveInt = 256
     actor_lr: PositiveFloat = 3e-4
     critic_lr: PositiveFloat = 3e-4
