@@ -1,6 +1,7 @@
 # The paper's NavLoad experiment (Sec. V-B3, VI-A, Table I): frozen controller -> DroQ base planner
 # in the training sim -> 10,000 base-policy transitions in the target domain -> RLPD (70:30 mix,
-# 1,000 online steps) -> evaluation of both planners on the gazebo-like suite and the training sim.
+# 1,000 online steps) -> evaluation of both planners on the gazebo-like suite (Table I's 8 attempts and
+# 24 attempts) and the training sim.
 extends: controller/go1_trot.yaml
 name: navload_rlpd
 description: HiLMa-Res NavLoad with DroQ then RLPD in the gazebo-like target domain
@@ -32,16 +33,28 @@ stages:
     policy: base_planner
     domain: gazebo-like
     transitions: 10000
+    # [choice] Attempts end when the load reaches the goal, as Table I's (and a real robot's) do: without it
+    # 43% of the prior data followed a success (the base pushing the load on past the goal); with it 57% of
+    # the collection's attempts end in the goal, against 4% of its 20-s episodes (BENCHMARKS.md).
+    end_on_success: true
   - name: rlpd_planner
     kind: train_planner
     controller: controller
-    task: {kind: navload, robot_frame_obs: true}  # must observe what the prior data holds
+    # Observes what the prior data holds; its online attempts end at the goal as the collection's do.
+    task: {kind: navload, robot_frame_obs: true, end_on_success: true}
     # RLPD starts from prior data, so it learns from its first online step (no random warm-up).
-    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01}
+    # [choice] bc_weight 0.4 (TD3+BC's alpha 2.5): a behaviour-cloning term keeps the new policy near the
+    # actions its critic has seen. Without it the policy's actions ended 0.3-0.9 (of the [-1, 1] range) from
+    # the prior data's, and RLPD stayed below its base on gazebo-like (24 attempts: 0-42% against 62.5%);
+    # with it (and end_on_success), 83% / 67% / 75% for seeds 0-2, against the base's 62.5% (BENCHMARKS.md).
+    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01,
+                bc_weight: 0.4}
     domain: gazebo-like
     prior_data: collect
     budget: {num_envs: 1, env_steps: 1000, checkpoint_every: 250}
   - name: evaluate
     kind: evaluate
     policies: [base_planner, rlpd_planner]
-    domains: [train, gazebo-like]
+    # gazebo-like is Table I's protocol (8 attempts); gazebo-like-24 is the same physics with 24 attempts,
+    # a tighter estimate (one base scored 25% on the first and 62.5% on the second).
+    domains: [train, gazebo-like, gazebo-like-24]
