@@ -21,8 +21,9 @@ class DroQ:
     Critic target: r + gamma * (1 - terminated) * (min_k Q'_k(s', a') - alpha * log pi(a'|s')), a' ~ pi(s'),
     k over `num_min_qs` target heads drawn at random each step. Actor loss: alpha * log pi - mean_k Q_k, plus
     an optional behaviour-cloning term (`bc_weight`, TD3+BC's form) toward the minibatch's actions. Dropout
-    stays on in every critic evaluation (target and actor loss included), as in WITP. All randomness (init, dropout, action noise, head subsets)
-    comes from `seed`; the runtime generator is part of `state_dict`, so a resumed agent continues exactly.
+    stays on in every critic evaluation (target and actor loss included), as in WITP. All randomness (init,
+    dropout, action noise, head subsets) comes from `seed`; the runtime generator is part of `state_dict`, so
+    a resumed agent continues exactly.
     """
 
     def __init__(self, obs_dim: int, act_dim: int, spec: DroQSpec, seed: int = 0):
