@@ -90,8 +90,10 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
         artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root."),
         runner: Optional[str] = typer.Option(None, help="Runner profile: a name under runners/ or a file."),
         tracking_uri: Optional[str] = typer.Option(None, help="MLflow tracking URI (default: sqlite in artifacts)."),
-        force: bool = typer.Option(False, help="Rerun every job even if its hash has a result."),
-        rerun: Optional[list[str]] = typer.Option(None, help="Rerun this job (repeatable) and all downstream.")) -> None:
+        force: bool = typer.Option(False, help="Rerun every job even if its hash has a result (from scratch; "
+                                   "a previous result is kept as jobs/HASH.replaced-TIME)."),
+        rerun: Optional[list[str]] = typer.Option(None, help="Rerun this job (repeatable) and all downstream, "
+                                                  "from scratch (previous results kept as with --force).")) -> None:
     """Run an experiment: every job on Ray, logged to MLflow, cached by spec hash."""
     from hilma.run.scheduler import run_graph
     from hilma.spec.catalog import load_runner

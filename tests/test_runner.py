@@ -69,6 +69,17 @@ def test_smoke_run_is_tracked_and_then_cached(tmp_path):
     listing = hilma("ls", "--artifacts", art)
     assert f"stand            stand             {h}  completed" in listing.stdout
 
+    # --rerun trains afresh (not resumed from the last checkpoint) and keeps the previous result aside
+    first = json.loads((art / "jobs" / h / "result.json").read_text())
+    rerun = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", art, "--rerun", "stand")
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    kept = [p for p in (art / "jobs").iterdir() if p.name.startswith(f"{h}.replaced-")]
+    assert len(kept) == 1 and f"[rerun] stand: its previous result is kept in {kept[0]}" in rerun.stdout
+    assert json.loads((kept[0] / "result.json").read_text()) == first
+    second = json.loads((art / "jobs" / h / "result.json").read_text())
+    assert second["mlflow_run_id"] != first["mlflow_run_id"]
+    assert (art / "jobs" / h / "attempts.log").read_text().count("pid=") == 1  # a fresh folder
+
 
 def _start_long_stand(tmp_path, write, *args, **popen_kw):
     """A `hilma run` of a long stand job in the background, returned once its first checkpoint exists."""

@@ -185,6 +185,10 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
         log(f"[cache] {name}: hash {res['hash']} already completed ({where}); not run again")
     for job in skipped:
         log(f"[skip] {job.name}: only needed by cached jobs")
+    for job in to_run:  # --rerun / --force of a completed job: keep its old folder, start afresh
+        moved = store.set_aside(job.hash)
+        if moved is not None:
+            log(f"[rerun] {job.name}: its previous result is kept in {moved}")
     results: dict[str, dict] = dict(cached)
     if not to_run:
         parent.set_tags({"hilma.cached_jobs": ",".join(cached)})

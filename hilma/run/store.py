@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 from hilma.errors import HilmaUserError
@@ -48,6 +49,17 @@ class ArtifactStore:
         if ckpt.is_dir() and any(ckpt.iterdir()):
             return "partial (checkpoint)"
         return "pending"
+
+    def set_aside(self, job_hash: str) -> Path | None:
+        """Move a completed job's folder to `<hash>.replaced-<time>` so that a rerun starts from scratch
+        (its checkpoints would otherwise resume it at its last step); None if there is no completed job here."""
+        src = self.job_dir(job_hash)
+        res = read_json(src / RESULT_FILE)
+        if not res or res.get("status") != "completed":
+            return None  # nothing, or a killed job: its checkpoints are what a rerun resumes from
+        dst = src.with_name(f"{job_hash}.replaced-{time.strftime('%Y%m%dT%H%M%S')}")
+        src.rename(dst)
+        return dst
 
     def write_result(self, job_hash: str, result: dict) -> None:
         atomic_write_json(self.job_dir(job_hash) / RESULT_FILE, result)
