@@ -43,3 +43,17 @@ def test_plan_reuses_and_skips(tmp_path, jobs, monkeypatch):
     assert not cached and _names(run) == _names(jobs)
     with pytest.raises(HilmaUserError, match="--rerun: no job named nope"):
         plan(jobs, store, rerun=("nope",))
+
+
+def test_set_aside_keeps_every_replaced_folder(tmp_path, jobs):
+    """Two reruns of one job within a second must not collide: each completed folder is kept."""
+    store = ArtifactStore(tmp_path)
+    job = jobs[0]
+    moved = []
+    for _ in range(3):
+        _complete(store, job)
+        moved.append(store.set_aside(job.hash))
+    assert len({p.name for p in moved}) == 3 and all(p.is_dir() for p in moved)
+    assert not store.job_dir(job.hash).exists()
+    store.write_result(job.hash, {"status": "running", "hash": job.hash})
+    assert store.set_aside(job.hash) is None  # a killed job keeps its checkpoints to resume from

@@ -57,7 +57,11 @@ class ArtifactStore:
         res = read_json(src / RESULT_FILE)
         if not res or res.get("status") != "completed":
             return None  # nothing, or a killed job: its checkpoints are what a rerun resumes from
-        dst = src.with_name(f"{job_hash}.replaced-{time.strftime('%Y%m%dT%H%M%S')}")
+        stem = f"{job_hash}.replaced-{time.strftime('%Y%m%dT%H%M%S')}"
+        dst, n = src.with_name(stem), 1
+        while dst.exists():  # two reruns within one second keep both folders
+            n += 1
+            dst = src.with_name(f"{stem}-{n}")
         src.rename(dst)
         return dst
 
