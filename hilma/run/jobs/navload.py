@@ -270,12 +270,18 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     env = make_env(num_envs=8)
     buffer = ReplayBuffer(stage.transitions, env.obs_dim, env.act_dim)
     ckpt = ctx.checkpoint_dir / "collect.pt"
+    episodes, successes, falls = 0, 0, 0
     if ckpt.exists():
-        buffer.load_state_dict(load_checkpoint(ckpt))
+        state = load_checkpoint(ckpt)
+        if "buffer" not in state:  # written before the counts were kept: the transitions alone
+            state = {"buffer": state, "counts": (0, 0, 0)}
+        buffer.load_state_dict(state["buffer"])
+        # The episodes counted before the kill (the ones in flight then are not counted).
+        episodes, successes, falls = (int(x) for x in state["counts"])
         ctx.log(f"resuming collection at {len(buffer):,} transitions")
     rng = np.random.default_rng(ctx.seed + len(buffer))
     obs = env.reset()
-    t0, successes, episodes, falls = time.time(), 0, 0, 0
+    t0 = time.time()
     while len(buffer) < stage.transitions:
         action = with_exploration(act(obs), stage.exploration_std, rng)
         next_obs, reward, terminated, truncated, info = env.step(action)
@@ -288,7 +294,8 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
         falls += int(info["fell"].sum())
         obs = next_obs
         if len(buffer) % 1000 < env.num_envs or len(buffer) >= stage.transitions:
-            atomic_torch_save(buffer.state_dict(), ckpt)
+            atomic_torch_save({"buffer": buffer.state_dict(),
+                               "counts": torch.tensor([episodes, successes, falls])}, ckpt)
             ctx.log(f"{len(buffer):,}/{stage.transitions:,} transitions in {stage.domain}")
     atomic_torch_save(buffer.state_dict(), ctx.dir / PRIOR_FILE)
     env.close()
