@@ -153,6 +153,32 @@ def test_gazebo_like_domain_differs_from_training_in_the_compiled_models():
     assert np.allclose(np.stack([train.observe()[0, load] for _ in range(5)]).std(axis=0), 0)
 
 
+def _load_speed_after_drops(suite, seconds: float = 4.0) -> np.ndarray:
+    """Drop the load with a random spin, robot 5 m away, through the suite's own sim; its speed at the end."""
+    env = make_env(NavLoadDomain.from_suite(suite), num_envs=4)
+    sim, m = env.ctrl.sim, env.ctrl.model
+    rng = np.random.default_rng(0)
+    qpos, qvel = sim.qpos.copy(), np.zeros((4, m.nv))
+    qpos[:, 0] = -5.0
+    a, v = env.load_qpos, int(m.jnt_dofadr[m.joint("load_root").id])
+    quat = rng.normal(size=(4, 4))
+    qpos[:, a:a + 3], qpos[:, a + 3:a + 7] = (0.0, 0.0, 0.25), quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    qvel[:, v:v + 2], qvel[:, v + 3:v + 6] = rng.uniform(-1, 1, (4, 2)), rng.uniform(-8, 8, (4, 3))
+    joints = qpos[:, 7:19].copy()
+    sim.reset(None, qpos, qvel, joints)
+    for _ in range(round(seconds / 0.02)):
+        sim.step(joints, 20)
+    return np.linalg.norm(sim.qvel[:, v:v + 3], axis=1)
+
+
+def test_gazebo_like_load_comes_to_rest():
+    """A dropped load must settle: at impratio 10 this physics kept it bouncing at metres per second."""
+    suite = load_suite("gazebo-like")
+    assert _load_speed_after_drops(suite).max() < 0.05
+    unstable = suite.model_copy(update={"sim": suite.sim.model_copy(update={"impratio": 10.0})})
+    assert _load_speed_after_drops(unstable).max() > 0.5  # the check can fail
+
+
 def test_protocol_is_table_one():
     suite = load_suite("gazebo-like")
     eps = protocol_episodes(suite)

@@ -46,7 +46,7 @@ class NavLoadSuite(Spec):
     kind: Literal["navload"] = "navload"
     name: str
     sim: SimSpec = SimSpec(
-        timestep_s=0.001, substeps=20, cone="elliptic", impratio=10.0, foot_condim=6,
+        timestep_s=0.001, substeps=20, cone="elliptic", impratio=3.0, foot_condim=6,
         iterations=50, floor_friction=0.8,
     )
     load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.28, 0.22, 0.17)

@@ -8,7 +8,11 @@ sim:
   timestep_s: 0.001
   substeps: 20
   cone: elliptic
-  impratio: 10.0
+  # [choice] impratio 3 (training: 1): elliptic cones with stiffer friction. At 10 the load, stepped
+  # here with a cold solver warmstart each physics step, never came to rest: dropped with a spin it still
+  # moved at up to 3.6 m/s after 3 s in 12 of 12 drops, and in Table I attempts it leapt and tumbled
+  # metres away from a robot 1 m off. 1-5 all settle (tests/test_navload.py; BENCHMARKS.md, 2026-12-14).
+  impratio: 3.0
   foot_condim: 6
   iterations: 50
   floor_friction: 0.8
