@@ -16,8 +16,10 @@ stages:
     # training sim, 58% vs 43% of training episodes ending in the goal (BENCHMARKS.md).
     task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0}
     # [choice] Action latency of 0-10 ms per episode in the training sim, nothing else randomised (gazebo-like
-    # has 20 ms). Measured, one run each (BENCHMARKS.md): none -> base 100% / 50% (train / gazebo-like), RLPD
-    # 25% on gazebo-like; 0-10 ms -> base 100% / 25%, RLPD 62.5%; 0-20 ms -> base 37.5% / 50%, RLPD 0%.
+    # has 20 ms). Measured, one run each, on the gazebo-like physics before 2026-12-14 (impratio 10, a load
+    # that never settled; BENCHMARKS.md): none -> base 100% / 50% (train / gazebo-like), RLPD 25% on
+    # gazebo-like; 0-10 ms -> base 100% / 25%, RLPD 62.5%; 0-20 ms -> base 37.5% / 50%, RLPD 0%. On the
+    # fixed suite this base scores 87.5% / 91.7% (8 / 24 attempts).
     randomization:
       dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
                  push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
@@ -34,8 +36,8 @@ stages:
     domain: gazebo-like
     transitions: 10000
     # [choice] Attempts end when the load reaches the goal, as Table I's (and a real robot's) do: without it
-    # 43% of the prior data followed a success (the base pushing the load on past the goal); with it 57% of
-    # the collection's attempts end in the goal, against 4% of its 20-s episodes (BENCHMARKS.md).
+    # 43% of the prior data followed a success (the base pushing the load on past the goal; measured on the
+    # pre-2026-12-14 suite); with it 150 of the collection's 234 attempts end in the goal (BENCHMARKS.md).
     end_on_success: true
   - name: rlpd_planner
     kind: train_planner
@@ -43,12 +45,13 @@ stages:
     # Observes what the prior data holds; its online attempts end at the goal as the collection's do.
     task: {kind: navload, robot_frame_obs: true, end_on_success: true}
     # RLPD starts from prior data, so it learns from its first online step (no random warm-up).
-    # [choice] bc_weight 0.4 (TD3+BC's alpha 2.5): a behaviour-cloning term keeps the new policy near the
-    # actions its critic has seen. Without it the policy's actions ended 0.3-0.9 (of the [-1, 1] range) from
-    # the prior data's, and RLPD stayed below its base on gazebo-like (24 attempts: 0-42% against 62.5%);
-    # with it (and end_on_success), 83% / 67% / 75% for seeds 0-2, against the base's 62.5% (BENCHMARKS.md).
+    # [choice] bc_weight 1.0 (TD3+BC's form; its alpha 2.5 is 0.4): a behaviour-cloning term keeps the new
+    # policy near the actions its critic has seen. Without it the policy's actions ended 0.3-0.9 (of the
+    # [-1, 1] range) from the prior data's and RLPD stayed below its base. On the fixed gazebo-like suite,
+    # seed 0, 8 / 24 attempts: 0.4 -> 75% / 79.2%, 1.0 -> 100% / 100%, 2.5 -> 100% / 95.8%, against the
+    # base's 87.5% / 91.7%; seeds 1 and 2 in BENCHMARKS.md.
     algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01,
-                bc_weight: 0.4}
+                bc_weight: 1.0}
     domain: gazebo-like
     prior_data: collect
     budget: {num_envs: 1, env_steps: 1000, checkpoint_every: 250}
