@@ -105,15 +105,14 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
     except KeyboardInterrupt:
         raise typer.Exit(130)
     for name, res in results.items():
-        summary = res.get("summary")
-        if summary:
-            typer.echo(f"{name}: {summary}")
+        if res.summary:
+            typer.echo(f"{name}: {res.summary}")
 
 
 @app.command()
 def ls(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root.")) -> None:
     """Experiments and jobs under an artifacts root, with status and cache state."""
-    from hilma.run.store import ArtifactStore
+    from hilma.store import ArtifactStore
     from hilma.storage import read_json
 
     store = ArtifactStore(artifacts)

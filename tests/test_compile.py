@@ -50,7 +50,7 @@ def test_hashes_follow_inputs_and_smoke():
     assert planner_only.job("base_planner").hash != base.job("base_planner").hash
     smoke = _graph(smoke=True)
     assert all(a.hash != b.hash for a, b in zip(base.jobs, smoke.jobs))
-    assert smoke.job("controller").spec["stage"]["budget"]["iterations"] == 2
+    assert smoke.job("controller").spec.stage.budget.iterations == 2
     # the same controller in its own spec and in navload_rlpd shares one hash (and so one cache entry)
     assert _graph("controller/go1_trot.yaml").job("controller").hash == base.job("controller").hash
 
@@ -60,8 +60,8 @@ def test_a_stage_seed_reseeds_that_job_and_what_depends_on_it():
     reseeded = _graph(overrides=["stages.base_planner.seed=1"])
     same = {j.name for a, j in zip(base.jobs, reseeded.jobs) if a.hash == j.hash}
     assert same == {"controller"}  # the controller stays cached; base planner, collect, RLPD, evaluate rerun
-    assert reseeded.job("base_planner").spec["seed"] == 1 and reseeded.job("collect").spec["seed"] == 0
-    assert "seed" not in base.job("base_planner").spec["stage"]  # unset: earlier hashes hold
+    assert reseeded.job("base_planner").spec.seed == 1 and reseeded.job("collect").spec.seed == 0
+    assert "seed" not in base.job("base_planner").spec.dump()["stage"]  # unset: earlier hashes hold
 
 
 def test_compile_json_cli():
@@ -73,3 +73,14 @@ def test_compile_json_cli():
     assert all(len(j["hash"]) == 12 for j in data["jobs"])
     assert data["resolved"]["stages"][0]["algorithm"]["actor_hidden"] == [128, 64, 32]
     assert data["resolved"]["suites"]["gazebo-like"]["sim"]["cone"] == "elliptic"
+
+
+def test_a_code_version_bump_misses_the_cache_of_that_kind_and_downstream(monkeypatch):
+    from hilma.spec import hashing
+
+    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml")
+    before = {j.name: j.hash for j in compile_experiment(exp, suites).jobs}
+    monkeypatch.setitem(hashing.CODE_VERSIONS, "collect", 2)
+    after = {j.name: j.hash for j in compile_experiment(exp, suites).jobs}
+    assert [n for n in before if before[n] != after[n]] == ["collect", "rlpd_planner", "evaluate"]
+    assert compile_experiment(exp, suites).job("collect").spec.dump()["code_version"] == 2

@@ -16,7 +16,7 @@ from hilma.spec.gait import GaitSpec
 from hilma.spec.residual import ResidualSpec
 from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
-from hilma.spec.task import LocomotionTask
+from hilma.spec.tasks.locomotion import LocomotionTask
 
 
 def make_env(num_envs=4, seed=0, **stage_updates) -> ControllerEnv:

@@ -199,7 +199,7 @@ def test_pipelined_planner_training_equals_in_process(tmp_path):
     from hilma.compile import compile_experiment
     from hilma.run.context import JobContext
     from hilma.run.jobs.navload import PLANNER_FILE, run_planner_job
-    from hilma.run.store import ArtifactStore
+    from hilma.store import ArtifactStore
     from hilma.spec.catalog import load_experiment
     from hilma.storage import load_checkpoint
 
@@ -244,7 +244,7 @@ def test_rlpd_prior_updates_run_before_the_first_online_step(tmp_path):
     from hilma.compile import compile_experiment
     from hilma.run.context import JobContext
     from hilma.run.jobs.navload import PRIOR_FILE, run_planner_job
-    from hilma.run.store import ArtifactStore
+    from hilma.store import ArtifactStore, JobResult
     from hilma.spec.catalog import load_experiment
     from hilma.storage import atomic_torch_save, load_checkpoint
 
@@ -261,7 +261,8 @@ def test_rlpd_prior_updates_run_before_the_first_online_step(tmp_path):
         controller = ArtifactStore(tmp_path / "art").result(
             compile_experiment(exp, suites, smoke=False).job("controller").hash)  # pretrained:go1_trot
         ctx = JobContext(job=job, dir=tmp_path / f"p{n}", run=None, num_cpus=1,
-                         inputs={"controller": controller, "collect": {"dir": str(tmp_path / "collect")}})
+                         inputs={"controller": controller, "collect": JobResult(
+                             job="collect", kind="collect", hash="-", status="completed", dir=str(tmp_path / "collect"))})
         assert run_planner_job(ctx)["planner_steps"] == 3
         updates[n] = int(load_checkpoint(ctx.checkpoint_dir / "planner.pt")["agent"]["num_updates"])
     assert updates == {0: 2, 5: 7}  # one update per online step once it holds a transition

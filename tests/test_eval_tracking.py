@@ -19,11 +19,11 @@ from hilma.compile import compile_experiment
 from hilma.errors import HilmaUserError
 from hilma.eval.cli_eval import evaluate_cli
 from hilma.eval.policy_ref import load_policy, resolve_policy_ref
-from hilma.eval.tracking import evaluate_controller, evaluate_controller_job
-from hilma.run.jobs.controller import make_env, policy_contract
+from hilma.eval.controller import evaluate_controller
+from hilma.run.jobs.controller import evaluate_controller_job, make_env, policy_contract
 from hilma.learn.export import export_actor, onnx_actions
 from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
-from hilma.run import store
+from hilma import store
 from hilma.run.context import JobContext
 from hilma.storage import atomic_write_json
 from hilma.spec.catalog import load_experiment
@@ -34,12 +34,12 @@ METRICS = ("ee_rms_m", "ee_rms_stance_m", "vx_rmse", "vy_rmse", "yaw_rate_rmse",
 
 @pytest.fixture(scope="module")
 def job(tmp_path_factory):
-    """A controller job dir as training leaves it: spec.json, checkpoints/ppo.pt, policy/{actor.pt,onnx,...}."""
+    """A controller job dir as training leaves it: spec.json, checkpoints/model_0.pt, policy/{actor.pt,onnx,...}."""
     exp, suites = load_experiment(SPECS / "controller" / "go1_trot.yaml")
     spec_job = compile_experiment(exp, suites, smoke=True).job("controller")
     root = tmp_path_factory.mktemp("artifacts")
     job_dir = root / "jobs" / spec_job.hash
-    atomic_write_json(job_dir / "spec.json", spec_job.spec)
+    atomic_write_json(job_dir / "spec.json", spec_job.spec.dump())
     ctx = JobContext(job=spec_job, dir=job_dir, inputs={}, run=None)
     torch.manual_seed(0)
     env = make_env(ctx, num_envs=4)
@@ -53,8 +53,7 @@ def job(tmp_path_factory):
         obs, *_ = env.step(torch.zeros(4, env.num_actions))
         actor.update_normalization(obs)
         observations.append(obs["policy"].clone())
-    runner.checkpoint_path = ctx.checkpoint_dir / "ppo.pt"
-    runner.save("")
+    runner.save(str(ctx.checkpoint_dir / "model_0.pt"))
     export_actor(actor, job_dir / "policy", policy_contract(env, ctx.stage))
     torch.save({"actor_state_dict": actor.state_dict()}, job_dir / "policy" / "actor.pt")
     atomic_write_json(job_dir / "result.json", {"status": "completed", "hash": spec_job.hash})
@@ -68,8 +67,8 @@ def test_refs_resolve(job, tmp_path, monkeypatch):
     assert resolve_policy_ref(str(d)).job_dir == d.resolve()
     assert resolve_policy_ref(str(d / "policy")).job_dir == d.resolve()
     assert resolve_policy_ref(d.name, job["root"]).job_dir == d.resolve()  # a bare job hash
-    ck = resolve_policy_ref(str(d / "checkpoints" / "ppo.pt"))
-    assert ck.job_dir == d.resolve() and ck.weights.name == "ppo.pt" and ck.spec["kind"] == "train_controller"
+    ck = resolve_policy_ref(str(d / "checkpoints" / "model_0.pt"))
+    assert ck.job_dir == d.resolve() and ck.weights.name == "model_0.pt" and ck.spec.kind == "train_controller"
     monkeypatch.setattr(store, "PRETRAINED_ROOT", tmp_path / "pretrained")
     shutil.copytree(d, tmp_path / "pretrained" / "tiny")
     pre = resolve_policy_ref("pretrained:tiny")
@@ -86,7 +85,8 @@ def test_bad_refs(job, tmp_path, monkeypatch):
     stray.write_bytes(b"not a checkpoint")
     stand = tmp_path / "stand"
     stand.mkdir()
-    atomic_write_json(stand / "spec.json", {**job["job"].spec, "kind": "stand", "stage": {"kind": "stand"}})
+    atomic_write_json(stand / "spec.json", {**job["job"].spec.dump(), "kind": "stand",
+                                            "stage": {"kind": "stand", "name": "stand"}})
     broken = tmp_path / "broken" / "checkpoints"
     broken.mkdir(parents=True)
     shutil.copy(job["dir"] / "spec.json", broken.parent / "spec.json")
@@ -112,8 +112,9 @@ def test_evaluate_smoke_suite(job):
 
 
 def test_evaluate_controller_job_writes_report(job, tmp_path):
+    shutil.copytree(job["dir"] / "policy", tmp_path / "policy")
     ctx = JobContext(job=job["job"], dir=tmp_path, inputs={}, run=None)
-    out = evaluate_controller_job(ctx, ctx.suite("controller-tracking"), job["dir"] / "policy")
+    out = evaluate_controller_job(ctx, ctx.spec.suite("controller-tracking"))
     assert out["report"] == "eval/report.json"
     report = json.loads((tmp_path / "eval" / "report.json").read_text())
     assert report["ee_rms_m"] == out["ee_rms_m"] and report["episodes"] == 1

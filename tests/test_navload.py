@@ -11,21 +11,28 @@ from hilma.envs import navload_terms as terms
 from hilma.envs.navload import NavLoadDomain, NavLoadEnv
 from hilma.eval.navload import protocol_episodes, results_table
 from hilma.spec.catalog import load_suite
-from hilma.spec.experiment import ControllerStage
+from hilma.compile import compile_experiment
+from hilma.spec.experiment import ControllerStage, Experiment
+from hilma.spec.job import JobSpec
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
 from hilma.spec.residual import ResidualSpec
 from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
-from hilma.spec.task import NavLoadTask
+from hilma.spec.tasks.navload import NavLoadTask
+
+
+def controller_job_spec() -> JobSpec:
+    """A controller job's spec with the code's defaults (what a planner env reads of its controller)."""
+    exp = Experiment(name="c", stages=(ControllerStage(name="c", eval_suite=None),))
+    return compile_experiment(exp, {}).job("c").spec
 
 
 def make_env(domain: NavLoadDomain | None = None, num_envs=2, task: NavLoadTask | None = None, **kw) -> NavLoadEnv:
-    stage = ControllerStage(name="c")
     task = task or NavLoadTask()
     return NavLoadEnv(robot=RobotSpec(), gait=GaitSpec(), residual=ResidualSpec(), task=task,
                       observation=ObservationSpec(history_steps=0, privileged_critic=False),
-                      controller_task=stage.task, controller_observation=stage.observation,
+                      controller=controller_job_spec(),
                       controller_policy=lambda o: torch.zeros(o.shape[0], 12),
                       domain=domain or NavLoadDomain.training(SimSpec(), task), num_envs=num_envs, **kw)
 

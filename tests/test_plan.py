@@ -8,7 +8,7 @@ from conftest import SPECS
 from hilma.compile import compile_experiment
 from hilma.errors import HilmaUserError
 from hilma.run.scheduler import plan
-from hilma.run.store import ArtifactStore
+from hilma.store import ArtifactStore, JobResult
 from hilma.spec.catalog import load_experiment
 
 
@@ -19,7 +19,7 @@ def jobs():
 
 
 def _complete(store: ArtifactStore, job) -> None:
-    store.write_result(job.hash, {"status": "completed", "hash": job.hash, "job": job.name, "kind": job.kind})
+    store.write_result(JobResult(status="completed", hash=job.hash, job=job.name, kind=job.kind))
 
 
 def _names(js):
@@ -55,5 +55,5 @@ def test_set_aside_keeps_every_replaced_folder(tmp_path, jobs):
         moved.append(store.set_aside(job.hash))
     assert len({p.name for p in moved}) == 3 and all(p.is_dir() for p in moved)
     assert not store.job_dir(job.hash).exists()
-    store.write_result(job.hash, {"status": "running", "hash": job.hash})
+    store.write_result(JobResult(status="running", hash=job.hash, job=job.name, kind=job.kind))
     assert store.set_aside(job.hash) is None  # a killed job keeps its checkpoints to resume from

@@ -28,7 +28,7 @@ def test_shipped_policy_is_its_specs_job(name):
     compiled = compile_experiment(exp, suites).job(job)
     result = json.loads((folder / "result.json").read_text())
     assert result["hash"] == compiled.hash, f"specs/{spec_file} no longer compiles to the shipped {name}"
-    assert json.loads((folder / "spec.json").read_text()) == compiled.spec
+    assert json.loads((folder / "spec.json").read_text()) == compiled.spec.dump()
     report = (folder / "REPORT.md").read_text()
     assert f"hilma run specs/{spec_file}" in report and "seed:" in report and "samples:" in report
 
@@ -56,7 +56,7 @@ def test_cli_evaluation_uses_the_evaluate_jobs_torch_threads(monkeypatch):
     def spy(*args, **kwargs):
         raise Seen(torch.get_num_threads())
 
-    monkeypatch.setattr("hilma.run.jobs.navload.run_protocol", spy)
+    monkeypatch.setattr("hilma.eval.navload.run_protocol", spy)
     saved = torch.get_num_threads()
     torch.set_num_threads(2)
     try:

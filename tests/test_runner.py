@@ -262,7 +262,11 @@ def test_ship_leaves_big_files_behind_and_says_so(tmp_path, monkeypatch):
     (job / "checkpoints").mkdir()
     atomic_write_json(job / "result.json", {"status": "completed", "job": "p", "kind": "train_planner",
                                             "hash": "abc", "samples": 10})
-    atomic_write_json(job / "spec.json", {"seed": 3})
+    from hilma.compile import compile_experiment
+    from hilma.spec.catalog import load_experiment
+
+    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", ["seed=3"])
+    atomic_write_json(job / "spec.json", compile_experiment(exp, suites).job("base_planner").spec.dump())
     (job / "policy" / "planner.pt").write_bytes(b"x" * 1000)
     (job / "checkpoints" / "planner.pt").write_bytes(b"x" * 300_000)
     monkeypatch.setattr(ship_mod, "MAX_FILE_MB", 0.1)

@@ -7,16 +7,19 @@ import yaml
 
 from conftest import ROOT, SPECS
 from hilma.errors import HilmaUserError
-from hilma.spec import Experiment
+from hilma.spec.experiment import Experiment
 from hilma.spec.algorithm import DroQSpec, PPOSpec, RLPDSpec
 from hilma.spec.catalog import load_experiment, load_runner, load_suite
 from hilma.spec.experiment import ControllerStage
 from hilma.spec.gait import GaitSpec
-from hilma.spec.load import load_spec, spec_hash
+from hilma.spec.hashing import spec_hash
+from hilma.spec.load import load_spec
 from hilma.spec.observation import DepthSpec, ObservationSpec
 from hilma.spec.randomization import TaskRandomization
 from hilma.spec.residual import ResidualSpec
-from hilma.spec.task import LocomotionTask, NavLoadTask, StepOStoneTask
+from hilma.spec.tasks.locomotion import LocomotionTask
+from hilma.spec.tasks.navload import NavLoadTask
+from hilma.spec.tasks.stepostone import StepOStoneTask
 
 
 def test_defaults_are_the_papers_values():

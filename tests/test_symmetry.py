@@ -17,7 +17,7 @@ from hilma.spec.base import rng
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
 from hilma.spec.residual import ResidualSpec
-from hilma.spec.task import NavLoadTask
+from hilma.spec.tasks.navload import NavLoadTask
 from test_navload import make_env
 
 OBS = ObservationSpec(history_steps=0, privileged_critic=False)

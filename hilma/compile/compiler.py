@@ -9,11 +9,9 @@ from hilma.compile.graph import EnvGraph, Job, JobGraph, LearnerGraph
 from hilma.compile.symmetry import planner_action_mirror, planner_obs_mirror
 from hilma.errors import HilmaUserError
 from hilma.spec.experiment import STAGE_REFERENCES, TRAIN_DOMAIN, Experiment, referenced_suites
-from hilma.spec.load import spec_hash
+from hilma.spec.hashing import CODE_SCHEMA, CODE_VERSIONS, graph_hash, job_hash
+from hilma.spec.job import JobSpec
 from hilma.spec.suite import Suite
-
-# Bump when the meaning of a job's outputs changes for the same spec (invalidates every cache entry).
-CODE_SCHEMA = 1
 
 
 # ---------------------------------------------------------------- smoke budgets
@@ -46,14 +44,6 @@ def smoke_experiment(exp: Experiment) -> Experiment:
             s = s.model_copy(update={"episodes": 1})
         stages.append(s)
     return exp.model_copy(update={"stages": tuple(stages)})
-
-
-def smoke_suite(suite: Suite) -> Suite:
-    if suite.kind == "tracking":
-        return suite.model_copy(update={"episodes": 1, "num_envs": 1, "episode_length_s": 2.0,
-                                        "resample_interval_s": 1.0})
-    return suite.model_copy(update={"goals_relative_to_load_m": suite.goals_relative_to_load_m[:1],
-                                    "attempts_per_goal": 1, "timeout_s": 3.0})
 
 
 # ---------------------------------------------------------------- per-job graphs
@@ -134,10 +124,9 @@ def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tupl
             raise HilmaUserError(f"stage {stage.name}: a stepostone planner needs observation.depth")
         obs["depth"] = {"size": d.width_px * d.height_px, "shape": [d.height_px, d.width_px], "blocks": [["depth", 1]]}
     action = spaces.planner_action_layout()
-    objects = {"navload": "load:box", "dribble": "ball", "stepostone": f"stones:{getattr(task, 'num_stones', 0)}"}
     domain = suites[stage.domain].sim if stage.domain != TRAIN_DOMAIN else exp.sim
     env = EnvGraph(
-        world=(f"robot:{exp.robot.name}", "floor", objects[task.kind]),
+        world=(f"robot:{exp.robot.name}", "floor", task.world()),
         wrappers=("frozen_controller", f"planner_every:{stage.planner_interval}", "action_clip(residual ranges)")
         + ((f"domain:{stage.domain}",) if stage.domain != TRAIN_DOMAIN else _randomization_wrappers(stage.randomization)),
         observation=obs,
@@ -183,19 +172,17 @@ def compile_experiment(exp: Experiment, suites: Mapping[str, Suite], smoke: bool
         raise HilmaUserError(f"suites not found: {', '.join(missing)}")
     if smoke:
         exp = smoke_experiment(exp)
-        suites = {n: smoke_suite(s) for n, s in suites.items()}
-    shared = {"robot": exp.robot.model_dump(mode="json"), "sim": exp.sim.model_dump(mode="json"),
-              "gait": exp.gait.model_dump(mode="json"), "residual": exp.residual.model_dump(mode="json"),
-              "seed": exp.seed}
+        suites = {n: s.smoke() for n, s in suites.items()}
     jobs: list[Job] = []
     hashes: dict[str, str] = {}
     for stage in exp.stages:
         needs = _needs(stage)
         used_suites = sorted(n for n in referenced_suites(exp.model_copy(update={"stages": (stage,)})))
-        seed = {"seed": stage.seed} if stage.seed is not None else {}
-        sub = {"schema": CODE_SCHEMA, "kind": stage.kind, "stage": stage.model_dump(mode="json"), **shared, **seed,
-               "suites": {n: suites[n].model_dump(mode="json") for n in used_suites},
-               "inputs": {n: hashes[n] for n in needs}, "smoke": smoke}
+        spec = JobSpec(schema_version=CODE_SCHEMA, kind=stage.kind, code_version=CODE_VERSIONS[stage.kind],
+                       stage=stage, robot=exp.robot, sim=exp.sim, gait=exp.gait, residual=exp.residual,
+                       seed=exp.seed if stage.seed is None else stage.seed,
+                       suites={n: suites[n] for n in used_suites}, inputs={n: hashes[n] for n in needs},
+                       smoke=smoke)
         env = learner = None
         if stage.kind == "stand":
             env = _stand_graph(exp)
@@ -203,10 +190,10 @@ def compile_experiment(exp: Experiment, suites: Mapping[str, Suite], smoke: bool
             env, learner = _controller_graphs(exp, stage)
         elif stage.kind == "train_planner":
             env, learner = _planner_graphs(exp, stage, suites)
-        h = spec_hash(sub)
+        h = job_hash(spec)
         hashes[stage.name] = h
-        jobs.append(Job(stage.name, stage.kind, needs, sub, h, env, learner))
+        jobs.append(Job(stage.name, stage.kind, needs, spec, h, env, learner))
     resolved = exp.model_dump(mode="json")
     resolved["suites"] = {n: s.model_dump(mode="json") for n, s in suites.items()}
-    return JobGraph(experiment=exp.name, hash=spec_hash({"jobs": hashes, "smoke": smoke}), smoke=smoke,
+    return JobGraph(experiment=exp.name, hash=graph_hash(hashes, smoke), smoke=smoke,
                     jobs=tuple(jobs), resolved=resolved)

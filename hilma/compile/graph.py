@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from hilma.spec.job import JobSpec
+
 
 @dataclass(frozen=True)
 class EnvGraph:
@@ -48,7 +50,7 @@ class Job:
     name: str
     kind: str
     needs: tuple[str, ...]
-    spec: dict[str, Any]  # the job's resolved sub-spec (what its hash covers)
+    spec: JobSpec  # the job's resolved sub-spec (what its hash covers)
     hash: str
     env: EnvGraph | None = None
     learner: LearnerGraph | None = None

@@ -89,18 +89,5 @@ def planner_common_blocks(obs: ObservationSpec) -> list[tuple[str, int]]:
 def planner_obs_layout(task, obs: ObservationSpec) -> Layout:
     """The observation layout of a planner for `task` (a PlannerTask spec)."""
     blocks = planner_common_blocks(obs)
-    task_kind = task.kind
-    if task_kind == "navload":
-        # Global frame, no history (Sec. V-A3): robot pose (x, y, sin yaw, cos yaw), load xy, goal xy.
-        blocks += [("robot_pose", 4), ("load_pos", 2), ("goal_pos", 2)]
-        if task.robot_frame_obs:  # the same positions, rotated into the robot's heading frame
-            blocks += [("load_minus_robot_heading_frame", 2), ("goal_minus_load_heading_frame", 2)]
-    elif task_kind == "dribble":
-        h = task.position_history_steps
-        blocks += [("ball_rel_pos_history", 2 * h), ("robot_pos_history", 2 * h), ("heading_sin_cos", 2),
-                   ("ball_command", 2)]
-    elif task_kind == "stepostone":
-        blocks += [("command", 3)]
-    else:
-        raise ValueError(f"no planner observation layout for task {task_kind!r}")
+    blocks += task.observation_blocks()
     return Layout(tuple(blocks))

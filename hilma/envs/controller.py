@@ -22,12 +22,13 @@ from hilma.sim.explicit_pd import ExplicitPDSim
 from hilma.sim.robot import home_qpos, robot_index, stance_targets
 from hilma.sim.scene import SceneObject, build_scene
 from hilma.spec.gait import GaitSpec
+from hilma.spec.job import JobSpec
 from hilma.spec.observation import ObservationSpec
 from hilma.spec.randomization import RandomizationSpec
 from hilma.spec.residual import ResidualSpec
 from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
-from hilma.spec.task import LocomotionTask
+from hilma.spec.tasks.locomotion import LocomotionTask
 
 TOUCH_THRESHOLD_N = 1.0
 
@@ -62,13 +63,24 @@ class ControllerEnvConfig:
     shared_clock: bool = False  # reset envs join the others' gait clock (planners step all envs in sync)
     place_objects: Callable | None = field(default=None, compare=False)  # (env ids, qpos (k, nq), rng) -> None
 
+    @classmethod
+    def for_job(cls, spec: JobSpec, num_envs: int, **overrides) -> "ControllerEnvConfig":
+        """The env of a controller job `spec` (the one place that assembles it from a spec); `overrides` replace
+        fields for evaluations and planner envs."""
+        stage = spec.stage
+        fields = dict(robot=spec.robot, sim=spec.sim, gait=spec.gait, residual=spec.residual, task=stage.task,
+                      observation=stage.observation, randomization=stage.randomization, num_envs=num_envs,
+                      seed=spec.seed)
+        return cls(**{**fields, **overrides})
+
 
 class ControllerEnv(VecEnv):
     """Goals (Bezier points of both diagonal pairs + CPG command) are resampled every 10 s per env."""
 
-    def __init__(self, cfg: ControllerEnvConfig, device: str = "cpu"):
+    device = "cpu"  # rsl-rl reads env.device; the env is numpy on the CPU
+
+    def __init__(self, cfg: ControllerEnvConfig):
         self.cfg = cfg
-        self.device = device
         self.num_envs = n = cfg.num_envs
         robot, sim = cfg.robot, cfg.sim
         self.dt = sim.policy_dt_s

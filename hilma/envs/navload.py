@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -12,9 +13,11 @@ import torch
 from hilma.compile import spaces
 from hilma.envs import navload_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
+from hilma.learn.controller_policy import ControllerPolicy
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
 from hilma.sim.scene import SceneObject
-from hilma.spec.experiment import PLANNER_RANDOMIZATION
+from hilma.spec.experiment import PLANNER_RANDOMIZATION, TRAIN_DOMAIN
+from hilma.spec.job import JobSpec
 from hilma.spec.gait import GaitSpec
 from hilma.spec.observation import ObservationSpec
 from hilma.spec.randomization import RandomizationSpec
@@ -22,7 +25,7 @@ from hilma.spec.residual import ResidualSpec
 from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
 from hilma.spec.suite import NavLoadSuite
-from hilma.spec.task import LocomotionTask, NavLoadTask
+from hilma.spec.tasks.navload import NavLoadTask
 
 LOAD = "load"
 
@@ -49,6 +52,13 @@ class NavLoadDomain:
     @classmethod
     def training(cls, sim: SimSpec, task: NavLoadTask) -> "NavLoadDomain":
         return cls("train", sim, task.load_size_m, task.load_mass_kg, task.load_friction)
+
+    @classmethod
+    def named(cls, name: str, spec: JobSpec, task: NavLoadTask, suite: NavLoadSuite | None = None) -> "NavLoadDomain":
+        """The training sim of a planner job's `spec` ('train'), or a suite's domain (given, or the spec's own)."""
+        if name == TRAIN_DOMAIN:
+            return cls.training(spec.sim, task)
+        return cls.from_suite(suite or spec.suite(name))
 
     @classmethod
     def from_suite(cls, suite: NavLoadSuite) -> "NavLoadDomain":
@@ -81,8 +91,8 @@ class NavLoadEnv:
     """Batched planner env. Actions in [-1, 1]^17 map linearly onto the residual and command ranges."""
 
     def __init__(self, *, robot: RobotSpec, gait: GaitSpec, residual: ResidualSpec, task: NavLoadTask,
-                 observation: ObservationSpec, controller_task: LocomotionTask,
-                 controller_observation: ObservationSpec, controller_policy: Callable[[torch.Tensor], torch.Tensor],
+                 observation: ObservationSpec, controller: JobSpec,
+                 controller_policy: Callable[[torch.Tensor], torch.Tensor],
                  domain: NavLoadDomain, num_envs: int = 1, seed: int = 0,
                  randomization: RandomizationSpec | None = None, episode_length_s: float | None = None,
                  terminate_on_success: bool = False, success_radius_m: float | None = None,
@@ -97,12 +107,13 @@ class NavLoadEnv:
         self.success_radius = success_radius_m if success_radius_m is not None else task.success_radius_m
         if randomization is None:  # a fixed domain: evaluation, collection, or a target domain
             randomization = PLANNER_RANDOMIZATION
+        controller_task = controller.stage.task
         if not domain.trunk_contact_is_fall:
             controller_task = controller_task.model_copy(update={"terminations": {
                 k: v for k, v in controller_task.terminations.items() if k != "base_contact"}})
-        self.ctrl = ControllerEnv(ControllerEnvConfig(
-            robot=robot, sim=domain.sim, gait=gait, residual=residual, task=controller_task,
-            observation=controller_observation, randomization=randomization, num_envs=n, seed=seed,
+        self.ctrl = ControllerEnv(ControllerEnvConfig.for_job(
+            controller, n, robot=robot, sim=domain.sim, gait=gait, residual=residual, task=controller_task,
+            randomization=randomization, seed=seed,
             objects=(domain.load_object(),), explicit_pd=domain.explicit_pd,
             zero_torque_speed_rad_s=domain.zero_torque_speed_rad_s, stall_torque_scale=domain.stall_torque_scale,
             latency_s=domain.latency_s, resample_goals=False, shared_clock=True, place_objects=self._place))
@@ -274,3 +285,19 @@ class NavLoadEnv:
             self.ctrl.reset_envs(ids[~fell[ids]])  # fallen envs were already reset by the controller
             self._start(ids)
         return self.observe() if done.any() else final_obs, reward, terminated, truncated, info
+
+
+def make_navload_env(spec: JobSpec, controller: tuple[ControllerPolicy, JobSpec], domain: NavLoadDomain,
+                     task: NavLoadTask, observation: ObservationSpec, num_envs: int,
+                     randomization: RandomizationSpec | None = None, sim_threads: int | None = None,
+                     **options) -> NavLoadEnv:
+    """The one NavLoad env factory: the planner job `spec`'s robot and gait over a frozen controller (its policy
+    and job spec), in `domain` (randomization: the training sim's dynamics randomization; None = the domain's
+    fixed physics). Plain, picklable arguments: a SubprocEnv child builds its env with it. `options`: the
+    evaluation protocol's (fixed episodes, attempts that end at the goal, their timeout and radius)."""
+    if sim_threads is not None:
+        domain = dataclasses.replace(domain, sim=domain.sim.model_copy(update={"threads": sim_threads}))
+    policy, controller_spec = controller
+    return NavLoadEnv(robot=spec.robot, gait=spec.gait, residual=spec.residual, task=task, observation=observation,
+                      controller=controller_spec, controller_policy=policy, domain=domain,
+                      randomization=randomization, seed=spec.seed, num_envs=num_envs, **options)

@@ -24,6 +24,7 @@ from hilma.tracking import MlflowLogWriter
 from hilma.sim.batch import CTRL, BatchedSim
 from hilma.spec.catalog import PROJECT_ROOT
 from hilma.spec.experiment import ControllerStage, Experiment
+from hilma.spec.job import JobSpec
 
 CONTROLLER_SPEC = PROJECT_ROOT / "specs" / "controller" / "go1_trot.yaml"
 WARMUP_S = 1.0  # simulated seconds of walking before anything is timed (two gait periods)
@@ -58,31 +59,30 @@ def _now() -> str:
     return datetime.now().astimezone().isoformat(timespec="seconds")
 
 
-def controller_spec(overrides: list[str] | None = None) -> tuple[Experiment, ControllerStage]:
-    """The shipped controller experiment (specs/controller/go1_trot.yaml) and its train_controller stage;
-    the code defaults if the specs folder is not there (an installed package)."""
+def controller_spec(overrides: list[str] | None = None) -> JobSpec:
+    """The controller job of the shipped controller experiment (specs/controller/go1_trot.yaml) as the compiler
+    makes it; the code defaults if the specs folder is not there (an installed package)."""
+    from hilma.compile.compiler import compile_experiment
+
     if CONTROLLER_SPEC.exists():
         from hilma.spec.catalog import load_experiment
 
-        exp, _ = load_experiment(CONTROLLER_SPEC, overrides)
+        exp, suites = load_experiment(CONTROLLER_SPEC, overrides)
     else:
-        exp = Experiment(name="go1_trot", stages=(ControllerStage(name="controller"),))
+        exp = Experiment(name="go1_trot", stages=(ControllerStage(name="controller", eval_suite=None),))
+        suites = {}
         if overrides:
             raise ValueError(f"{CONTROLLER_SPEC} not found: cannot apply {overrides}")
-    stage = next(s for s in exp.stages if isinstance(s, ControllerStage))
-    return exp, stage
+    graph = compile_experiment(exp, suites)
+    return next(j.spec for j in graph.jobs if j.kind == "train_controller")
 
 
-def make_controller_env(num_envs: int | None, threads: int | None = None) -> tuple[ControllerEnv, Experiment,
-                                                                               ControllerStage]:
+def make_controller_env(num_envs: int | None, threads: int | None = None) -> tuple[ControllerEnv, JobSpec]:
     """A ControllerEnv built from the shipped spec as the train_controller job builds it (threads overridden;
     num_envs None = the spec's training budget)."""
-    exp, stage = controller_spec([f"sim.threads={int(threads)}"] if threads is not None else None)
-    n = stage.budget.num_envs if num_envs is None else int(num_envs)
-    env = ControllerEnv(ControllerEnvConfig(
-        robot=exp.robot, sim=exp.sim, gait=exp.gait, residual=exp.residual, task=stage.task,
-        observation=stage.observation, randomization=stage.randomization, num_envs=n, seed=exp.seed))
-    return env, exp, stage
+    spec = controller_spec([f"sim.threads={int(threads)}"] if threads is not None else None)
+    n = spec.stage.budget.num_envs if num_envs is None else int(num_envs)
+    return ControllerEnv(ControllerEnvConfig.for_job(spec, n)), spec
 
 
 def _action_bank(env: ControllerEnv, std: float, size: int = 64, seed: int = 0) -> list[torch.Tensor]:
@@ -183,7 +183,8 @@ def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.
     a pair see the same load and the same contacts. env_over_raw is the median over pairs of raw time / env
     time; the steps/s figures are medians over pairs.
     """
-    env, exp, stage = make_controller_env(num_envs, threads)
+    env, spec = make_controller_env(num_envs, threads)
+    stage = spec.stage
     num_envs = env.num_envs
     raw = None
     # Policy inference on one torch thread, as training jobs run it (runners: torch_threads 1): idle OpenMP
@@ -192,7 +193,7 @@ def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.
     torch.set_num_threads(1)
     try:
         std = stage.algorithm.init_noise_std if action_std is None else action_std
-        next_action = _action_source(env, actions, std, exp.seed)
+        next_action = _action_source(env, actions, std, spec.seed)
         nsub = env.cfg.sim.substeps
         obs = env.get_observations()
         for _ in range(max(1, round(WARMUP_S / env.dt))):
@@ -275,20 +276,21 @@ def bench_learner(num_envs: int = 128, iterations: int = 5, threads: int | None 
     Times are the runner's own Perf/collection_time (env steps + acting + storage + episode bookkeeping)
     and Perf/learning_time (returns + PPO epochs), summed over the timed iterations; each iteration
     collects num_steps_per_env x num_envs samples. Logs go to a temp dir, the console output to nowhere,
-    and no MLflow run is used; the runner saves no checkpoint (it has no checkpoint_path).
+    and no MLflow run is used; checkpoints go to the temp dir too (outside the timed parts).
     threads: MuJoCo threads (None = the spec's); torch_threads: torch intra-op threads for this call
     (None = as set). Torch with 2 threads on 2 busy cores can be many times slower than with 1.
     """
     iterations = max(1, int(iterations))
-    env, exp, stage = make_controller_env(num_envs, threads)
+    env, spec = make_controller_env(num_envs, threads)
+    stage = spec.stage
     saved_torch_threads = torch.get_num_threads()
     if torch_threads is not None:
         torch.set_num_threads(int(torch_threads))
     try:
-        torch.manual_seed(exp.seed)
+        torch.manual_seed(spec.seed)
         alg = stage.algorithm
         cfg = train_config(alg, iterations + 2, stage.observation.privileged_critic, tracking_uri="", run_id="",
-                           seed=exp.seed)
+                           seed=spec.seed)
         cfg["logger"] = {"class_name": _PerfRecorder}
         with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, \
                 contextlib.redirect_stdout(io.StringIO()):
@@ -327,14 +329,13 @@ def bench_navload_env(num_envs: int, sim_threads: int | None = None):
     (top-level, so that a SubprocEnv child can build it)."""
     from hilma.envs.navload import NavLoadDomain, NavLoadEnv
     from hilma.spec.observation import ObservationSpec
-    from hilma.spec.task import NavLoadTask
+    from hilma.spec.tasks.navload import NavLoadTask
 
-    exp, stage = controller_spec()
-    sim = exp.sim if sim_threads is None else exp.sim.model_copy(update={"threads": sim_threads})
+    spec = controller_spec()
+    sim = spec.sim if sim_threads is None else spec.sim.model_copy(update={"threads": sim_threads})
     task = NavLoadTask()
-    return NavLoadEnv(robot=exp.robot, gait=exp.gait, residual=exp.residual, task=task,
-                      observation=ObservationSpec(history_steps=0, privileged_critic=False),
-                      controller_task=stage.task, controller_observation=stage.observation,
+    return NavLoadEnv(robot=spec.robot, gait=spec.gait, residual=spec.residual, task=task,
+                      observation=ObservationSpec(history_steps=0, privileged_critic=False), controller=spec,
                       controller_policy=_zero_controller, domain=NavLoadDomain.training(sim, task), num_envs=num_envs)
 
 

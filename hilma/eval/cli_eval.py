@@ -7,7 +7,8 @@ from pathlib import Path
 from typing import Any
 
 from hilma.errors import HilmaUserError
-from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root
+from hilma.registry import planner_task_for_suite
+from hilma.store import ArtifactStore, JobResult
 from hilma.storage import atomic_write_json, read_json
 
 EVAL_EXPERIMENT = "hilma-eval"  # the MLflow experiment that holds every `hilma eval`
@@ -27,14 +28,11 @@ def evaluate_cli(suite: str, policies: list[str], artifacts: Path, video: Path |
                  plots: Path | None = None, smoke: bool = False) -> dict[str, Any]:
     import torch
 
-    from hilma.run.scheduler import torch_threads_for
     from hilma.spec.catalog import load_runner
 
     # The torch threads of an evaluate job on the local runner: the same numbers as the job's table.
-    runner = load_runner(None)
-    job_cpus = runner.resources["evaluate"].num_cpus if "evaluate" in runner.resources else 1.0
     saved = torch.get_num_threads()
-    torch.set_num_threads(torch_threads_for(runner.torch_threads, job_cpus))
+    torch.set_num_threads(load_runner(None).torch_threads_for("evaluate"))
     try:
         return _evaluate(suite, policies, artifacts, video, plots, smoke)
     finally:
@@ -46,13 +44,13 @@ def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | No
     from hilma.spec.catalog import load_suite
 
     spec = load_suite(suite)
-    if spec.kind == "navload":
-        return _evaluate_navload(spec, policies, Path(artifacts), video, plots, smoke)
+    if planner_task_for_suite(spec.kind) is not None:
+        return _evaluate_planners(spec, policies, Path(artifacts), video, plots, smoke)
     if not policies:
         raise HilmaUserError(f"suite {spec.name}: pass --policy (pretrained:NAME, a job directory, or a checkpoint)")
 
+    from hilma.eval.controller import evaluate_controller, markdown_table
     from hilma.eval.policy_ref import load_policy, resolve_policy_ref
-    from hilma.eval.tracking import evaluate_controller, markdown_table
 
     resolved = [resolve_policy_ref(ref, Path(artifacts)) for ref in policies]  # fail fast on any bad REF
     many = len(resolved) > 1
@@ -68,7 +66,7 @@ def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | No
     return {"suite": spec.name, "smoke": smoke, "results": results, "table": markdown_table(results)}
 
 
-def _planner_refs_of_latest_run(store: ArtifactStore) -> list[tuple[str, dict]]:
+def _planner_refs_of_latest_run(store: ArtifactStore) -> list[tuple[str, JobResult]]:
     """(job name, result) of every completed planner of the most recent `hilma run` under this root."""
     records = [r for r in (read_json(p) for p in store.root.glob("experiments/*/last_run.json")) if r]
     records = [r for r in records if any(j["kind"] == "train_planner" for j in r["jobs"])]
@@ -86,33 +84,20 @@ def _planner_refs_of_latest_run(store: ArtifactStore) -> list[tuple[str, dict]]:
     return out
 
 
-def _planner_ref(ref: str, store: ArtifactStore) -> tuple[str, dict]:
-    if ref.startswith("pretrained:"):
-        path = pretrained_root() / ref.split(":", 1)[1]
-    else:
-        path = Path(ref)
-        if not path.exists() and (store.root / "jobs" / ref).is_dir():
-            path = store.root / "jobs" / ref
-    res = read_json(path / RESULT_FILE)
-    if not res or res.get("kind") != "train_planner":
-        raise HilmaUserError(f"{ref}: not a trained planner (expected pretrained:NAME or a planner job directory)")
-    res["dir"] = str(path)
-    return ref, res
-
-
-def _evaluate_navload(suite, policies: list[str], artifacts: Path, video, plots, smoke: bool) -> dict[str, Any]:
-    from hilma.compile.compiler import smoke_suite
+def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots, smoke: bool) -> dict[str, Any]:
     from hilma.eval.navload import plot_paths, results_table
-    from hilma.run.jobs.navload import evaluate_planner
+    from hilma.eval.policy_ref import resolve_planner_ref
+    from hilma.registry import planner_task_for_suite
 
+    evaluate = planner_task_for_suite(suite.kind).evaluate()
     store = ArtifactStore(artifacts)
-    refs = [_planner_ref(r, store) for r in policies] if policies else _planner_refs_of_latest_run(store)
-    suite = smoke_suite(suite) if smoke else suite
+    refs = [(r, resolve_planner_ref(r, store)) for r in policies] if policies else _planner_refs_of_latest_run(store)
+    suite = suite.smoke() if smoke else suite
     results = []
     for name, res in refs:
         vid = None if video is None else (Path(video) if len(refs) == 1 else
                                           Path(video).with_name(f"{Path(video).stem}-{name}{Path(video).suffix}"))
-        out = evaluate_planner(Path(res["dir"]), res, store, suite, suite.name, name, vid)
+        out = evaluate(res, store, suite, suite.name, name, vid)
         if plots is not None:
             plot_paths(out, Path(plots) / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}_{suite.name}.png",
                        suite.success_radius_m)

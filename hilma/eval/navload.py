@@ -7,8 +7,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hilma.envs.navload import Episode, NavLoadEnv
+from functools import partial
+
+from hilma.envs.navload import Episode, NavLoadDomain, NavLoadEnv, make_navload_env
+from hilma.eval.policy_ref import controller_of, load_controller
+from hilma.learn.planner_policy import load_planner
+from hilma.spec.experiment import TRAIN_DOMAIN
 from hilma.spec.suite import NavLoadSuite
+from hilma.store import ArtifactStore, JobResult, read_job_spec
 
 
 def protocol_episodes(suite: NavLoadSuite) -> list[tuple[Episode, int, int]]:
@@ -115,3 +121,14 @@ def plot_paths(result: dict[str, Any], path: Path, success_radius_m: float) -> N
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def evaluate_planner(planner: JobResult, store: ArtifactStore, suite: NavLoadSuite, domain: str, name: str,
+                     video_path: Path | None = None) -> dict[str, Any]:
+    """Table I's protocol for one planner in one domain ('train' = its training physics, else `suite`'s)."""
+    spec = read_job_spec(planner.path)
+    act = load_planner(planner.path, spec)
+    task, observation = spec.stage.task, spec.stage.observation
+    dom = NavLoadDomain.named(domain, spec, task, suite if domain != TRAIN_DOMAIN else None)
+    make_env = partial(make_navload_env, spec, load_controller(controller_of(planner, store)), dom, task, observation)
+    return run_protocol(make_env, act, suite, name, domain, video_path)

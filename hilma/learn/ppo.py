@@ -38,26 +38,56 @@ def train_config(alg: PPOSpec, checkpoint_every: int, privileged_critic: bool, t
     }
 
 
-class HilmaOnPolicyRunner(OnPolicyRunner):
-    """OnPolicyRunner whose checkpoints go to one file, written atomically, and load with weights_only."""
+LEGACY_CHECKPOINT = "ppo.pt"  # one file whose "iter" counted iterations done (the shipped go1_trot's)
+KEEP_CHECKPOINTS = 2  # the latest and the one before it, so a corrupt latest still leaves a good state
 
-    checkpoint_path: Path | None = None
-    on_checkpoint = None  # optional callback(iteration)
+
+class StopTraining(Exception):
+    """Raised from a checkpoint hook (after the checkpoint is written) to end `learn` early: a wall budget."""
+
+
+def checkpoint_iteration(path: Path) -> int:
+    """Iterations done in a checkpoint file, from its name: rsl-rl's model_{it}.pt is saved after iteration
+    `it` (0-based), so it holds it + 1."""
+    return int(path.stem.split("_")[1]) + 1
+
+
+def latest_checkpoint(directory: Path) -> Path | None:
+    """The checkpoint with the most iterations done in `directory` (rsl-rl's model_*.pt, or a legacy ppo.pt)."""
+    directory = Path(directory)
+    models = sorted(directory.glob("model_*.pt"), key=checkpoint_iteration)
+    if models:
+        return models[-1]
+    legacy = directory / LEGACY_CHECKPOINT
+    return legacy if legacy.exists() else None
+
+
+class HilmaOnPolicyRunner(OnPolicyRunner):
+    """OnPolicyRunner whose checkpoints are written atomically where rsl-rl asks (log_dir/model_{it}.pt, every
+    save_interval iterations and at the end; the older ones beyond KEEP_CHECKPOINTS removed) and load with
+    weights_only. `on_checkpoint(iterations_done)` runs after each save."""
+
+    on_checkpoint = None
 
     def save(self, path: str, infos: dict | None = None) -> None:
-        if self.checkpoint_path is None:
-            return
         state = self.alg.save()
-        state["iter"] = self.current_learning_iteration + 1  # iterations completed
+        state["iter"] = self.current_learning_iteration  # rsl-rl's: the iteration just finished (0-based)
         state["torch_rng"] = torch.get_rng_state()
-        atomic_torch_save(state, self.checkpoint_path)
+        path = Path(path)
+        atomic_torch_save(state, path)
+        for old in sorted(path.parent.glob("model_*.pt"), key=checkpoint_iteration)[:-KEEP_CHECKPOINTS]:
+            old.unlink(missing_ok=True)
+        self.logger.save_model(str(path), self.current_learning_iteration)
         if self.on_checkpoint is not None:
-            self.on_checkpoint(state["iter"])
+            self.on_checkpoint(self.current_learning_iteration + 1)
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location=None) -> dict:
-        state = load_checkpoint(Path(path))
+        """Restore a checkpoint; `learn` then goes on with the next iteration."""
+        path = Path(path)
+        state = load_checkpoint(path)
         self.alg.load(state, load_cfg, strict)
-        self.current_learning_iteration = int(state["iter"])
+        done = int(state["iter"]) if path.name == LEGACY_CHECKPOINT else int(state["iter"]) + 1
+        self.current_learning_iteration = done
         if "torch_rng" in state:
             torch.set_rng_state(state["torch_rng"])
         return {}

@@ -6,6 +6,7 @@ from typing import Any, Callable
 
 from hilma.compile.graph import Job
 from hilma.errors import NotImplementedInHilma
+from hilma.registry import task_entry
 from hilma.run.context import JobContext
 
 Executor = Callable[[JobContext], dict[str, Any]]
@@ -47,13 +48,10 @@ NOT_IMPLEMENTED = {
 
 
 def unsupported(job: Job) -> str | None:
-    """What a job asks for that its executor does not build yet (so a run fails before it starts)."""
-    stage = job.spec["stage"]
+    """What a job asks for that is not built yet (the task registry says), so a run fails before it starts."""
+    stage = job.spec.stage
     if job.kind == "train_planner":
-        if stage["task"]["kind"] != "navload":
-            return f"{stage['task']['kind']} planners (only navload is built)"
-        if stage["algorithm"]["kind"] == "ppo":
-            return "PPO planners (only droq and rlpd are built)"
+        return task_entry(stage.task.kind).unsupported(stage.algorithm.kind)
     return None
 
 

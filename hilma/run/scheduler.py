@@ -12,9 +12,9 @@ from hilma.compile.graph import Job, JobGraph
 from hilma.errors import HilmaJobError, HilmaUserError
 from hilma import tracking
 from hilma.run.executors import check_buildable, executor_for
-from hilma.run.store import ArtifactStore
+from hilma.store import ArtifactStore, JobResult
 from hilma.storage import atomic_write_json
-from hilma.spec.runner import RunnerSpec
+from hilma.spec.runner import RunnerSpec, threads_for
 
 
 ERROR_LOG = "error.log"  # a failed attempt's traceback, next to attempts.log
@@ -22,35 +22,28 @@ ERROR_LOG = "error.log"  # a failed attempt's traceback, next to attempts.log
 
 def _job_tags(job: Job, experiment: str, commit: str) -> dict[str, str]:
     return {"hilma.spec_hash": job.hash, "hilma.job_kind": job.kind, "hilma.job": job.name,
-            "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec["smoke"])}
-
-
-def torch_threads_for(torch_threads: int, num_cpus: float) -> int:
-    """Torch intra-op threads of a job: the runner's setting, at most the job's CPUs. Results depend on it (a
-    matrix product sums in another order on another thread count), so `hilma eval` uses it too."""
-    return max(1, min(int(torch_threads), int(num_cpus) or 1))
+            "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec.smoke)}
 
 
 def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, parent_run_id: str | None,
-                num_cpus: float, torch_threads: int, *input_results: dict) -> dict[str, Any]:
+                num_cpus: float, torch_threads: int, *input_results: JobResult) -> JobResult:
     """Body of one job (runs inside a Ray worker, or inline)."""
     import torch
 
     from hilma.run.context import JobContext
 
-    torch.set_num_threads(torch_threads_for(torch_threads, num_cpus))
+    torch.set_num_threads(threads_for(torch_threads, num_cpus))
     store = ArtifactStore(store_root)
     job_dir = store.job_dir(job.hash)
     job_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(job_dir / "spec.json", job.spec)
+    atomic_write_json(job_dir / "spec.json", job.spec.dump())
     with open(job_dir / "attempts.log", "a") as f:  # one line per attempt: Ray retries show up here
         f.write(f"{time.time():.3f} pid={os.getpid()}\n")
     commit = tracking.git_commit()
     run = tracking.Run.create(tracking_uri, experiment, Path(store_root), job.name,
                               _job_tags(job, experiment, commit), parent_run_id)
-    run.log_params(tracking.flatten({"stage": job.spec["stage"], "robot": job.spec["robot"],
-                                     "sim": job.spec["sim"], "gait": job.spec["gait"],
-                                     "residual": job.spec["residual"], "seed": job.spec["seed"]}))
+    run.log_params(tracking.flatten(job.spec.model_dump(mode="json", include={"stage", "robot", "sim", "gait",
+                                                                              "residual", "seed"})))
     run.artifact(job_dir / "spec.json")
     ctx = JobContext(job=job, dir=job_dir, inputs=dict(zip(job.needs, input_results)), run=run,
                      num_cpus=num_cpus)
@@ -63,16 +56,16 @@ def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, p
                 f.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S%z')} pid={os.getpid()}\n{traceback.format_exc()}")
         run.end("FAILED")
         raise
-    result.update({"job": job.name, "kind": job.kind, "hash": job.hash, "status": "completed",
-                   "wall_s": round(time.time() - started, 3), "git_commit": commit,
-                   "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "mlflow_run_id": run.run_id})
-    store.write_result(job.hash, result)
+    result = JobResult.model_validate({
+        **result, "job": job.name, "kind": job.kind, "hash": job.hash, "status": "completed",
+        "wall_s": round(time.time() - started, 3), "git_commit": commit,
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "mlflow_run_id": run.run_id})
+    store.write_result(result)
     run.artifact(job_dir / "result.json")
-    for name in [*result.get("artifacts", []), "checkpoints"]:
+    for name in [*result.artifacts, "checkpoints"]:
         run.artifact(job_dir / name, name if (job_dir / name).is_dir() else None)
     run.end()
-    result["dir"] = str(job_dir)
-    return result
+    return result.model_copy(update={"dir": str(job_dir)})
 
 
 def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
@@ -94,13 +87,12 @@ def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
                  object_store_memory=runner.object_store_memory_mb * 1024 * 1024)
 
 
-def _publish_tables(results: dict[str, dict], exp_dir: Path, parent: "tracking.Run") -> None:
+def _publish_tables(results: dict[str, JobResult], exp_dir: Path, parent: "tracking.Run") -> None:
     """Copy each evaluation job's table next to the experiment record and onto the parent MLflow run."""
     for name, res in results.items():
-        job_dir = Path(res.get("dir", ""))
         for fname in ("table.md", "table.csv"):
-            src = job_dir / fname
-            if res.get("table") and src.exists():
+            src = res.path / fname
+            if res.table and src.exists():
                 dst = exp_dir / (fname if name == "evaluate" else f"{name}_{fname}")
                 dst.write_bytes(src.read_bytes())
                 parent.artifact(dst)
@@ -126,7 +118,7 @@ def _cause(exc: BaseException) -> BaseException:
 
 
 def plan(jobs: list[Job], store: ArtifactStore, force: bool = False,
-         rerun: tuple[str, ...] = ()) -> tuple[dict[str, dict], list[Job], list[Job]]:
+         rerun: tuple[str, ...] = ()) -> tuple[dict[str, JobResult], list[Job], list[Job]]:
     """(cached results, jobs to run, jobs skipped because only cached jobs need them).
 
     `rerun` names jobs to run again even if cached, and with them everything downstream.
@@ -139,7 +131,7 @@ def plan(jobs: list[Job], store: ArtifactStore, force: bool = False,
     for j in jobs:
         if any(n in again for n in j.needs):
             again.add(j.name)
-    cached: dict[str, dict] = {}
+    cached: dict[str, JobResult] = {}
     for j in jobs:
         res = None if force or j.name in again else store.result(j.hash)
         if res is not None:
@@ -156,7 +148,7 @@ def plan(jobs: list[Job], store: ArtifactStore, force: bool = False,
 
 
 def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri: str | None = None,
-              force: bool = False, rerun: tuple[str, ...] = (), log=print) -> dict[str, dict[str, Any]]:
+              force: bool = False, rerun: tuple[str, ...] = (), log=print) -> dict[str, JobResult]:
     """Run every job of `graph` not already completed (by hash), in dependency order, on Ray."""
     import ray
 
@@ -181,15 +173,15 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
     parent.artifact(exp_dir / "graph.json")
 
     for name, res in cached.items():
-        where = f"pretrained:{res['pretrained']}" if res.get("pretrained") else res["dir"]
-        log(f"[cache] {name}: hash {res['hash']} already completed ({where}); not run again")
+        where = f"pretrained:{res.pretrained}" if res.pretrained else res.dir
+        log(f"[cache] {name}: hash {res.hash} already completed ({where}); not run again")
     for job in skipped:
         log(f"[skip] {job.name}: only needed by cached jobs")
     for job in to_run:  # --rerun / --force of a completed job: keep its old folder, start afresh
         moved = store.set_aside(job.hash)
         if moved is not None:
             log(f"[rerun] {job.name}: its previous result is kept in {moved}")
-    results: dict[str, dict] = dict(cached)
+    results: dict[str, JobResult] = dict(cached)
     if not to_run:
         parent.set_tags({"hilma.cached_jobs": ",".join(cached)})
         _publish_tables(results, exp_dir, parent)
@@ -237,7 +229,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
                 where = f" (traceback: {log_file})" if log_file.exists() else ""
                 raise HilmaJobError(f"[failed] {job.name}: {type(cause).__name__}: {what}{where}; completed "
                                     "jobs and checkpoints are kept, run again to resume") from None
-            log(f"[done] {job.name} in {results[job.name]['wall_s']:.1f} s -> {results[job.name]['dir']}")
+            log(f"[done] {job.name} in {results[job.name].wall_s:.1f} s -> {results[job.name].dir}")
     except KeyboardInterrupt:
         status = "KILLED"
         log("[run] interrupted: completed jobs and checkpoints are kept; run again to resume")

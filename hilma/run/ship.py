@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from hilma.errors import HilmaUserError
-from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root
+from hilma.store import RESULT_FILE, ArtifactStore, JobResult, pretrained_root, read_job_spec, read_result
 from hilma.storage import atomic_write_bytes, read_json
 
 SHIPPED = ("result.json", "spec.json", "progress.json", "policy", "eval", "checkpoints", "table.md", "table.csv",
@@ -19,8 +19,8 @@ def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None =
     """Copy the job (a hash under artifacts/jobs or a job directory) to <to or artifacts/pretrained>/NAME."""
     store = ArtifactStore(artifacts)
     src = Path(job) if Path(job).is_dir() else store.job_dir(job)
-    result = read_json(src / RESULT_FILE)
-    if not result or result.get("status") != "completed":
+    result = read_result(src)
+    if result is None:
         raise HilmaUserError(f"{job}: not a completed job (no completed {RESULT_FILE} in {src})")
     dst = (to or pretrained_root()) / name
     if dst.exists():
@@ -39,8 +39,7 @@ def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None =
             shutil.copytree(p, dst / item, ignore=too_big)
         elif p.exists() and not too_big(str(src), [item]):
             shutil.copy2(p, dst / item)
-    seed = (read_json(src / "spec.json") or {}).get("seed", "?")
-    text = report(result, seed, name, spec_file) + lineage_section(src, store)
+    text = report(result, read_job_spec(src).seed, name, spec_file) + lineage_section(src, store)
     if left:
         text += (f"\n## Not shipped\n\nFiles over {MAX_FILE_MB:.0f} MB stay in the job directory: "
                  + ", ".join(left) + ". The policy does not need them; resuming or extending this job does.\n")
@@ -63,31 +62,31 @@ def lineage_section(src: Path, store: ArtifactStore) -> str:
         if not parent:
             break
         parent_dir = store.job_dir(parent)
-        spec = read_json(parent_dir / "spec.json") or {}
-        res = read_json(parent_dir / RESULT_FILE) or {}
-        budget = spec.get("stage", {}).get("budget", {}).get("iterations", "?")
+        budget = read_job_spec(parent_dir).stage.budget.iterations if (parent_dir / "spec.json").exists() else "?"
+        res = read_result(parent_dir)
+        commit = res.git_commit if res is not None and res.git_commit else "not recorded"
         rows.append(f"- continued `{d.name}` from job `{parent}` (budget {budget} iterations) at iteration "
-                    f"{progress.get('continued_at', '?')}; that job's commit: `{res.get('git_commit', 'not recorded')}`")
+                    f"{progress.get('continued_at', '?')}; that job's commit: `{commit}`")
         d = parent_dir
     return ("## Lineage (budget extensions)\n\n" + "\n".join(rows) + "\n") if rows else ""
 
 
-def report(result: dict, seed, name: str, spec_file: str) -> str:
+def report(result: JobResult, seed, name: str, spec_file: str) -> str:
     """The shipped policy's card: how it was made, what it costs, what it scores."""
     lines = [f"# pretrained:{name}", "",
-             f"- job: `{result['job']}` ({result['kind']}), spec hash `{result['hash']}`",
+             f"- job: `{result.job}` ({result.kind}), spec hash `{result.hash}`",
              f"- retrain: `hilma run {spec_file}` (the runner's cache treats this folder as that job's result)",
-             f"- seed: {seed}; code commit: `{result.get('git_commit', 'unknown')}`",
-             f"- wall time: {result.get('wall_s', 0):.0f} s for the last attempt"
-             + (f", {result['train_wall_s']:.0f} s of training in all" if "train_wall_s" in result else ""),
-             f"- samples: {result.get('samples', 0):,}", f"- finished: {result.get('finished_at', '?')}",
+             f"- seed: {seed}; code commit: `{result.git_commit or 'unknown'}`",
+             f"- wall time: {result.wall_s or 0:.0f} s for the last attempt"
+             + (f", {result.train_wall_s:.0f} s of training in all" if result.train_wall_s is not None else ""),
+             f"- samples: {result.samples or 0:,}", f"- finished: {result.finished_at or '?'}",
              f"- shipped: {time.strftime('%Y-%m-%d')}", ""]
-    ev = result.get("eval")
+    ev = result.extra("eval")
     if ev:
         lines += ["## Evaluation", "", ev.get("summary", ""), ""]
         lines += [f"- {k}: {ev[k]:.4f}" for k in ("ee_rms_m", "ee_rms_stance_m", "vx_rmse", "vy_rmse",
                                                   "yaw_rate_rmse") if isinstance(ev.get(k), (int, float))]
         lines += [f"- falls: {ev.get('falls')} of {ev.get('episodes')} episodes", ""]
-    if result.get("table"):
-        lines += ["## Evaluation", "", result["table"], ""]
+    if result.table:
+        lines += ["## Evaluation", "", result.table, ""]
     return "\n".join(lines)

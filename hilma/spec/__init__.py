@@ -1,7 +1,3 @@
-"""The spec language: typed, frozen pydantic models with the paper's values as defaults."""
-
-from hilma.spec.experiment import Experiment, Stage
-from hilma.spec.runner import RunnerSpec
-from hilma.spec.suite import Suite
-
-__all__ = ["Experiment", "RunnerSpec", "Stage", "Suite"]
+"""The spec language: typed, frozen pydantic models with the paper's values as defaults (one module per
+concern: hilma.spec.experiment, .suite, .runner, .job, .tasks.*). Nothing is imported here, so that the task
+registry (hilma.registry) can import task models while the experiment model imports the registry."""

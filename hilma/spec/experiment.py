@@ -16,7 +16,9 @@ from hilma.spec.randomization import DynamicsRandomization, RandomizationSpec
 from hilma.spec.residual import ResidualSpec
 from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
-from hilma.spec.task import LocomotionTask, NavLoadTask, PlannerTask
+from hilma.registry import PlannerTask
+from hilma.spec.tasks.locomotion import LocomotionTask
+from hilma.spec.tasks.navload import NavLoadTask
 
 NAME_PATTERN = r"^[a-z][a-z0-9_\-]*$"
 TRAIN_DOMAIN = "train"  # the training simulator, as opposed to a suite name

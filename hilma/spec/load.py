@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import copy
-import hashlib
-import json
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -299,18 +297,3 @@ def load_spec(model: type[M], path: str | Path, overrides: list[str] | None = No
     if overrides:
         data = apply_overrides(data, locations, overrides)
     return validate(model, data, locations, str(path))
-
-
-# ---------------------------------------------------------------- hashing
-
-
-def canonical_json(obj: Any) -> str:
-    if isinstance(obj, BaseModel):
-        obj = obj.model_dump(mode="json")
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
-
-
-def spec_hash(obj: Any, length: int = 12) -> str:
-    """sha256 of the canonical JSON of a resolved spec (defaults filled in, except options whose off value is
-    left out so that older specs keep their hashes; keys sorted)."""
-    return hashlib.sha256(canonical_json(obj).encode()).hexdigest()[:length]

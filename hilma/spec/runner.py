@@ -36,3 +36,13 @@ class RunnerSpec(Spec):
         description="Torch intra-op threads per job. 1: the networks are small, MuJoCo has its own thread "
         "pool, and with 2 threads on 2 busy cores a PPO minibatch step was measured 13x slower.",
     )
+
+    def torch_threads_for(self, kind: str) -> int:
+        """Torch intra-op threads of a job of `kind`: torch_threads, at most the job's CPUs. Results depend on it (a
+        matrix product sums in another order on another thread count), so `hilma eval` uses it too."""
+        cpus = self.resources[kind].num_cpus if kind in self.resources else 1.0
+        return threads_for(self.torch_threads, cpus)
+
+
+def threads_for(torch_threads: int, num_cpus: float) -> int:
+    return max(1, min(int(torch_threads), int(num_cpus) or 1))

@@ -23,6 +23,11 @@ class TrackingSuite(Spec):
     sim: SimSpec | None = Field(default=None, description="None = the training simulator.")
     dynamics_randomization: bool = False
 
+    def smoke(self) -> "TrackingSuite":
+        """The least that still runs every code path (`--smoke`)."""
+        return self.model_copy(update={"episodes": 1, "num_envs": 1, "episode_length_s": 2.0,
+                                       "resample_interval_s": 1.0})
+
 
 class PositionNoise(Spec):
     """UWB-like load position noise: std grows as the robot gets near the load (body occludes the tag)."""
@@ -69,6 +74,11 @@ class NavLoadSuite(Spec):
     timeout_s: PositiveFloat = 60.0
     success_radius_m: PositiveFloat = 0.6
     seed: NonNegInt = 2024
+
+    def smoke(self) -> "NavLoadSuite":
+        """The least that still runs every code path (`--smoke`)."""
+        return self.model_copy(update={"goals_relative_to_load_m": self.goals_relative_to_load_m[:1],
+                                       "attempts_per_goal": 1, "timeout_s": 3.0})
 
 
 Suite = tagged_union(TrackingSuite, NavLoadSuite)

@@ -1,9 +1,8 @@
-"""The train_controller job: PPO on the controller env, chunked with atomic checkpoints, export, evaluation."""
+"""The train_controller job: PPO on the controller env with rsl-rl's own loop and checkpoints, export, evaluation."""
 
 from __future__ import annotations
 
 import contextlib
-import copy
 import shutil
 import time
 from pathlib import Path
@@ -11,24 +10,20 @@ from typing import Any
 
 import torch
 
-from hilma.compile import spaces
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
+from hilma.eval.controller import METRIC_KEYS, evaluate_controller, write_report
+from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
 from hilma.learn.export import export_actor
-from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
+from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, checkpoint_iteration, latest_checkpoint, train_config
 from hilma.run.context import JobContext
-from hilma.run.store import pretrained_dirs
-from hilma.storage import atomic_write_json, load_checkpoint, read_json
-from hilma.spec.load import spec_hash
-
-CHECKPOINT = "ppo.pt"
+from hilma.spec.hashing import lineage_hash
+from hilma.spec.suite import TrackingSuite
+from hilma.store import CHECKPOINT_DIR, pretrained_dirs, read_job_spec
+from hilma.storage import atomic_write_json, read_json
 
 
 def make_env(ctx: JobContext, num_envs: int | None = None) -> ControllerEnv:
-    stage = ctx.stage
-    return ControllerEnv(ControllerEnvConfig(
-        robot=ctx.robot, sim=ctx.sim, gait=ctx.gait, residual=ctx.residual, task=stage.task,
-        observation=stage.observation, randomization=stage.randomization,
-        num_envs=num_envs or stage.budget.num_envs, seed=ctx.seed))
+    return ControllerEnv(ControllerEnvConfig.for_job(ctx.spec, num_envs or ctx.stage.budget.num_envs))
 
 
 def policy_contract(env: ControllerEnv, stage) -> dict[str, Any]:
@@ -49,38 +44,35 @@ def policy_contract(env: ControllerEnv, stage) -> dict[str, Any]:
     }
 
 
-# Budget fields that only say how long to train: a job that differs from another only in these
-# continues from the other's checkpoint instead of starting over ("extend the budget").
-DURATION_FIELDS = ("iterations", "max_wall_s", "checkpoint_every")
+def _iterations_done(checkpoint: Path) -> int:
+    if checkpoint.name.startswith("model_"):
+        return checkpoint_iteration(checkpoint)
+    from hilma.storage import load_checkpoint
 
-
-def lineage_hash(job_spec: dict) -> str:
-    spec = copy.deepcopy(job_spec)
-    for f in DURATION_FIELDS:
-        spec["stage"]["budget"].pop(f, None)
-    spec["stage"].pop("eval_suite", None)  # evaluation does not change training
-    spec.pop("suites", None)
-    return spec_hash(spec)
+    return int(load_checkpoint(checkpoint)["iter"])  # a legacy ppo.pt counts iterations done
 
 
 def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None:
-    """Copy the furthest checkpoint (<= target) of a job of the same lineage into this job; its hash or None."""
-    mine = lineage_hash(ctx.job.spec)
-    best: tuple[int, Path] | None = None
+    """Copy the furthest checkpoint (<= target) of a job of the same lineage into this job; its folder or None."""
+    mine = lineage_hash(ctx.spec)
+    best: tuple[int, Path, Path] | None = None
     for d in [*ctx.store.root.glob("jobs/*"), *pretrained_dirs()]:
-        spec = read_json(d / "spec.json")
-        ckpt = d / "checkpoints" / CHECKPOINT
-        if d == ctx.dir or not spec or spec.get("kind") != "train_controller" or not ckpt.exists():
+        ckpt = latest_checkpoint(d / CHECKPOINT_DIR)
+        if d == ctx.dir or ckpt is None or not (d / "spec.json").exists():
             continue
-        if lineage_hash(spec) != mine:
+        try:
+            spec = read_job_spec(d)
+        except Exception:  # another hilma version's job: not of this lineage
             continue
-        it = int(load_checkpoint(ckpt)["iter"])
+        if spec.kind != "train_controller" or lineage_hash(spec) != mine:
+            continue
+        it = _iterations_done(ckpt)
         if it <= target_iterations and (best is None or it > best[0]):
-            best = (it, d)
+            best = (it, d, ckpt)
     if best is None:
         return None
-    it, d = best
-    shutil.copy2(d / "checkpoints" / CHECKPOINT, ctx.checkpoint_dir / CHECKPOINT)
+    it, d, ckpt = best
+    shutil.copy2(ckpt, ctx.checkpoint_dir / ckpt.name)
     progress = read_json(d / "progress.json") or {"wall_s": 0.0}
     atomic_write_json(ctx.dir / "progress.json", {**progress, "continued_from": d.name, "continued_at": it})
     ctx.log(f"continuing job {d.name} (same spec but its budget) from iteration {it}")
@@ -97,41 +89,50 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
                        run_id=ctx.run.run_id if ctx.run else "", seed=ctx.seed)
     rsl_log = ctx.dir / "rsl_rl.log"
     with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
-        runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.dir / "rsl_rl"), device="cpu")
-    runner.checkpoint_path = ctx.checkpoint_dir / CHECKPOINT
-    if not runner.checkpoint_path.exists():
-        continue_from_lineage(ctx, budget.iterations or 1)
+        runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.checkpoint_dir), device="cpu")
+    total = budget.iterations or 1
+    if latest_checkpoint(ctx.checkpoint_dir) is None:
+        continue_from_lineage(ctx, total)
     progress_path = ctx.dir / "progress.json"
     progress = read_json(progress_path) or {"wall_s": 0.0}
-    if runner.checkpoint_path.exists():
-        runner.load(str(runner.checkpoint_path))
+    checkpoint = latest_checkpoint(ctx.checkpoint_dir)
+    if checkpoint is not None:
+        runner.load(str(checkpoint))
         ctx.log(f"resuming from checkpoint at iteration {runner.current_learning_iteration}")
-    total = budget.iterations or 1
     samples_per_it = alg.num_steps_per_env * env.num_envs
+    clock = {"t": time.time(), "it": runner.current_learning_iteration}
     stopped_by = "iterations"
-    while runner.current_learning_iteration < total:
-        chunk = min(budget.checkpoint_every, total - runner.current_learning_iteration)
-        t0 = time.time()
-        with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
-            runner.learn(chunk, init_at_random_ep_len=runner.current_learning_iteration == 0)
-            runner.save("")  # records current + 1 iterations completed
-            runner.current_learning_iteration += 1  # learn() leaves it at the last iteration it ran
-        progress["wall_s"] += time.time() - t0
+
+    def on_checkpoint(done: int) -> None:  # every save_interval iterations (rsl-rl's own cadence) and at the end
+        now = time.time()
+        progress["wall_s"] += now - clock["t"]
         atomic_write_json(progress_path, progress)
-        it = runner.current_learning_iteration
         last = runner.logger.writer.last if runner.logger.writer is not None else {}
-        rate = chunk * samples_per_it / max(time.time() - t0, 1e-9)
-        ctx.log(f"it {it}/{total}  reward {last.get('Train/mean_reward', float('nan')):.2f}  "
+        rate = max(done - clock["it"], 0) * samples_per_it / max(now - clock["t"], 1e-9)
+        clock.update(t=now, it=done)
+        ctx.log(f"it {done}/{total}  reward {last.get('Train/mean_reward', float('nan')):.2f}  "
                 f"ep_len {last.get('Train/mean_episode_length', float('nan')):.0f}  "
                 f"foot_tracking {last.get('Episode_Reward/foot_tracking', float('nan')):.3f}  "
-                f"{rate:,.0f} samples/s  ETA {(total - it) * samples_per_it / rate / 60:.1f} min")
-        if budget.max_wall_s and progress["wall_s"] >= budget.max_wall_s:
-            stopped_by = "max_wall_s"
-            break
+                f"{rate:,.0f} samples/s  ETA {(total - done) * samples_per_it / max(rate, 1e-9) / 60:.1f} min")
+        if budget.max_wall_s and progress["wall_s"] >= budget.max_wall_s and done < total:
+            raise StopTraining
+
+    runner.on_checkpoint = on_checkpoint
+    start = runner.current_learning_iteration
+    if start < total:
+        with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
+            try:
+                runner.learn(total - start, init_at_random_ep_len=start == 0)
+            except StopTraining:
+                stopped_by = "max_wall_s"
+                runner.current_learning_iteration += 1  # the checkpoint just written holds this many
+                runner.logger.stop_logging_writer()
+            else:
+                runner.current_learning_iteration += 1  # learn() leaves it at the last (0-based) iteration
     it = runner.current_learning_iteration
     actor = runner.alg.get_policy()
     exported = export_actor(actor, ctx.dir / "policy", policy_contract(env, stage))
-    torch.save({"actor_state_dict": actor.state_dict()}, ctx.dir / "policy" / "actor.pt")
+    torch.save({"actor_state_dict": actor.state_dict()}, ctx.dir / ACTOR_FILE)
     last = dict(runner.logger.writer.last) if runner.logger.writer is not None else {}
     result: dict[str, Any] = {
         "iterations": it, "samples": it * samples_per_it, "train_wall_s": round(progress["wall_s"], 1),
@@ -142,11 +143,23 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     }
     env.sim.close()
     if stage.eval_suite:
-        from hilma.eval.tracking import evaluate_controller_job
-
-        report = evaluate_controller_job(ctx, ctx.suite(stage.eval_suite), ctx.dir / "policy")
+        report = evaluate_controller_job(ctx, ctx.spec.suite(stage.eval_suite))
         result["eval"] = report
         result["artifacts"].append("eval")
     result["summary"] = (f"{it} iterations, {result['samples']:,} samples, {result['train_wall_s']:.0f} s"
                          + (f"; eval: {result['eval'].get('summary', '')}" if "eval" in result else ""))
     return result
+
+
+def evaluate_controller_job(ctx: JobContext, suite: TrackingSuite) -> dict[str, Any]:
+    """End of a train_controller job: evaluate the exported actor, write eval/report.{json,md} and a plot."""
+    actor = load_actor(ctx.spec, ctx.dir / ACTOR_FILE, ref=ctx.job.name)
+    policy = ControllerPolicy(actor, name=f"{ctx.job.name}@{ctx.job.hash}", job_dir=ctx.dir)
+    eval_dir = ctx.dir / "eval"
+    out = evaluate_controller(policy, ctx.spec, suite, smoke=ctx.smoke, plots_dir=eval_dir)
+    out["plots"] = [str(Path(p).relative_to(ctx.dir)) for p in out.get("plots", [])]
+    out["report"] = "eval/report.json"
+    write_report(out, eval_dir)
+    ctx.metrics({f"eval/{k}": float(out[k]) for k in (*METRIC_KEYS, "falls") if out[k] is not None}, 0)
+    ctx.log(f"eval: {out['summary']}")
+    return out

@@ -2,110 +2,31 @@
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from functools import partial
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
 from hilma.compile.symmetry import planner_action_mirror, planner_obs_mirror
-from hilma.envs.navload import NavLoadDomain, NavLoadEnv
+from hilma.envs.navload import NavLoadDomain, make_navload_env
 from hilma.envs.subproc import SubprocEnv
 from hilma.errors import HilmaUserError, NotImplementedInHilma
-from hilma.eval.navload import plot_paths, results_table, run_protocol
-from hilma.eval.policy_ref import controller_stage, load_policy
+from hilma.eval.navload import evaluate_planner, plot_paths, results_table
+from hilma.eval.policy_ref import controller_of, load_controller
 from hilma.learn.augment import mirrored_sampler
 from hilma.learn.droq import DroQ
-from hilma.learn.networks import TanhGaussianActor
+from hilma.learn.planner_policy import PLANNER_FILE, load_planner, save_planner
 from hilma.learn.replay import ReplayBuffer
 from hilma.learn.rlpd import mixed_sampler
 from hilma.run.context import JobContext
-from hilma.run.store import ArtifactStore
-from hilma.spec.algorithm import DroQSpec
 from hilma.spec.experiment import TRAIN_DOMAIN
-from hilma.spec.gait import GaitSpec
-from hilma.spec.observation import ObservationSpec
-from hilma.spec.randomization import RandomizationSpec
-from hilma.spec.residual import ResidualSpec
-from hilma.spec.robot import RobotSpec
-from hilma.spec.sim import SimSpec
 from hilma.spec.suite import NavLoadSuite
-from hilma.spec.task import NavLoadTask
-from hilma.storage import atomic_torch_save, atomic_write_bytes, atomic_write_json, load_checkpoint, read_json
+from hilma.store import read_job_spec
+from hilma.storage import atomic_torch_save, atomic_write_bytes, atomic_write_json, load_checkpoint
 
-PLANNER_FILE = "policy/planner.pt"
 PRIOR_FILE = "prior_data.pt"
-
-
-# ---------------------------------------------------------------- shared set-up
-
-
-def domain_for(job_spec: dict, name: str, task: NavLoadTask, suite: NavLoadSuite | None = None) -> NavLoadDomain:
-    """The training sim of `job_spec`, or a suite's domain (given, or taken from the job spec's suites)."""
-    if name == TRAIN_DOMAIN:
-        return NavLoadDomain.training(SimSpec.model_validate(job_spec["sim"]), task)
-    return NavLoadDomain.from_suite(suite or NavLoadSuite.model_validate(job_spec["suites"][name]))
-
-
-def controller_dir_for(planner_result: dict, store: ArtifactStore) -> Path:
-    """The frozen controller of a planner job, found by hash (a shipped planner travels without paths)."""
-    res = store.result(planner_result["controller_hash"])
-    if res is None:
-        raise HilmaUserError(f"controller {planner_result['controller_hash']} of planner "
-                             f"{planner_result.get('job', '?')} not found under {store.root} or pretrained/")
-    return Path(res["dir"])
-
-
-def env_factory(job_spec: dict, controller_dir: Path, domain: NavLoadDomain, task: NavLoadTask,
-                observation: ObservationSpec, randomization: RandomizationSpec | None = None):
-    """make_env(**overrides) -> NavLoadEnv over the frozen controller of `controller_dir` (randomization: the
-    training sim's dynamics randomization; None = the domain's fixed physics)."""
-    policy, resolved = load_policy(str(controller_dir))
-    cstage = controller_stage(resolved.spec)
-    return partial(NavLoadEnv, robot=RobotSpec.model_validate(job_spec["robot"]),
-                   gait=GaitSpec.model_validate(job_spec["gait"]),
-                   residual=ResidualSpec.model_validate(job_spec["residual"]), task=task,
-                   observation=observation, controller_task=cstage.task,
-                   controller_observation=cstage.observation, controller_policy=policy, domain=domain,
-                   randomization=randomization, seed=int(job_spec["seed"]))
-
-
-def make_planner_env(job_spec: dict, controller_dir: Path, domain: NavLoadDomain, task: NavLoadTask,
-                     observation: ObservationSpec, num_envs: int, randomization: RandomizationSpec | None = None,
-                     sim_threads: int | None = None) -> NavLoadEnv:
-    """A NavLoadEnv from plain, picklable arguments (what a SubprocEnv child builds)."""
-    if sim_threads is not None:
-        domain = dataclasses.replace(domain, sim=domain.sim.model_copy(update={"threads": sim_threads}))
-    return env_factory(job_spec, controller_dir, domain, task, observation, randomization)(num_envs=num_envs)
-
-
-def require_navload(stage) -> None:
-    if stage.task.kind != "navload":
-        raise NotImplementedInHilma(f"job {stage.name!r}: {stage.task.kind} planners are not implemented yet")
-
-
-def save_planner(path: Path, agent: DroQ, obs_dim: int, act_dim: int) -> None:
-    atomic_torch_save({"actor_state_dict": agent.actor.state_dict(), "obs_dim": obs_dim, "act_dim": act_dim}, path)
-
-
-def load_planner(job_dir: Path):
-    """(deterministic act function, planner job spec) of a trained planner job."""
-    spec = read_json(job_dir / "spec.json")
-    alg = DroQSpec.model_validate({k: v for k, v in spec["stage"]["algorithm"].items()
-                                   if k in DroQSpec.model_fields and k != "kind"})
-    state = load_checkpoint(job_dir / PLANNER_FILE)
-    actor = TanhGaussianActor(int(state["obs_dim"]), int(state["act_dim"]), alg.actor_hidden, alg.actor_activations)
-    actor.load_state_dict(state["actor_state_dict"])
-    actor.eval()
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            return actor.deterministic(torch.as_tensor(obs, dtype=torch.float32)).numpy()
-
-    return act, spec
 
 
 # ---------------------------------------------------------------- train_planner
@@ -113,26 +34,22 @@ def load_planner(job_dir: Path):
 
 def run_planner_job(ctx: JobContext) -> dict[str, Any]:
     stage = ctx.stage
-    require_navload(stage)
-    alg = stage.algorithm
-    if alg.kind == "ppo":
-        raise NotImplementedInHilma(f"job {stage.name!r}: PPO planners (Dribble, StepOStone) are not implemented yet")
     controller = ctx.inputs[stage.controller]
-    env_args = dict(job_spec=ctx.job.spec, controller_dir=Path(controller["dir"]),
-                    domain=domain_for(ctx.job.spec, stage.domain, stage.task), task=stage.task,
+    env_args = dict(spec=ctx.spec, controller=load_controller(controller.path),
+                    domain=NavLoadDomain.named(stage.domain, ctx.spec, stage.task), task=stage.task,
                     observation=stage.observation, num_envs=stage.budget.num_envs,
                     # dynamics randomization belongs to the training sim; a target domain is what it is
                     randomization=stage.randomization if stage.domain == TRAIN_DOMAIN else None)
     # With two cores the env steps in a child process while the learner updates: the same numbers, sooner.
     pipelined = ctx.num_cpus >= 2
-    env = SubprocEnv(make_planner_env, **env_args, sim_threads=1) if pipelined else make_planner_env(**env_args)
+    env = SubprocEnv(make_navload_env, **env_args, sim_threads=1) if pipelined else make_navload_env(**env_args)
     try:
         return _train_planner(ctx, env, controller)
     finally:
         env.close()
 
 
-def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
+def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
     stage = ctx.stage
     alg = stage.algorithm
     agent = DroQ(env.obs_dim, env.act_dim, alg, seed=ctx.seed)
@@ -141,7 +58,7 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
     online = ReplayBuffer(min(alg.buffer_size, total * env.num_envs + 1), env.obs_dim, env.act_dim)
     gen = torch.Generator().manual_seed(ctx.seed + 11)
     if rlpd:
-        prior_state = load_checkpoint(Path(ctx.inputs[stage.prior_data]["dir"]) / PRIOR_FILE)
+        prior_state = load_checkpoint(ctx.inputs[stage.prior_data].path / PRIOR_FILE)
         prior_obs_dim = int(prior_state["obs"].shape[1])
         if prior_obs_dim != env.obs_dim:
             raise HilmaUserError(f"job {stage.name!r}: its prior data ({stage.prior_data}) has {prior_obs_dim}-dim "
@@ -155,8 +72,7 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
         sample = partial(online.sample, generator=gen)
     if alg.mirror_augmentation:
         sample = mirrored_sampler(sample, planner_obs_mirror(stage.task, stage.observation),
-                                  planner_action_mirror(ResidualSpec.model_validate(ctx.job.spec["residual"]),
-                                                        GaitSpec.model_validate(ctx.job.spec["gait"])), gen)
+                                  planner_action_mirror(ctx.spec.residual, ctx.spec.gait), gen)
         ctx.log("mirror augmentation: half of each batch is mirrored left-right")
     ckpt_path = ctx.checkpoint_dir / "planner.pt"
     step, stats = 0, {"episodes": 0, "successes": 0, "returns": [], "wall_s": 0.0}
@@ -223,11 +139,11 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
             ctx.log(f"step {step}/{total}  episodes {stats['episodes']}  successes {stats['successes']}  "
                     f"return(last 20) {np.mean(stats['returns'][-20:]) if stats['returns'] else 0:.2f}  "
                     f"{rate:.1f} steps/s  ETA {(total - step) / max(rate, 1e-9) / 60:.1f} min")
-    save_planner(ctx.dir / PLANNER_FILE, agent, env.obs_dim, env.act_dim)
+    save_planner(ctx.dir / PLANNER_FILE, agent.actor, env.obs_dim, env.act_dim)
     samples = step * env.num_envs
     return {"samples": samples, "planner_steps": step, "train_wall_s": round(stats["wall_s"], 1),
             "episodes": stats["episodes"], "train_success_rate": stats["successes"] / max(stats["episodes"], 1),
-            "controller_hash": controller["hash"], "domain": stage.domain, "artifacts": ["policy"],
+            "controller_hash": controller.hash, "domain": stage.domain, "artifacts": ["policy"],
             "policy": PLANNER_FILE,
             "summary": f"{step} planner steps in {stage.domain}, {stats['episodes']} episodes, "
                        f"{stats['successes']} successes, {stats['wall_s'] / 60:.1f} min"}
@@ -260,14 +176,14 @@ def with_exploration(actions: np.ndarray, std: float, rng: np.random.Generator) 
 def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     stage = ctx.stage
     planner = ctx.inputs[stage.policy]
-    act, pspec = load_planner(Path(planner["dir"]))
-    task = NavLoadTask.model_validate(pspec["stage"]["task"])
+    pspec = read_job_spec(planner.path)
+    act = load_planner(planner.path, pspec)
+    task = pspec.stage.task
     if stage.end_on_success:
         task = task.model_copy(update={"end_on_success": True})
-    obs_spec = ObservationSpec.model_validate(pspec["stage"]["observation"])
-    make_env = env_factory(ctx.job.spec, controller_dir_for(planner, ctx.store),
-                           domain_for(ctx.job.spec, stage.domain, task), task, obs_spec)
-    env = make_env(num_envs=8)
+    env = make_navload_env(ctx.spec, load_controller(controller_of(planner, ctx.store)),
+                           NavLoadDomain.named(stage.domain, ctx.spec, task), task, pspec.stage.observation,
+                           num_envs=8)
     buffer = ReplayBuffer(stage.transitions, env.obs_dim, env.act_dim)
     ckpt = ctx.checkpoint_dir / "collect.pt"
     episodes, successes, falls = 0, 0, 0
@@ -311,23 +227,11 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
 def _protocol_suite(ctx: JobContext, domain: str) -> NavLoadSuite:
     """A suite domain uses its own protocol; the training sim uses the first navload suite's protocol."""
     if domain != TRAIN_DOMAIN:
-        return ctx.suite(domain)
-    for name in ctx.job.spec["suites"]:
-        s = ctx.suite(name)
-        if s.kind == "navload":
-            return s.model_copy(update={"name": TRAIN_DOMAIN})
+        return ctx.spec.suite(domain)
+    for suite in ctx.spec.suites.values():
+        if suite.kind == "navload":
+            return suite.model_copy(update={"name": TRAIN_DOMAIN})
     return NavLoadSuite(name=TRAIN_DOMAIN)
-
-
-def evaluate_planner(planner_dir: Path, planner_result: dict, store: ArtifactStore, suite: NavLoadSuite,
-                     domain: str, name: str, video_path: Path | None = None) -> dict[str, Any]:
-    """Table I's protocol for one planner in one domain ('train' = its training physics, else `suite`'s)."""
-    act, pspec = load_planner(planner_dir)
-    task = NavLoadTask.model_validate(pspec["stage"]["task"])
-    obs_spec = ObservationSpec.model_validate(pspec["stage"]["observation"])
-    dom = domain_for(pspec, domain, task, suite if domain != TRAIN_DOMAIN else None)
-    make_env = env_factory(pspec, controller_dir_for(planner_result, store), dom, task, obs_spec)
-    return run_protocol(make_env, act, suite, name, domain, video_path)
 
 
 def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
@@ -335,12 +239,12 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
     results = []
     for name in stage.policies:
         inp = ctx.inputs[name]
-        if inp.get("kind") != "train_planner":
-            raise NotImplementedInHilma(f"job {stage.name!r}: evaluating {inp.get('kind')} jobs on NavLoad "
+        if inp.kind != "train_planner":
+            raise NotImplementedInHilma(f"job {stage.name!r}: evaluating {inp.kind} jobs on NavLoad "
                                         "is not implemented (planners only)")
         for domain in stage.domains:
             suite = _protocol_suite(ctx, domain)
-            res = evaluate_planner(Path(inp["dir"]), inp, ctx.store, suite, domain, name)
+            res = evaluate_planner(inp, ctx.store, suite, domain, name)
             ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% success, avg time "
                     f"{res['avg_time_s'] if res['avg_time_s'] is None else round(res['avg_time_s'], 1)} s")
             ctx.metrics({f"eval/{name}/{domain}/success_rate": res["success_rate"],

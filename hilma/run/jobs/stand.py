@@ -15,7 +15,7 @@ CHUNK_S = 0.5  # checkpoint cadence in simulated seconds
 
 
 def run_stand_job(ctx: JobContext) -> dict[str, Any]:
-    stage, robot, sim = ctx.stage, ctx.robot, ctx.sim
+    stage, robot, sim = ctx.stage, ctx.spec.robot, ctx.spec.sim
     import torch
 
     model = build_scene(robot, sim)

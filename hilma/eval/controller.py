@@ -10,13 +10,10 @@ from typing import Any, Callable
 import numpy as np
 
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
-from hilma.eval.policy_ref import ControllerPolicy, controller_stage, load_actor
-from hilma.storage import atomic_write_bytes, atomic_write_json
-from hilma.spec.gait import GaitSpec
-from hilma.spec.residual import ResidualSpec
-from hilma.spec.robot import RobotSpec
-from hilma.spec.sim import SimSpec
+from hilma.learn.controller_policy import controller_stage
+from hilma.spec.job import JobSpec
 from hilma.spec.suite import TrackingSuite
+from hilma.storage import atomic_write_bytes, atomic_write_json
 
 TRANSIENT_S = 0.5  # velocity errors in the first 0.5 s after every goal change (and episode start) are not counted
 METRIC_KEYS = ("ee_rms_m", "ee_rms_stance_m", "vx_rmse", "vy_rmse", "yaw_rate_rmse")
@@ -35,7 +32,7 @@ GOAL_SAMPLING = ("goals (Bezier points of both diagonal pairs + CPG command) uni
                  "ranges; zero_residual_prob = zero_command_prob = 0 (training's plain-CPG/in-place goals are off)")
 
 
-def eval_env_config(job_spec: dict[str, Any], suite: TrackingSuite, num_envs: int) -> ControllerEnvConfig:
+def eval_env_config(job_spec: JobSpec, suite: TrackingSuite, num_envs: int) -> ControllerEnvConfig:
     """The training env of the job, with the suite's episode length, resample interval, seed, sim, dynamics."""
     stage = controller_stage(job_spec)
     rnd = stage.randomization
@@ -44,15 +41,10 @@ def eval_env_config(job_spec: dict[str, Any], suite: TrackingSuite, num_envs: in
                                             "zero_residual_prob": 0.0, "zero_command_prob": 0.0}),
         "dynamics": rnd.dynamics.model_copy(update={"enabled": suite.dynamics_randomization}),
     })
-    return ControllerEnvConfig(
-        robot=RobotSpec.model_validate(job_spec["robot"]),
-        sim=suite.sim if suite.sim is not None else SimSpec.model_validate(job_spec["sim"]),
-        gait=GaitSpec.model_validate(job_spec["gait"]),
-        residual=ResidualSpec.model_validate(job_spec["residual"]),
+    return ControllerEnvConfig.for_job(
+        job_spec, num_envs, sim=suite.sim if suite.sim is not None else job_spec.sim,
         task=stage.task.model_copy(update={"episode_length_s": suite.episode_length_s}),
-        observation=stage.observation,  # observation noise as in training
-        randomization=randomization,
-        num_envs=num_envs, seed=suite.seed)
+        randomization=randomization, seed=suite.seed)  # observation noise as in training
 
 
 class _Sums:
@@ -119,14 +111,12 @@ def _run_batch(env: ControllerEnv, policy: Callable, active: int, transient_step
     return sums, fell, length, {k: np.asarray(v) for k, v in trace.items()}
 
 
-def evaluate_controller(policy: Callable, job_spec: dict[str, Any], suite: TrackingSuite, *, smoke: bool = False,
+def evaluate_controller(policy: Callable, job_spec: JobSpec, suite: TrackingSuite, *, smoke: bool = False,
                         video_path: Path | None = None, plots_dir: Path | None = None,
                         name: str | None = None) -> dict[str, Any]:
     """Run `suite` with `policy` (obs TensorDict -> deterministic actions) on the job's env; metrics + rows."""
-    from hilma.compile.compiler import smoke_suite
-
     if smoke:
-        suite = smoke_suite(suite)
+        suite = suite.smoke()
     name = name or getattr(policy, "name", "policy")
     t0 = time.time()
     n = min(suite.num_envs, suite.episodes)
@@ -249,17 +239,7 @@ def report_markdown(out: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def evaluate_controller_job(ctx, suite: TrackingSuite, policy_dir: Path) -> dict[str, Any]:
-    """End of a train_controller job: evaluate the exported actor, write eval/report.{json,md} and a plot."""
-    spec = ctx.job.spec
-    actor = load_actor(spec, Path(policy_dir) / "actor.pt", ref=ctx.job.name)
-    policy = ControllerPolicy(actor, name=f"{ctx.job.name}@{ctx.job.hash}", job_dir=ctx.dir)
-    eval_dir = ctx.dir / "eval"
-    out = evaluate_controller(policy, spec, suite, smoke=ctx.smoke, plots_dir=eval_dir)
-    out["plots"] = [str(Path(p).relative_to(ctx.dir)) for p in out.get("plots", [])]
-    out["report"] = "eval/report.json"
+def write_report(out: dict[str, Any], eval_dir: Path) -> None:
+    """eval/report.json and eval/report.md of a controller evaluation."""
     atomic_write_json(eval_dir / "report.json", out)
     atomic_write_bytes(eval_dir / "report.md", report_markdown(out).encode())
-    ctx.metrics({f"eval/{k}": float(out[k]) for k in (*METRIC_KEYS, "falls") if out[k] is not None}, 0)
-    ctx.log(f"eval: {out['summary']}")
-    return out

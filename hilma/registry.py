@@ -1,0 +1,99 @@
+"""The task registry: task kind -> its spec model, env, reward/termination terms, evaluation protocol, and the
+learners built for it. The compiler, the runner, `hilma eval` and `hilma bench` all consult it.
+
+Entries name their env, terms and evaluation by import path (resolved on first use) so that this module
+imports only spec models: the layers above (envs, eval) register here without being imported by the layers
+below. These paths are hilma's own code, never read from a spec.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any
+
+from hilma.errors import HilmaUserError, NotImplementedInHilma
+from hilma.spec.base import tagged_union
+from hilma.spec.tasks.dribble import DribbleTask
+from hilma.spec.tasks.locomotion import LocomotionTask
+from hilma.spec.tasks.navload import NavLoadTask
+from hilma.spec.tasks.stepostone import StepOStoneTask
+
+
+def _resolve(path: str | None) -> Any:
+    if path is None:
+        return None
+    module, _, attr = path.partition(":")
+    mod = importlib.import_module(module)
+    return getattr(mod, attr) if attr else mod
+
+
+@dataclass(frozen=True)
+class TaskEntry:
+    """One task kind. `None` paths and empty `learners` mean: not built yet (and `issue` says what builds it)."""
+
+    kind: str
+    spec: type
+    role: str  # "controller" (the task-independent controller) or "planner" (a task planner)
+    env: str | None = None  # "module:Class" of the env
+    terms_module: str | None = None  # module with REWARD_TERMS (and TERMINATION_TERMS)
+    evaluation: str | None = None  # "module:function" running the task's evaluation protocol
+    suite_kind: str | None = None  # the kind of suite whose protocol evaluates it
+    learners: tuple[str, ...] = ()  # algorithm kinds built for this task
+    issue: str = ""
+
+    def env_class(self):
+        return _resolve(self.require(self.env, "env"))
+
+    def terms(self):
+        return _resolve(self.terms_module)
+
+    def evaluate(self):
+        return _resolve(self.require(self.evaluation, "evaluation"))
+
+    def require(self, path: str | None, what: str) -> str:
+        if path is None:
+            raise NotImplementedInHilma(f"{self.kind}: {what} not implemented yet ({self.issue})")
+        return path
+
+    def unsupported(self, algorithm: str) -> str | None:
+        """What a stage of this task with `algorithm` asks for that is not built, or None."""
+        if self.env is None:
+            return f"{self.kind} {self.role}s ({self.issue})"
+        if algorithm not in self.learners:
+            return (f"{algorithm} for {self.kind} (built: {', '.join(self.learners) or 'none'}"
+                    + (f"; {self.issue}" if self.issue else "") + ")")
+        return None
+
+
+TASKS: dict[str, TaskEntry] = {
+    e.kind: e
+    for e in (
+        TaskEntry("locomotion", LocomotionTask, "controller", env="hilma.envs.controller:ControllerEnv",
+                  terms_module="hilma.envs.locomotion_terms", evaluation="hilma.eval.controller:evaluate_controller",
+                  suite_kind="tracking", learners=("ppo",)),
+        TaskEntry("navload", NavLoadTask, "planner", env="hilma.envs.navload:NavLoadEnv",
+                  terms_module="hilma.envs.navload_terms", evaluation="hilma.eval.navload:evaluate_planner",
+                  suite_kind="navload", learners=("droq", "rlpd")),
+        TaskEntry("dribble", DribbleTask, "planner", issue="the Dribble planner is not built yet"),
+        TaskEntry("stepostone", StepOStoneTask, "planner", issue="the StepOStone planner is not built yet"),
+    )
+}
+
+# The union a planner stage's `task:` validates against, built from the registry's planner tasks.
+PlannerTask = tagged_union(*(e.spec for e in TASKS.values() if e.role == "planner"))
+
+
+def task_entry(kind: str) -> TaskEntry:
+    try:
+        return TASKS[kind]
+    except KeyError:
+        raise HilmaUserError(f"unknown task kind {kind!r} (known: {', '.join(TASKS)})") from None
+
+
+def planner_task_for_suite(suite_kind: str) -> TaskEntry | None:
+    """The planner task whose evaluation protocol a suite of this kind runs."""
+    for e in TASKS.values():
+        if e.role == "planner" and e.suite_kind == suite_kind:
+            return e
+    return None

@@ -1,0 +1,60 @@
+"""The one place that hashes specs: canonical JSON, job hashes (with each job kind's code version), lineages."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import TYPE_CHECKING, Any
+
+from pydantic import BaseModel
+
+if TYPE_CHECKING:
+    from hilma.spec.job import JobSpec
+
+# The meaning of every job's outputs for the same spec (bump: every cache entry is invalidated).
+CODE_SCHEMA = 1
+
+# Per job kind: bump when that kind's code computes other numbers for the same spec (physics stepping, a
+# metric, a reward), so the cache never serves numbers the current code would not produce. Version 1 is the
+# code the shipped artifacts were made with and is left out of the hash, so their hashes stand.
+CODE_VERSIONS: dict[str, int] = {
+    "stand": 1,
+    "train_controller": 1,
+    "train_planner": 1,
+    "collect": 1,
+    "train_baseline": 1,
+    "evaluate": 1,
+}
+
+# Budget fields that only say how long to train: controller jobs that differ only in these form one lineage,
+# and a job continues the furthest checkpoint of its lineage instead of starting over ("extend the budget").
+DURATION_FIELDS = ("iterations", "max_wall_s", "checkpoint_every")
+
+
+def canonical_json(obj: Any) -> str:
+    if isinstance(obj, BaseModel):
+        obj = obj.model_dump(mode="json", by_alias=True)
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def spec_hash(obj: Any, length: int = 12) -> str:
+    """sha256 of the canonical JSON of a resolved spec (defaults filled in, except options whose off value is
+    left out so that older specs keep their hashes; keys sorted)."""
+    return hashlib.sha256(canonical_json(obj).encode()).hexdigest()[:length]
+
+
+def job_hash(spec: "JobSpec") -> str:
+    return spec_hash(spec)
+
+
+def graph_hash(job_hashes: dict[str, str], smoke: bool) -> str:
+    return spec_hash({"jobs": job_hashes, "smoke": smoke})
+
+
+def lineage_hash(spec: "JobSpec") -> str:
+    """The hash of a controller job with its duration fields, evaluation suite and suites left out."""
+    stage = spec.stage
+    budget = stage.budget.model_dump(mode="json", exclude=set(DURATION_FIELDS))
+    stage_dump = stage.model_dump(mode="json", exclude={"budget", "eval_suite"})
+    dump = spec.model_dump(mode="json", by_alias=True, exclude={"suites", "stage"})
+    return spec_hash({**dump, "stage": {**stage_dump, "budget": budget}})

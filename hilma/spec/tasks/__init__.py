@@ -1,0 +1,1 @@
+"""Task specs, one module per task kind; the task registry (hilma.registry) lists them."""

@@ -1,0 +1,58 @@
+"""The NavLoad task: push a load into a goal disc (paper Sec. V-A)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from hilma.spec.base import PositiveFloat, Range, added_field, rng
+from hilma.spec.reward import RewardTerm, term
+from hilma.spec.tasks.base import TaskWithTerms
+
+
+class NavLoadTask(TaskWithTerms):
+    """Push a load (a box) into a goal disc (paper Sec. V-A)."""
+
+    kind: Literal["navload"] = "navload"
+    episode_length_s: PositiveFloat = 30.0
+    # [choice] "A small yet relatively heavy box" pushed with the front legs (Sec. III): 15 cm tall, so the
+    # trunk (its underside ~0.23 m up) clears it. A 25 cm box meets the trunk's lower edge and the robot
+    # climbs onto it and falls at any walking speed (measured with the shipped controller).
+    load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.25, 0.25, 0.15)
+    load_mass_kg: PositiveFloat = 1.5
+    load_friction: PositiveFloat = 0.5
+    robot_start_behind_load_m: PositiveFloat = 1.0
+    goal_distance_m: Range = rng(0.8, 1.2)
+    success_radius_m: PositiveFloat = 0.6
+    robot_frame_obs: bool = Field(
+        default=True,
+        description="[choice] Besides the paper's global-frame positions, observe load - robot and goal - load "
+        "rotated into the robot's heading frame (the same information; the commands are in that frame, and a "
+        "small MLP learns the rotation slowly). Measured with the shipped budget: 75% vs 25% training-sim "
+        "success. False: the paper's layout exactly.",
+    )
+    end_on_success: bool = added_field(
+        False,
+        description="[choice] End an episode when the load reaches the goal disc, as a Table I attempt ends (and "
+        "as an attempt on a real robot would). The end is a truncation: the task goes on past it, so learners "
+        "bootstrap its value. False: episodes run to episode_length_s whatever the load does.",
+    )
+    rewards: dict[str, RewardTerm] = Field(
+        default_factory=lambda: {
+            "move_load": term(10.0),  # d_{k-1} - d_k, metres per planner step
+            # exp(-sigma_load * d_robot_load). [choice] weight 0.5: at 0.1 the approach signal is lost under
+            # DroQ's entropy bonus and the base planner learned ~3x slower (measured, BENCHMARKS.md).
+            "close_load": term(0.5, sigma_per_m=1.0),
+        }
+    )
+
+    def observation_blocks(self) -> list[tuple[str, int]]:
+        # Global frame, no history (Sec. V-A3): robot pose (x, y, sin yaw, cos yaw), load xy, goal xy.
+        blocks = [("robot_pose", 4), ("load_pos", 2), ("goal_pos", 2)]
+        if self.robot_frame_obs:  # the same positions, rotated into the robot's heading frame
+            blocks += [("load_minus_robot_heading_frame", 2), ("goal_minus_load_heading_frame", 2)]
+        return blocks
+
+    def world(self) -> str:
+        return "load:box"

@@ -1,0 +1,182 @@
+"""The artifacts root: job directories named by spec hash, their typed specs and results, shipped pretrained jobs.
+
+It sits below both `eval/` and `run/`: evaluations find policies here, jobs write here.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from hilma.errors import HilmaUserError
+from hilma.spec.catalog import PROJECT_ROOT
+from hilma.spec.job import JobSpec
+from hilma.storage import atomic_write_json, read_json
+
+PRETRAINED_ROOT = PROJECT_ROOT / "artifacts" / "pretrained"  # shipped policies, committed with the code
+RESULT_FILE = "result.json"
+SPEC_FILE = "spec.json"
+CHECKPOINT_DIR = "checkpoints"
+PRETRAINED_PREFIX = "pretrained:"
+
+
+class JobResult(BaseModel):
+    """A completed job's result.json. The fields every kind writes and the ones other jobs read are typed; a
+    kind's own report fields (metrics, tables, evaluation rows) travel as extra fields."""
+
+    model_config = ConfigDict(extra="allow")
+
+    job: str
+    kind: str
+    hash: str
+    status: str
+    summary: str = ""
+    artifacts: list[str] = []
+    wall_s: float | None = None
+    git_commit: str | None = None
+    finished_at: str | None = None
+    mlflow_run_id: str | None = None
+    samples: int | None = None
+    train_wall_s: float | None = None
+    policy: Any = None  # controller: {format: file}; planner: the actor file
+    controller_hash: str | None = None  # planner jobs: the frozen controller they were trained over
+    domain: str | None = None
+    table: str | None = None  # evaluate jobs
+    # Set when read from a store, never written: where the job lives.
+    dir: str | None = None
+    pretrained: str | None = None
+
+    @property
+    def path(self) -> Path:
+        assert self.dir is not None, "a result read from a store knows its folder"
+        return Path(self.dir)
+
+    def extra(self, name: str, default: Any = None) -> Any:
+        """A kind-specific field (a report's own data)."""
+        return (self.model_extra or {}).get(name, default)
+
+    def dump(self) -> dict[str, Any]:
+        return self.model_dump(mode="json", exclude={"dir", "pretrained"}, exclude_none=False)
+
+
+def read_result(job_dir: Path) -> JobResult | None:
+    """The completed result in `job_dir`, or None (missing, unreadable, or not completed)."""
+    raw = read_json(Path(job_dir) / RESULT_FILE)
+    if not isinstance(raw, dict) or raw.get("status") != "completed":
+        return None
+    try:
+        res = JobResult.model_validate(raw)
+    except ValidationError:
+        return None
+    return res.model_copy(update={"dir": str(job_dir)})
+
+
+def read_job_spec(job_dir: Path, ref: str | None = None) -> JobSpec:
+    """The typed spec.json of a job folder, or a one-line HilmaUserError naming the file."""
+    path = Path(job_dir) / SPEC_FILE
+    raw = read_json(path)
+    if not isinstance(raw, dict):
+        state = "unreadable" if path.exists() else "missing"
+        raise HilmaUserError(f"{ref or job_dir}: {path} {state} (not a hilma job folder)")
+    try:
+        return JobSpec.model_validate(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise HilmaUserError(f"{ref or job_dir}: {path}: {where}: {first['msg']} (written by another hilma version?)") \
+            from None
+
+
+class ArtifactStore:
+    """`<root>/jobs/<hash>/` per job (shared across experiments), `<root>/experiments/<name>/` per run."""
+
+    def __init__(self, root: Path | str):
+        self.root = Path(root)
+
+    def job_dir(self, job_hash: str) -> Path:
+        return self.root / "jobs" / job_hash
+
+    def experiment_dir(self, name: str) -> Path:
+        return self.root / "experiments" / name
+
+    def result(self, job_hash: str) -> JobResult | None:
+        """A completed result for this hash: in this root, or a shipped pretrained job with that hash."""
+        res = read_result(self.job_dir(job_hash))
+        if res is not None:
+            return res
+        for pre in pretrained_dirs():
+            res = read_result(pre)
+            if res is not None and res.hash == job_hash:
+                return res.model_copy(update={"pretrained": pre.name})
+        return None
+
+    def resolve(self, ref: str) -> tuple[Path, Path | None]:
+        """(job folder, checkpoint file or None) that a policy REF names: `pretrained:NAME`, a job folder (or its
+        policy/ folder), a job hash under this root, or a checkpoint file inside a job's checkpoints/.
+        Every failure is a one-line HilmaUserError naming the REF."""
+        if ref.startswith(PRETRAINED_PREFIX):
+            return pretrained_dir(ref[len(PRETRAINED_PREFIX):]), None
+        path = Path(ref).expanduser()
+        if not path.exists() and self.job_dir(ref).is_dir():
+            path = self.job_dir(ref)  # a bare job hash
+        if not path.exists():
+            raise HilmaUserError(f"{ref}: no such policy (expected pretrained:NAME, a job directory, "
+                                 f"a job hash under {self.root}/jobs, or a checkpoint file)")
+        if path.is_file():
+            if path.parent.name != CHECKPOINT_DIR:
+                raise HilmaUserError(f"{ref}: a checkpoint file must lie in a job directory's {CHECKPOINT_DIR}/ "
+                                     "folder")
+            return path.parent.parent, path
+        if path.name == "policy" and (path.parent / SPEC_FILE).exists():
+            path = path.parent  # <job>/policy given: the job is one level up
+        return path, None
+
+    def status(self, job_hash: str) -> str:
+        res = self.result(job_hash)
+        if res is not None:
+            return "pretrained" if res.pretrained else "completed"
+        ckpt = self.job_dir(job_hash) / CHECKPOINT_DIR
+        if ckpt.is_dir() and any(ckpt.iterdir()):
+            return "partial (checkpoint)"
+        return "pending"
+
+    def set_aside(self, job_hash: str) -> Path | None:
+        """Move a completed job's folder to `<hash>.replaced-<time>` so that a rerun starts from scratch
+        (its checkpoints would otherwise resume it at its last step); None if there is no completed job here."""
+        src = self.job_dir(job_hash)
+        if read_result(src) is None:
+            return None  # nothing, or a killed job: its checkpoints are what a rerun resumes from
+        stem = f"{job_hash}.replaced-{time.strftime('%Y%m%dT%H%M%S')}"
+        dst, n = src.with_name(stem), 1
+        while dst.exists():  # two reruns within one second keep both folders
+            n += 1
+            dst = src.with_name(f"{stem}-{n}")
+        src.rename(dst)
+        return dst
+
+    def write_result(self, result: JobResult) -> None:
+        atomic_write_json(self.job_dir(result.hash) / RESULT_FILE, result.dump())
+
+
+def pretrained_root() -> Path:
+    """Where pretrained:NAME lives; HILMA_PRETRAINED_ROOT moves it (tests, private model zoos)."""
+    return Path(os.environ.get("HILMA_PRETRAINED_ROOT", PRETRAINED_ROOT))
+
+
+def pretrained_dirs() -> list[Path]:
+    root = pretrained_root()
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.iterdir() if (p / RESULT_FILE).exists())
+
+
+def pretrained_dir(name: str) -> Path:
+    path = pretrained_root() / name
+    if not (path / RESULT_FILE).exists():
+        known = ", ".join(p.name for p in pretrained_dirs()) or "none shipped yet"
+        raise HilmaUserError(f"pretrained:{name}: no such pretrained policy (known: {known})")
+    return path
