@@ -87,9 +87,10 @@ class ControllerEnv(VecEnv):
                 kp=robot.kp_nm_per_rad, kd=robot.kd_nms_per_rad,
                 torque_limit=np.asarray(robot.torque_limit_nm) * cfg.stall_torque_scale,
                 zero_torque_speed=cfg.zero_torque_speed_rad_s,
-                joint_qpos=self.index.joint_qpos, joint_dof=self.index.joint_dof)
+                joint_qpos=self.index.joint_qpos, joint_dof=self.index.joint_dof, base_body=robot.base_body)
         else:
-            self.sim = BatchedSim(self.model, n, threads=sim.threads, seed=cfg.seed, per_env_models=per_env)
+            self.sim = BatchedSim(self.model, n, threads=sim.threads, seed=cfg.seed, per_env_models=per_env,
+                                  base_body=robot.base_body)
         self.latency_steps = int(round(cfg.latency_s / sim.timestep_s))
         self.sim.set_latency(None, self.latency_steps)
         self.nj = len(robot.joint_names)
@@ -142,7 +143,7 @@ class ControllerEnv(VecEnv):
         self._actor_slices = self.actor_layout.slices()
         self._priv_obs = np.zeros((n, self.priv_layout.size), dtype=np.float32)
         self._priv_slices = self.priv_layout.slices()
-        feet = self.cfg.robot.foot_sites
+        feet = self.cfg.robot.foot_site_names
         self._foot_pos_cols = self.sim.sensor_columns([f"{s}_pos" for s in feet])
         self._foot_touch_cols = columns(self.sim.sensor_columns([f"{s}_touch" for s in feet]))
         # Reward terms are summed as one (terms, N) array per step; episode_sums names its rows.

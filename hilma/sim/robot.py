@@ -28,7 +28,7 @@ class RobotMjcfNotFoundError(FileNotFoundError, HilmaUserError):
 
 
 class RobotModelError(HilmaUserError):
-    """The MJCF lacks a joint, site or body that the RobotSpec names."""
+    """The MJCF lacks a joint, site, geom, body or actuator that the RobotSpec names, or they do not fit together."""
 
 
 def robot_mjcf_path(robot: RobotSpec) -> Path:
@@ -39,11 +39,6 @@ def robot_mjcf_path(robot: RobotSpec) -> Path:
     if not path.is_file():
         raise RobotMjcfNotFoundError(path)
     return path
-
-
-def foot_geom_name(foot_site: str) -> str:
-    """Name convention: the collision sphere of foot site `FL_foot` is geom `FL_foot_geom`."""
-    return f"{foot_site}_geom"
 
 
 def actuator_name(joint_name: str) -> str:
@@ -62,7 +57,7 @@ class RobotIndex:
     joint_qpos: np.ndarray  # (nj,) qpos address of each joint
     joint_dof: np.ndarray  # (nj,) dof address of each joint
     joint_range: np.ndarray  # (nj, 2) rad
-    actuator_ids: np.ndarray  # (nj,) -1 where the model has no actuator of that name (bare robot MJCF)
+    actuator_ids: np.ndarray  # (nj,) -1 where the joint has no actuator (bare robot MJCF)
     foot_sites: np.ndarray  # (nlegs,)
     foot_geoms: np.ndarray  # (nlegs,) -1 where absent
     robot_geoms: np.ndarray  # every geom on the robot's bodies
@@ -70,6 +65,20 @@ class RobotIndex:
 
 def _id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str) -> int:
     return mujoco.mj_name2id(model, obj, name)
+
+
+def joint_actuators(model: mujoco.MjModel, joint_ids: np.ndarray) -> list[list[int]]:
+    """For each joint id, the ids of the actuators whose transmission is that joint."""
+    on_joint = np.flatnonzero(model.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT)
+    return [[int(a) for a in on_joint if model.actuator_trnid[a, 0] == j] for j in joint_ids]
+
+
+def actuator_ids(model: mujoco.MjModel, robot: RobotSpec, joint_ids: np.ndarray) -> np.ndarray:
+    """(nj,) the actuator of each joint: robot.actuator_names if given, else the one actuator on that joint
+    (-1 where there is none, or more than one)."""
+    if robot.actuator_names is not None:
+        return np.array([_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in robot.actuator_names], dtype=np.int64)
+    return np.array([a[0] if len(a) == 1 else -1 for a in joint_actuators(model, joint_ids)], dtype=np.int64)
 
 
 def robot_index(model: mujoco.MjModel, robot: RobotSpec) -> RobotIndex:
@@ -80,8 +89,9 @@ def robot_index(model: mujoco.MjModel, robot: RobotSpec) -> RobotIndex:
         missing.append(f"body '{robot.base_body}'")
     jids = np.array([_id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in robot.joint_names], dtype=np.int64)
     missing += [f"joint '{n}'" for n, j in zip(robot.joint_names, jids) if j < 0]
-    sids = np.array([_id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in robot.foot_sites], dtype=np.int64)
-    missing += [f"site '{n}'" for n, s in zip(robot.foot_sites, sids) if s < 0]
+    sites = robot.foot_site_names
+    sids = np.array([_id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in sites], dtype=np.int64)
+    missing += [f"site '{n}'" for n, s in zip(sites, sids) if s < 0]
     root_jnt = -1
     if base >= 0:
         root_jnt = int(model.body_jntadr[base])
@@ -91,8 +101,8 @@ def robot_index(model: mujoco.MjModel, robot: RobotSpec) -> RobotIndex:
         raise RobotModelError(f"robot model lacks {', '.join(missing)}")
     qadr = int(model.jnt_qposadr[root_jnt])
     dadr = int(model.jnt_dofadr[root_jnt])
-    aids = np.array([_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, actuator_name(n)) for n in robot.joint_names])
-    gids = np.array([_id(model, mujoco.mjtObj.mjOBJ_GEOM, foot_geom_name(n)) for n in robot.foot_sites])
+    aids = actuator_ids(model, robot, jids)
+    gids = np.array([_id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in robot.foot_geom_names])
     # bodies of the robot = the base body's subtree
     in_robot = np.zeros(model.nbody, dtype=bool)
     for b in range(model.nbody):

@@ -11,9 +11,10 @@ import numpy as np
 
 from hilma.sim.robot import (
     RobotModelError,
+    actuator_ids,
     actuator_name,
-    foot_geom_name,
     home_qpos,
+    joint_actuators,
     robot_mjcf_path,
 )
 from hilma.spec.robot import RobotSpec
@@ -22,6 +23,7 @@ from hilma.spec.sim import SimSpec
 FLOOR_GEOM = "floor"
 HOME_KEY = "home"
 TRUNK_TOUCH_SITE = "trunk_touch"
+TRUNK_TOUCH_MARGIN_M = 0.01  # the trunk touch site is this much larger than the trunk geoms on every side
 
 _INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -71,16 +73,18 @@ class SceneObject:
 
 
 def sensor_names(robot: RobotSpec) -> list[str]:
-    """Names of the sensors build_scene adds, in sensordata order (39 values for the Go1):
+    """Names of the sensors build_scene adds, in sensordata order (39 values for the Go1); they are the
+    scene's only sensors (a model's own are dropped):
 
     <foot>_pos (3, world framepos of each foot site) x4, <foot>_vel (3, world framelinvel) x4,
     <foot>_touch (1, normal contact force in the foot site sphere, N) x4, trunk_touch (1, same for a box
-    site 1 cm around the trunk geom), trunk_quat (4, wxyz of the base body frame), imu_gyro (3, local
+    site 1 cm around the trunk geoms), trunk_quat (4, wxyz of the base body frame), imu_gyro (3, local
     angular velocity), imu_vel (3, velocimeter: local linear velocity at the imu site).
     """
-    names = [f"{s}_pos" for s in robot.foot_sites]
-    names += [f"{s}_vel" for s in robot.foot_sites]
-    names += [f"{s}_touch" for s in robot.foot_sites]
+    feet = robot.foot_site_names
+    names = [f"{s}_pos" for s in feet]
+    names += [f"{s}_vel" for s in feet]
+    names += [f"{s}_touch" for s in feet]
     return names + ["trunk_touch", "trunk_quat", "imu_gyro", "imu_vel"]
 
 
@@ -93,16 +97,17 @@ def _friction3(f: float | Sequence[float]) -> list[float]:
 def _add_sensors(spec: mujoco.MjSpec, robot: RobotSpec) -> None:
     S, O = mujoco.mjtSensor, mujoco.mjtObj
     site = O.mjOBJ_SITE
-    for s in robot.foot_sites:  # world-frame foot position / linear velocity
+    feet = robot.foot_site_names
+    for s in feet:  # world-frame foot position / linear velocity
         spec.add_sensor(name=f"{s}_pos", type=S.mjSENS_FRAMEPOS, objtype=site, objname=s)
-    for s in robot.foot_sites:
+    for s in feet:
         spec.add_sensor(name=f"{s}_vel", type=S.mjSENS_FRAMELINVEL, objtype=site, objname=s)
-    for s in robot.foot_sites:  # sum of normal contact force inside the foot site sphere
+    for s in feet:  # sum of normal contact force inside the foot site sphere
         spec.add_sensor(name=f"{s}_touch", type=S.mjSENS_TOUCH, objtype=site, objname=s)
     spec.add_sensor(name="trunk_touch", type=S.mjSENS_TOUCH, objtype=site, objname=TRUNK_TOUCH_SITE)
     spec.add_sensor(name="trunk_quat", type=S.mjSENS_FRAMEQUAT, objtype=O.mjOBJ_XBODY, objname=robot.base_body)
-    spec.add_sensor(name="imu_gyro", type=S.mjSENS_GYRO, objtype=site, objname="imu")
-    spec.add_sensor(name="imu_vel", type=S.mjSENS_VELOCIMETER, objtype=site, objname="imu")
+    spec.add_sensor(name="imu_gyro", type=S.mjSENS_GYRO, objtype=site, objname=robot.imu_site)
+    spec.add_sensor(name="imu_vel", type=S.mjSENS_VELOCIMETER, objtype=site, objname=robot.imu_site)
 
 
 def chamfered_box_vertices(half: Sequence[float], chamfer: float) -> np.ndarray:
@@ -145,11 +150,93 @@ def _add_object(spec: mujoco.MjSpec, obj: SceneObject) -> None:
         geom.mass = obj.mass  # inertia follows from the shape, uniform density
 
 
+def _box_around(probe: mujoco.MjModel, geoms: Sequence[int]) -> tuple[list[float], list[float], list[float]]:
+    """(pos, quat, half-size), in the geoms' body frame, of a box TRUNK_TOUCH_MARGIN_M larger on every side than the
+    bounding box of `geoms` (all on one body): in the geom's own frame for one geom, in the body frame for several."""
+    if len(geoms) == 1:
+        g = geoms[0]
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, probe.geom_quat[g])
+        # the bounding box's centre is the geom's origin except for meshes
+        pos, quat = probe.geom_pos[g] + rot.reshape(3, 3) @ probe.geom_aabb[g, :3], probe.geom_quat[g]
+        half = probe.geom_aabb[g, 3:]
+    else:
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+        corners = []
+        for g in geoms:
+            rot = np.zeros(9)
+            mujoco.mju_quat2Mat(rot, probe.geom_quat[g])
+            local = probe.geom_aabb[g, :3] + signs * probe.geom_aabb[g, 3:]
+            corners.append(local @ rot.reshape(3, 3).T + probe.geom_pos[g])
+        lo, hi = np.concatenate(corners).min(axis=0), np.concatenate(corners).max(axis=0)
+        pos, quat, half = (lo + hi) / 2, np.array([1.0, 0.0, 0.0, 0.0]), (hi - lo) / 2
+    return [float(x) for x in pos], [float(x) for x in quat], [float(x) + TRUNK_TOUCH_MARGIN_M for x in half]
+
+
+def _trunk_geoms(probe: mujoco.MjModel, robot: RobotSpec, base: int) -> list[int]:
+    """Ids of the trunk geoms: the named ones, or every collision geom of the base body."""
+    if robot.trunk_geom_names:
+        return [probe.geom(n).id for n in robot.trunk_geom_names]
+    on_base = np.flatnonzero(probe.geom_bodyid == base)
+    return [int(g) for g in on_base if probe.geom_contype[g] or probe.geom_conaffinity[g]]
+
+
+def _model_actuator_problems(probe: mujoco.MjModel, robot: RobotSpec, actuation: str) -> list[str]:
+    """What stops the model's own actuators from being driven by hilma as they are (actuators: model)."""
+    jids = np.array([probe.joint(n).id for n in robot.joint_names])
+    aids = actuator_ids(probe, robot, jids)
+    if robot.actuator_names is not None:
+        bad = [f"'{n}'" for n, a in zip(robot.actuator_names, aids) if a < 0]
+        if bad:
+            return [f"actuator {', '.join(bad)} (robot.actuator_names)"]
+    else:
+        bad = [f"'{n}' ({len(a)})" for n, a in zip(robot.joint_names, joint_actuators(probe, jids)) if len(a) != 1]
+        if bad:
+            return [f"exactly one actuator on joint {', '.join(bad)} (or name them in robot.actuator_names)"]
+    problems = []
+    nj = len(robot.joint_names)
+    if probe.nu != nj or list(aids) != list(range(nj)):
+        names = [probe.actuator(i).name or f"#{i}" for i in range(probe.nu)]
+        problems.append(f"its actuators {names} to be the joints' {nj}, in joint_names order (hilma writes ctrl "
+                        "column i for joint i)")
+    for a, j in zip(aids, jids):
+        if probe.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT or probe.actuator_trnid[a, 0] != j:
+            problems.append(f"actuator '{probe.actuator(a).name}' to drive joint '{probe.joint(j).name}'")
+    gain, bias = probe.actuator_gainprm[aids], probe.actuator_biasprm[aids]
+    plain = ((probe.actuator_dyntype[aids] == mujoco.mjtDyn.mjDYN_NONE).all()
+             and (probe.actuator_gaintype[aids] == mujoco.mjtGain.mjGAIN_FIXED).all()
+             and (probe.actuator_gear[aids, 0] == 1.0).all())
+    if actuation == "motor":
+        if not (plain and (probe.actuator_biastype[aids] == mujoco.mjtBias.mjBIAS_NONE).all()
+                and np.all(gain[:, 0] == 1.0)):
+            problems.append("torque motors (gain 1, gear 1, no bias), since this env runs PD itself (explicit PD); "
+                            "or set robot.actuators: replace")
+    else:
+        servo = plain and (probe.actuator_biastype[aids] == mujoco.mjtBias.mjBIAS_AFFINE).all() and np.all(
+            (bias[:, 0] == 0.0) & (bias[:, 1] == -gain[:, 0]))
+        if not servo:
+            problems.append("position servos (kp (ctrl - q) - kv qdot, gear 1), since this env sends joint targets "
+                            "as ctrl; or set robot.actuators: replace")
+        elif not np.allclose(gain[:, 0], robot.kp_nm_per_rad):
+            problems.append(f"position servos with kp = robot.kp_nm_per_rad ({robot.kp_nm_per_rad:g}); they have kp "
+                            f"{sorted(set(gain[:, 0].round(6).tolist()))} (set kp_nm_per_rad to theirs: the stance "
+                            "offset and the torque estimate use it)")
+    return problems
+
+
 def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObject] = (),
                      actuation: Literal["position", "motor"] = "position") -> mujoco.MjSpec:
-    """The scene as an editable MjSpec (later tasks may add terrain before compiling); no home key yet."""
-    spec = mujoco.MjSpec.from_file(str(robot_mjcf_path(robot)))
+    """The scene as an editable MjSpec (later tasks may add terrain before compiling); no home key yet.
+
+    The robot MJCF is used as it is; its parts are found through the names in `robot`. The model's own sensors
+    and keyframes are dropped (the scene adds its sensors and the 'home' key; the model's names, e.g. imu_gyro
+    or home, would clash); its actuators are replaced or kept as robot.actuators says.
+    """
+    path = robot_mjcf_path(robot)
+    spec = mujoco.MjSpec.from_file(str(path))
     spec.modelname = f"{robot.name}_scene"
+    for element in [*spec.sensors, *spec.keys]:
+        spec.delete(element)
 
     opt = spec.option
     opt.timestep = sim.timestep_s
@@ -175,27 +262,42 @@ def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObje
         rgba=[0.5, 0.55, 0.6, 1],
     )
 
-    missing = []
+    missing, wrong = [], []
     base = spec.body(robot.base_body)
     if base is None:
-        raise RobotModelError(f"{robot_mjcf_path(robot)}: no body '{robot.base_body}'")
+        raise RobotModelError(f"{path}: no body '{robot.base_body}'")
     base.pos = [0.0, 0.0, robot.base_init_height_m]  # qpos0 of the free joint = home base pose
-    for s in robot.foot_sites:
-        geom, site = spec.geom(foot_geom_name(s)), spec.site(s)
+    own_sites = robot.foot_sites is not None
+    for gname, sname in zip(robot.foot_geom_names, robot.foot_site_names):
+        geom, site = spec.geom(gname), spec.site(sname)
         if geom is None:
-            missing.append(f"geom '{foot_geom_name(s)}'")
+            missing.append(f"geom '{gname}'")
         else:
             geom.condim = sim.foot_condim
-        if site is None:
-            missing.append(f"site '{s}'")
+        if not own_sites:
+            if site is not None:
+                wrong.append(f"site '{sname}' exists, and foot_sites: null would add one of that name (name the "
+                             "model's foot sites in robot.foot_sites)")
+        elif site is None:
+            missing.append(f"site '{sname}'")
+        elif geom is not None and site.parent.name != geom.parent.name:
+            wrong.append(f"site '{sname}' is on body '{site.parent.name}', its foot geom '{gname}' on "
+                         f"'{geom.parent.name}': a touch sensor there sees no foot contact (robot.foot_sites: null "
+                         "lets hilma add sites on the foot geoms)")
         else:  # the touch sensor reads contacts inside the site volume: make it enclose the foot
             site.type = mujoco.mjtGeom.mjGEOM_SPHERE
             site.size = [max(float(site.size[0]), 1.25 * robot.foot_radius_m), 0, 0]
-    if spec.site("imu") is None:
-        missing.append("site 'imu'")
-    trunk_geom = spec.geom(f"{robot.base_body}_geom")
-    if trunk_geom is None or trunk_geom.type != mujoco.mjtGeom.mjGEOM_BOX:
-        missing.append(f"box geom '{robot.base_body}_geom'")
+    if spec.site(robot.imu_site) is None:
+        missing.append(f"site '{robot.imu_site}'")
+    for gname in robot.trunk_geom_names:
+        geom = spec.geom(gname)
+        if geom is None:
+            missing.append(f"geom '{gname}' (robot.trunk_geoms)")
+        elif geom.parent.name != robot.base_body:
+            wrong.append(f"trunk geom '{gname}' is on body '{geom.parent.name}', not on base_body "
+                         f"'{robot.base_body}'")
+    if spec.site(TRUNK_TOUCH_SITE) is not None:
+        wrong.append(f"site '{TRUNK_TOUCH_SITE}' exists (hilma adds it)")
     joint_ranges = []
     for jn in robot.joint_names:
         j = spec.joint(jn)
@@ -203,19 +305,41 @@ def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObje
             missing.append(f"joint '{jn}'")
         else:
             joint_ranges.append([float(j.range[0]), float(j.range[1])])
-    if missing:
-        raise RobotModelError(f"{robot_mjcf_path(robot)}: robot MJCF lacks {', '.join(missing)}")
-    base.add_site(
-        name=TRUNK_TOUCH_SITE,
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        pos=list(trunk_geom.pos),
-        quat=list(trunk_geom.quat),
-        size=[float(x) + 0.01 for x in trunk_geom.size],
-        group=4,
-    )
+    if robot.actuators == "replace":
+        joints = set(robot.joint_names)
+        for act in list(spec.actuators):
+            if act.trntype == mujoco.mjtTrn.mjTRN_JOINT and act.target in joints:
+                spec.delete(act)  # hilma's own replace it below
+            else:
+                wrong.append(f"actuator '{act.name}' does not drive one of joint_names (hilma's envs drive exactly "
+                             "those joints; robot.actuators: replace removes only their actuators)")
+    if missing or wrong:
+        raise RobotModelError(f"{path}: " + "; ".join(
+            ([f"robot MJCF lacks {', '.join(missing)}"] if missing else []) + wrong))
+
+    # A compiled copy of the scene so far resolves geom frames and sizes (fromto, euler, meshes, defaults).
+    probe = spec.compile()
+    if robot.actuators == "model":
+        problems = _model_actuator_problems(probe, robot, actuation)
+        if problems:
+            raise RobotModelError(f"{path}: robot.actuators is 'model', which needs " + "; ".join(problems))
+    base_id = probe.body(robot.base_body).id
+    trunk = _trunk_geoms(probe, robot, base_id)
+    if not trunk:
+        raise RobotModelError(f"{path}: body '{robot.base_body}' has no collision geom (robot.trunk_geoms: [])")
+    pos, quat, size = _box_around(probe, trunk)
+    base.add_site(name=TRUNK_TOUCH_SITE, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, quat=quat, size=size, group=4)
+    if not own_sites:  # a touch site on each foot geom's own body, centred on the geom
+        for gname, sname in zip(robot.foot_geom_names, robot.foot_site_names):
+            g = probe.geom(gname).id
+            spec.geom(gname).parent.add_site(name=sname, type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                                             pos=[float(x) for x in probe.geom_pos[g]],
+                                             size=[1.25 * robot.foot_radius_m, 0, 0], group=4)
 
     # PD at the physics rate inside MuJoCo: force = kp (ctrl - q) - kv qdot, clipped to the torque limit.
     for jn, rng, tau in zip(robot.joint_names, joint_ranges, robot.torque_limit_nm):
+        if robot.actuators == "model":
+            break
         act = spec.add_actuator(name=actuator_name(jn), trntype=mujoco.mjtTrn.mjTRN_JOINT, target=jn)
         if actuation == "motor":  # torque control: the caller runs PD itself (hilma.sim.explicit_pd)
             act.set_to_motor()
