@@ -78,7 +78,7 @@ def flatten(d: Any, prefix: str = "") -> dict[str, str]:
 
 
 class Run:
-    """One MLflow run with buffered metrics (log_batch, since a single log_metric costs ~4 ms)."""
+    """One MLflow run with buffered metrics (log_batch: one log_metric costs ~4 ms, docs/measured.md#services)."""
 
     def __init__(self, tracking_uri: str, run_id: str):
         from mlflow.entities import Metric, Param, RunTag

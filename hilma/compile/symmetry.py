@@ -3,7 +3,7 @@
 The mirror reflects the world across its x-z plane (y -> -y). The Go1 model, the trot and NavLoad's goal
 distribution and rewards are symmetric under it; the maps below are exact for observations and actions.
 The dynamics are only as symmetric as the frozen controller (a learned policy, not mirror-equivariant), so
-a mirrored transition is an approximate one (BENCHMARKS.md measures how approximate).
+a mirrored transition is an approximate one (BENCHMARKS.md, "NavLoad trials", measures how approximate).
 Mirroring swaps left and right legs: FL <-> FR and RL <-> RR, i.e. diagonal pair 0 (FL, RR) <-> pair 1
 (FR, RL). The pairs swing half a gait cycle apart, so the mirrored gait phase is phi + pi.
 """

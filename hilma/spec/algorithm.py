@@ -19,7 +19,11 @@ class PPOSpec(Spec):
     actor_hidden: tuple[PositiveInt, ...] = (128, 64, 32)
     critic_hidden: tuple[PositiveInt, ...] = (128, 64, 32)
     activation: Activation = "elu"
-    init_noise_std: PositiveFloat = Field(default=0.5, description="[choice] MEASURED.md: start small.")
+    init_noise_std: PositiveFloat = Field(
+        default=0.5,
+        description="[choice] Start with a small action std: plain PPO for the Go1 plateaued long "
+        "(docs/measured.md#learners).",
+    )
     obs_normalization: bool = True
     num_steps_per_env: PositiveInt = 24
     learning_rate: PositiveFloat = 1e-3
@@ -76,7 +80,7 @@ class DroQSpec(Spec):
         "(hilma.compile.symmetry; exact for observations and actions, approximate for the frozen controller's "
         "dynamics). Off = the paper's DroQ. "
         "Measured once on NavLoad at the shipped budget: 25% training-sim success vs 75% without "
-        "(BENCHMARKS.md), so the shipped spec leaves it off.",
+        "(BENCHMARKS.md, \"NavLoad trials\"), so the shipped spec leaves it off.",
     )
 
     @model_validator(mode="after")
@@ -105,14 +109,14 @@ class RLPDSpec(DroQSpec):
 
 
 class RewardShapingSpec(PPOSpec):
-    """Baseline: end-to-end PPO with legged_gym's reward set plus the task reward (FACTS.md section 1)."""
+    """Baseline: end-to-end PPO with legged_gym's reward set plus the task reward (docs/facts.md#reward-shaping)."""
 
     kind: Literal["reward_shaping"] = "reward_shaping"  # type: ignore[assignment]
     only_positive_rewards: bool = False
 
 
 class AMPSpec(PPOSpec):
-    """Baseline: adversarial motion prior (AMP_for_hardware settings, FACTS.md section 2)."""
+    """Baseline: adversarial motion prior (AMP_for_hardware settings, docs/facts.md#amp)."""
 
     kind: Literal["amp"] = "amp"  # type: ignore[assignment]
     discriminator_hidden: tuple[PositiveInt, ...] = (1024, 512)

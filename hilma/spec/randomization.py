@@ -22,7 +22,7 @@ class DynamicsRandomization(Spec):
         description="[choice] Action latency per env, drawn at reset and rounded to physics steps (at most one "
         "policy step): joint targets reach the actuators this late. The paper randomises no latency (default "
         "none). Measured for the NavLoad base planner with 0-20 ms: it stopped falling on gazebo-like, and "
-        "learned the task more slowly (BENCHMARKS.md).",
+        "learned the task more slowly (BENCHMARKS.md, \"Training-sim randomization for the base planner\").",
     )
 
     @model_validator(mode="after")

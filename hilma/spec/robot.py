@@ -11,7 +11,7 @@ GO1_JOINTS = tuple(f"{leg}_{part}_joint" for leg in GO1_LEGS for part in ("hip",
 
 
 class RobotSpec(Spec):
-    """A quadruped with 12 position-controlled joints; defaults are the Unitree Go1 (FACTS.md section 7)."""
+    """A quadruped with 12 position-controlled joints; defaults are the Unitree Go1 (docs/facts.md#go1)."""
 
     name: str = "go1"
     mjcf: str | None = Field(

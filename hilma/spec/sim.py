@@ -15,7 +15,7 @@ class SimSpec(Spec):
     [choice] 200 Hz physics with PD inside MuJoCo's position actuators and a 50 Hz policy (4 substeps):
     the paper runs PD at 1 kHz, but on 2 CPU cores 1 kHz costs 5x the samples/s; 200 Hz is legged_gym's
     rate. The gazebo-like suite evaluates at 1 kHz. Pyramidal cones with condim-3 feet are ~4.8x faster
-    than elliptic/condim-6 (MEASURED.md); the suite switches to elliptic.
+    than elliptic/condim-6 (docs/measured.md#mujoco); the suite switches to elliptic.
     """
 
     timestep_s: PositiveFloat = 0.005

@@ -64,7 +64,7 @@ class LocomotionTask(TaskWithTerms):
             "yaw_rate_tracking": term(0.3, sigma_rad2_s2=0.25),
             "ang_vel_xy": term(-0.05),
             "lin_vel_z": term(-1.0),
-            # [choice] MEASURED.md: without height/orientation terms PPO learns a crouched gait.
+            # [choice] Without height/orientation terms PPO learns a crouched gait (docs/measured.md#learners).
             "orientation": term(-1.0),
             "base_height": term(-20.0, target_m=0.285),
             "action_rate": term(-0.005),
@@ -107,7 +107,7 @@ class NavLoadTask(TaskWithTerms):
         description="[choice] Besides the paper's global-frame positions, observe load - robot and goal - load "
         "rotated into the robot's heading frame (the same information; the commands are in that frame, and a "
         "small MLP learns the rotation slowly). Measured with the shipped budget: 75% vs 25% training-sim "
-        "success. False: the paper's layout exactly.",
+        "success (BENCHMARKS.md, \"How the NavLoad budget was chosen\"). False: the paper's layout exactly.",
     )
     end_on_success: bool = added_field(
         False,
@@ -119,7 +119,8 @@ class NavLoadTask(TaskWithTerms):
         default_factory=lambda: {
             "move_load": term(10.0),  # d_{k-1} - d_k, metres per planner step
             # exp(-sigma_load * d_robot_load). [choice] weight 0.5: at 0.1 the approach signal is lost under
-            # DroQ's entropy bonus and the base planner learned ~3x slower (measured, BENCHMARKS.md).
+            # DroQ's entropy bonus and the base planner learned ~3x slower (BENCHMARKS.md, "How the NavLoad
+            # budget was chosen").
             "close_load": term(0.5, sigma_per_m=1.0),
         }
     )
@@ -128,7 +129,7 @@ class NavLoadTask(TaskWithTerms):
 
 
 class DribbleTask(TaskWithTerms):
-    """Dribble a ball at a commanded speed and direction (paper Sec. V; DribbleBot, FACTS.md section 4)."""
+    """Dribble a ball at a commanded speed and direction (paper Sec. V; DribbleBot, docs/facts.md#dribble)."""
 
     kind: Literal["dribble"] = "dribble"
     episode_length_s: PositiveFloat = 40.0

@@ -1,4 +1,4 @@
-# Controller tracking suite (issue 3): goals sampled from the paper's Bezier/CPG ranges every 10 s,
+# Controller tracking suite: goals sampled from the paper's Bezier/CPG ranges every 10 s,
 # fixed seeds, 80 s episodes, training physics without dynamics randomization.
 kind: tracking
 name: controller-tracking

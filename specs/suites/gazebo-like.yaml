@@ -8,10 +8,10 @@ sim:
   timestep_s: 0.001
   substeps: 20
   cone: elliptic
-  # [choice] impratio 3 (training: 1): elliptic cones with stiffer friction. At 10 the load, stepped
-  # here with a cold solver warmstart each physics step, never came to rest: dropped with a spin it still
-  # moved at up to 3.6 m/s after 3 s in 12 of 12 drops, and in Table I attempts it leapt and tumbled
-  # metres away from a robot 1 m off. 1-5 all settle (tests/test_navload.py; BENCHMARKS.md, 2026-12-14).
+  # [choice] impratio 3 (training: 1): elliptic cones with stiffer friction, and a load that comes to rest.
+  # The suite steps the load with a cold solver warmstart each physics step; so stepped, a dropped load
+  # settles at impratio 1-5, while at 10 it still moves at up to 3.6 m/s after 3 s and leaps away from the
+  # robot (tests/test_navload.py; BENCHMARKS.md, "The gazebo-like load never came to rest").
   impratio: 3.0
   foot_condim: 6
   iterations: 50

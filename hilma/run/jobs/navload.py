@@ -273,7 +273,7 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     episodes, successes, falls = 0, 0, 0
     if ckpt.exists():
         state = load_checkpoint(ckpt)
-        if "buffer" not in state:  # written before the counts were kept: the transitions alone
+        if "buffer" not in state:  # a checkpoint of the transitions alone: no counts
             state = {"buffer": state, "counts": (0, 0, 0)}
         buffer.load_state_dict(state["buffer"])
         # The episodes counted before the kill (the ones in flight then are not counted).
