@@ -12,7 +12,7 @@ from hilma.spec.tasks.base import TaskWithTerms
 
 
 class DribbleTask(TaskWithTerms):
-    """Dribble a ball at a commanded speed and direction (paper Sec. V; DribbleBot, FACTS.md section 4)."""
+    """Dribble a ball at a commanded speed and direction (paper Sec. V; DribbleBot, docs/facts.md#dribble)."""
 
     kind: Literal["dribble"] = "dribble"
     episode_length_s: PositiveFloat = 40.0

@@ -34,7 +34,7 @@ class LocomotionTask(TaskWithTerms):
             "yaw_rate_tracking": term(0.3, sigma_rad2_s2=0.25),
             "ang_vel_xy": term(-0.05),
             "lin_vel_z": term(-1.0),
-            # [choice] MEASURED.md: without height/orientation terms PPO learns a crouched gait.
+            # [choice] Without height/orientation terms PPO learns a crouched gait (docs/measured.md#learners).
             "orientation": term(-1.0),
             "base_height": term(-20.0, target_m=0.285),
             "action_rate": term(-0.005),

@@ -30,7 +30,7 @@ class NavLoadTask(TaskWithTerms):
         description="[choice] Besides the paper's global-frame positions, observe load - robot and goal - load "
         "rotated into the robot's heading frame (the same information; the commands are in that frame, and a "
         "small MLP learns the rotation slowly). Measured with the shipped budget: 75% vs 25% training-sim "
-        "success. False: the paper's layout exactly.",
+        "success (BENCHMARKS.md, \"How the NavLoad budget was chosen\"). False: the paper's layout exactly.",
     )
     end_on_success: bool = added_field(
         False,
@@ -42,7 +42,8 @@ class NavLoadTask(TaskWithTerms):
         default_factory=lambda: {
             "move_load": term(10.0),  # d_{k-1} - d_k, metres per planner step
             # exp(-sigma_load * d_robot_load). [choice] weight 0.5: at 0.1 the approach signal is lost under
-            # DroQ's entropy bonus and the base planner learned ~3x slower (measured, BENCHMARKS.md).
+            # DroQ's entropy bonus and the base planner learned ~3x slower (BENCHMARKS.md, "How the NavLoad
+            # budget was chosen").
             "close_load": term(0.5, sigma_per_m=1.0),
         }
     )
