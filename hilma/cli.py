@@ -96,12 +96,14 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
                                                   "from scratch (previous results kept as with --force).")) -> None:
     """Run an experiment: every job on Ray, logged to MLflow, cached by spec hash."""
     from hilma.run.scheduler import run_graph
-    from hilma.spec.catalog import load_runner
+    from hilma.spec.catalog import load_runner, locator, runner_path
 
     graph = _compile(spec, overrides, smoke)
     profile = load_runner(runner)
     try:
-        results = run_graph(graph, artifacts, profile, tracking_uri, force=force, rerun=tuple(rerun or ()))
+        results = run_graph(graph, artifacts, profile, tracking_uri, force=force, rerun=tuple(rerun or ()),
+                            spec_where=locator(spec, overrides or []),
+                            runner_where=locator(runner_path(runner), default=f"runner {profile.name}"))
     except KeyboardInterrupt:
         raise typer.Exit(130)
     for name, res in results.items():

@@ -1,12 +1,15 @@
-"""File I/O every layer shares: atomic writes (write, then rename) and checkpoint loading with weights_only."""
+"""File I/O every layer shares: atomic writes (write, then rename), checkpoints kept with their previous
+version, and checkpoint loading with weights_only."""
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
+import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 
@@ -32,16 +35,54 @@ def atomic_write_json(path: Path, obj: Any) -> None:
     atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n").encode())
 
 
+PREVIOUS_SUFFIX = ".prev"  # the checkpoint before the latest, kept beside it
+
+
+def previous_path(path: Path) -> Path:
+    return path.with_name(path.name + PREVIOUS_SUFFIX)
+
+
+def _atomic_link(src: Path, dst: Path, hard_link: bool = True) -> None:
+    """`dst` becomes a copy of `src` in one rename (a hard link, where asked and the filesystem has them)."""
+    fd, tmp = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.name}.", suffix=".tmp")
+    os.close(fd)
+    os.unlink(tmp)
+    try:
+        if hard_link:
+            try:
+                os.link(src, tmp)
+            except OSError:  # a filesystem without hard links
+                hard_link = False
+        if not hard_link:
+            shutil.copy2(src, tmp)
+        os.replace(tmp, dst)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def atomic_torch_save(obj: Any, path: Path) -> None:
+    """torch.save, atomically, keeping the file it replaces as `<name>.prev`: a latest checkpoint damaged
+    after it was written (a full disk, a copy cut short) leaves the previous one to resume from. `path`
+    exists at every moment once written: the old file is linked aside before the new one is renamed in."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
     try:
-        torch.save(obj, tmp)
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        if path.exists():
+            _atomic_link(path, previous_path(path))
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _torch_load(path: Path) -> Any:
+    return torch.load(path, map_location="cpu", weights_only=True)
 
 
 def load_checkpoint(path: Path) -> Any:
@@ -50,13 +91,57 @@ def load_checkpoint(path: Path) -> Any:
     if not path.exists():
         raise HilmaUserError(f"{path}: checkpoint not found")
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
+        return _torch_load(path)
     except Exception as exc:  # a truncated or foreign file
         raise HilmaUserError(f"{path}: not a readable hilma checkpoint ({type(exc).__name__})") from None
+
+
+def set_aside(path: Path, tag: str) -> Path:
+    """Rename `path` to `<name>.<tag>-<time>` (never over an earlier one) and return the new path."""
+    stem = f"{path.name}.{tag}-{time.strftime('%Y%m%dT%H%M%S')}"
+    dst, n = path.with_name(stem), 1
+    while dst.exists():
+        n += 1
+        dst = path.with_name(f"{stem}-{n}")
+    path.rename(dst)
+    return dst
+
+
+def load_latest_checkpoint(path: Path, log: Callable[[str], None] = print) -> Any | None:
+    """A job's own checkpoint to resume from, or None to start from scratch (there is none yet).
+
+    An unreadable latest checkpoint is renamed `*.corrupt-<time>` and the previous one (`<name>.prev`) is
+    used instead, with one line said through `log`; if that is unreadable too it is set aside as well and
+    the job starts from scratch. Nothing is deleted."""
+    path = Path(path)
+    prev = previous_path(path)
+    bad: list[tuple[Path, str]] = []
+    for candidate in (path, prev):
+        if not candidate.exists():
+            continue
+        try:
+            state = _torch_load(candidate)
+        except Exception as exc:
+            bad.append((candidate, type(exc).__name__))
+            continue
+        if bad:  # the latest was unreadable; resume from the previous one, which becomes the latest
+            kept = set_aside(path, "corrupt")
+            _atomic_link(prev, path, hard_link=False)  # two files: damage to one leaves the other
+            log(f"{path}: unreadable checkpoint ({bad[0][1]}), kept as {kept.name}; resumed from the previous "
+                f"one ({prev.name})")
+        elif candidate == prev:
+            _atomic_link(prev, path, hard_link=False)
+            log(f"{path}: missing; resumed from the previous checkpoint ({prev.name})")
+        return state
+    if bad:
+        what = ", ".join(f"{p.name} ({err})" for p, err in bad)
+        kept = ", ".join(set_aside(p, "corrupt").name for p, _ in bad)
+        log(f"{path}: no readable checkpoint ({what} unreadable; kept aside as {kept}); starting from scratch")
+    return None
 
 
 def read_json(path: Path) -> Any:
     try:
         return json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, ValueError):  # missing, unreadable, not UTF-8, not JSON
         return None

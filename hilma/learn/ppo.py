@@ -39,7 +39,8 @@ def train_config(alg: PPOSpec, checkpoint_every: int, privileged_critic: bool, t
 
 
 class HilmaOnPolicyRunner(OnPolicyRunner):
-    """OnPolicyRunner whose checkpoints go to one file, written atomically, and load with weights_only."""
+    """OnPolicyRunner whose checkpoints go to one file, written atomically with the previous one kept beside
+    it (hilma.storage.atomic_torch_save), and load with weights_only."""
 
     checkpoint_path: Path | None = None
     on_checkpoint = None  # optional callback(iteration)
@@ -55,7 +56,10 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
             self.on_checkpoint(state["iter"])
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location=None) -> dict:
-        state = load_checkpoint(Path(path))
+        return self.load_state(load_checkpoint(Path(path)), load_cfg, strict)
+
+    def load_state(self, state: dict, load_cfg: dict | None = None, strict: bool = True) -> dict:
+        """Resume from a checkpoint already read (e.g. by hilma.storage.load_latest_checkpoint)."""
         self.alg.load(state, load_cfg, strict)
         self.current_learning_iteration = int(state["iter"])
         if "torch_rng" in state:

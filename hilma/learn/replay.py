@@ -57,6 +57,27 @@ class ReplayBuffer:
         state.update(ptr=self.ptr, size=self.size, capacity=self.capacity)
         return state
 
+    @staticmethod
+    def state_problem(state) -> str | None:
+        """What makes `state` not a state_dict of a ReplayBuffer (a file that loads but is something else, or
+        was cut), or None."""
+        if not isinstance(state, dict):
+            return f"a {type(state).__name__}, not a replay buffer"
+        missing = [k for k in (*FIELDS, "ptr", "size", "capacity") if k not in state]
+        if missing:
+            return f"no {', '.join(missing)}"
+        if not all(isinstance(state[k], torch.Tensor) for k in FIELDS):
+            return "its transitions are not tensors"
+        size, capacity = int(state["size"]), int(state["capacity"])
+        if not 0 <= size <= capacity or not 0 <= int(state["ptr"]) < max(capacity, 1):
+            return f"size {size}, ptr {int(state['ptr'])} and capacity {capacity} do not fit together"
+        obs, act = state["obs"], state["action"]
+        if obs.ndim != 2 or act.ndim != 2 or state["next_obs"].shape != obs.shape:
+            return "its observations or actions are not (rows, dim) tables"
+        if any(state[k].shape[0] != size for k in FIELDS):
+            return f"its tables do not all have its {size} rows"
+        return None
+
     def load_state_dict(self, state: dict) -> None:
         if int(state["capacity"]) != self.capacity:
             raise ValueError(f"replay capacity {state['capacity']} != {self.capacity}")

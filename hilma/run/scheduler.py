@@ -11,8 +11,9 @@ from typing import Any
 from hilma.compile.graph import Job, JobGraph
 from hilma.errors import HilmaJobError, HilmaUserError
 from hilma import tracking
+from hilma.run.capacity import Where, check_capacity, local_machine, ray_machine
 from hilma.run.executors import check_buildable, executor_for
-from hilma.run.store import ArtifactStore
+from hilma.run.store import RESULT_FILE, ArtifactStore
 from hilma.storage import atomic_write_json
 from hilma.spec.runner import RunnerSpec
 
@@ -75,7 +76,7 @@ def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, p
     return result
 
 
-def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
+def _init_ray(runner: RunnerSpec) -> None:
     import ray
 
     if ray.is_initialized():
@@ -155,17 +156,45 @@ def plan(jobs: list[Job], store: ArtifactStore, force: bool = False,
     return cached, to_run, skipped
 
 
+def _set_aside_unreadable_results(jobs: list[Job], store: ArtifactStore, log) -> None:
+    for job in jobs:
+        moved = store.set_aside_unreadable_result(job.hash)
+        if moved is not None:
+            log(f"{moved.with_name(RESULT_FILE)}: not readable JSON, kept as {moved.name}; job {job.name} counts "
+                "as not completed and runs again, resuming from its checkpoints")
+
+
+def _check_fits(to_run: list[Job], jobs: list[Job], runner: RunnerSpec, experiment: str,
+                spec_where: Where | None, runner_where: Where | None) -> None:
+    """Each job fits where it runs, before anything starts: this machine (an embedded Ray, before starting
+    it), then what the started Ray reports (its CPUs and GPUs; a cluster's memory)."""
+    import ray
+
+    known = {j.name: j for j in jobs}
+    spec_where = spec_where or (lambda path: f"experiment {experiment}")
+    if not runner.address:
+        check_capacity(to_run, runner, local_machine(runner), known, spec_where, runner_where)
+    _init_ray(runner)
+    check_capacity(to_run, runner, ray_machine(ray, with_memory=bool(runner.address)), known, spec_where,
+                   runner_where)
+
+
 def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri: str | None = None,
-              force: bool = False, rerun: tuple[str, ...] = (), log=print) -> dict[str, dict[str, Any]]:
-    """Run every job of `graph` not already completed (by hash), in dependency order, on Ray."""
+              force: bool = False, rerun: tuple[str, ...] = (), log=print, spec_where: Where | None = None,
+              runner_where: Where | None = None) -> dict[str, dict[str, Any]]:
+    """Run every job of `graph` not already completed (by hash), in dependency order, on Ray.
+    spec_where / runner_where: field path -> "FILE:LINE" of the experiment / runner profile, for error lines."""
     import ray
 
     store = ArtifactStore(artifacts)
     tracking_uri = tracking_uri or runner.tracking_uri or tracking.default_tracking_uri(artifacts)
     artifacts.mkdir(parents=True, exist_ok=True)
     jobs = graph.topological()
+    _set_aside_unreadable_results(jobs, store, log)
     cached, to_run, skipped = plan(jobs, store, force, rerun)
     check_buildable(to_run)
+    if to_run:
+        _check_fits(to_run, jobs, runner, graph.experiment, spec_where, runner_where)
 
     commit = tracking.git_commit()
     parent = tracking.Run.create(tracking_uri, graph.experiment, artifacts, f"{graph.experiment}",
@@ -199,7 +228,6 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
         log("[run] every job was cached")
         return results
 
-    _init_ray(runner, artifacts)
     total_cpus = ray.cluster_resources().get("CPU", 1.0)
     remote = ray.remote(execute_job)
     refs: dict[str, Any] = {}

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from hilma.errors import HilmaUserError
 from hilma.run.store import RESULT_FILE, ArtifactStore, pretrained_root
-from hilma.storage import atomic_write_bytes, read_json
+from hilma.storage import PREVIOUS_SUFFIX, atomic_write_bytes, read_json
 
 SHIPPED = ("result.json", "spec.json", "progress.json", "policy", "eval", "checkpoints", "table.md", "table.csv",
            "results.json", "plots", "prior_data.pt")
@@ -31,7 +31,7 @@ def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None =
     def too_big(folder: str, names: list[str]) -> list[str]:
         big = [n for n in names if (Path(folder) / n).is_file() and _mb(Path(folder) / n) > MAX_FILE_MB]
         left.extend(f"`{(Path(folder) / n).relative_to(src)}` ({_mb(Path(folder) / n):.0f} MB)" for n in big)
-        return big
+        return big + [n for n in names if _spare(n)]
 
     for item in SHIPPED:
         p = src / item
@@ -48,6 +48,11 @@ def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None =
         text += f"\n## Notes\n\n{note}\n"
     atomic_write_bytes(dst / "REPORT.md", text.encode())
     return dst
+
+
+def _spare(name: str) -> bool:
+    """A previous checkpoint or a damaged file set aside (hilma.storage): the job's, not the shipped policy's."""
+    return name.endswith(PREVIOUS_SUFFIX) or ".corrupt-" in name
 
 
 def _mb(path: Path) -> float:

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 from hilma.errors import HilmaUserError
 from hilma.spec.catalog import PROJECT_ROOT
-from hilma.storage import atomic_write_json, read_json
+from hilma.storage import atomic_write_json, read_json, set_aside
 
 PRETRAINED_ROOT = PROJECT_ROOT / "artifacts" / "pretrained"  # shipped policies, committed with the code
 RESULT_FILE = "result.json"
@@ -30,12 +29,12 @@ class ArtifactStore:
     def result(self, job_hash: str) -> dict | None:
         """A completed result for this hash: in this root, or a shipped pretrained job with that hash."""
         res = read_json(self.job_dir(job_hash) / RESULT_FILE)
-        if res and res.get("status") == "completed":
+        if isinstance(res, dict) and res.get("status") == "completed":
             res["dir"] = str(self.job_dir(job_hash))
             return res
         for pre in pretrained_dirs():
             res = read_json(pre / RESULT_FILE)
-            if res and res.get("hash") == job_hash and res.get("status") == "completed":
+            if isinstance(res, dict) and res.get("hash") == job_hash and res.get("status") == "completed":
                 res["dir"] = str(pre)
                 res["pretrained"] = pre.name
                 return res
@@ -55,15 +54,18 @@ class ArtifactStore:
         (its checkpoints would otherwise resume it at its last step); None if there is no completed job here."""
         src = self.job_dir(job_hash)
         res = read_json(src / RESULT_FILE)
-        if not res or res.get("status") != "completed":
+        if not isinstance(res, dict) or res.get("status") != "completed":
             return None  # nothing, or a killed job: its checkpoints are what a rerun resumes from
-        stem = f"{job_hash}.replaced-{time.strftime('%Y%m%dT%H%M%S')}"
-        dst, n = src.with_name(stem), 1
-        while dst.exists():  # two reruns within one second keep both folders
-            n += 1
-            dst = src.with_name(f"{stem}-{n}")
-        src.rename(dst)
-        return dst
+        return set_aside(src, "replaced")  # two reruns within one second keep both folders
+
+    def set_aside_unreadable_result(self, job_hash: str) -> Path | None:
+        """Rename a result.json that is not a JSON object (damaged after its atomic write: a full disk, a copy
+        cut short) to `result.json.corrupt-<time>`: the job then counts as not completed and runs again,
+        resuming from its checkpoints. None if the result is readable or absent."""
+        path = self.job_dir(job_hash) / RESULT_FILE
+        if not path.is_file() or isinstance(read_json(path), dict):
+            return None
+        return set_aside(path, "corrupt")
 
     def write_result(self, job_hash: str, result: dict) -> None:
         atomic_write_json(self.job_dir(job_hash) / RESULT_FILE, result)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
 from hilma.spec.base import (NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Probability, Spec, added_field,
                               tagged_union)
+from hilma.spec.limits import (MAX_BATCH, MAX_ENSEMBLE, MAX_ENV_STEPS, MAX_STEPS_PER_ENV, MAX_UPDATES_PER_STEP,
+                               EnvSteps, Hidden, Transitions)
 
 Activation = Literal["elu", "relu", "tanh", "selu", "gelu"]
 
@@ -16,12 +18,12 @@ class PPOSpec(Spec):
     """rsl-rl-lib PPO (legged_gym defaults), network of the paper's controller."""
 
     kind: Literal["ppo"] = "ppo"
-    actor_hidden: tuple[PositiveInt, ...] = (128, 64, 32)
-    critic_hidden: tuple[PositiveInt, ...] = (128, 64, 32)
+    actor_hidden: Hidden = (128, 64, 32)
+    critic_hidden: Hidden = (128, 64, 32)
     activation: Activation = "elu"
     init_noise_std: PositiveFloat = Field(default=0.5, description="[choice] MEASURED.md: start small.")
     obs_normalization: bool = True
-    num_steps_per_env: PositiveInt = 24
+    num_steps_per_env: PositiveInt = Field(default=24, le=MAX_STEPS_PER_ENV)
     learning_rate: PositiveFloat = 1e-3
     schedule: Literal["adaptive", "fixed"] = "adaptive"
     desired_kl: PositiveFloat = 0.01
@@ -39,14 +41,14 @@ class DroQSpec(Spec):
     """DroQ (SAC + dropout/LayerNorm Q ensemble); networks from paper Sec. V-B3, rest from WITP."""
 
     kind: Literal["droq"] = "droq"
-    actor_hidden: tuple[PositiveInt, ...] = (128, 64)
+    actor_hidden: Hidden = (128, 64)
     actor_activations: tuple[Activation, ...] = ("relu", "tanh")
-    critic_hidden: tuple[PositiveInt, ...] = (256, 128)
+    critic_hidden: Hidden = (256, 128)
     critic_dropout: Probability = 0.01
     critic_layer_norm: bool = True
-    num_qs: PositiveInt = 2
+    num_qs: PositiveInt = Field(default=2, le=MAX_ENSEMBLE)
     num_min_qs: PositiveInt = 2
-    utd_ratio: PositiveInt = 20
+    utd_ratio: PositiveInt = Field(default=20, le=MAX_UPDATES_PER_STEP)
     actor_steps_per_update: PositiveInt = added_field(
         1,
         description="[choice] Actor (and temperature) steps per update, each on one of the utd_ratio critic "
@@ -60,7 +62,7 @@ class DroQSpec(Spec):
         "2.5 is bc_weight 0.4; the mean|Q| factor makes it independent of the reward scale). Keeps a policy "
         "learned mostly from prior data near the actions the critic has seen. 0 = the paper's DroQ and RLPD.",
     )
-    batch_size: PositiveInt = 256
+    batch_size: PositiveInt = Field(default=256, le=MAX_BATCH)
     actor_lr: PositiveFloat = 3e-4
     critic_lr: PositiveFloat = 3e-4
     temperature_lr: PositiveFloat = 3e-4
@@ -68,8 +70,8 @@ class DroQSpec(Spec):
     gamma: Probability = 0.99
     init_temperature: PositiveFloat = 0.1
     target_entropy: float | None = Field(default=None, description="None = -dim(A)/2.")
-    warmup_steps: PositiveInt = 1000
-    buffer_size: PositiveInt = 200_000
+    warmup_steps: EnvSteps = 1000
+    buffer_size: Transitions = 200_000
     mirror_augmentation: bool = added_field(
         False,
         description="[choice] Replace each sampled transition by its left-right mirror with probability 1/2 "
@@ -95,8 +97,8 @@ class RLPDSpec(DroQSpec):
 
     kind: Literal["rlpd"] = "rlpd"  # type: ignore[assignment]
     offline_ratio: Probability = 0.7
-    online_steps: PositiveInt = Field(default=1000, description="Planner steps in the target domain (paper).")
-    prior_updates: NonNegInt = added_field(
+    online_steps: EnvSteps = Field(default=1000, description="Planner steps in the target domain (paper).")
+    prior_updates: Annotated[NonNegInt, Field(le=MAX_ENV_STEPS)] = added_field(
         0,
         description="[choice] Updates (each utd_ratio critic steps and one actor step) on the prior data alone "
         "before the first online step. RLPD and the paper: 0, every update mixes in online data. A new policy "
@@ -115,12 +117,12 @@ class AMPSpec(PPOSpec):
     """Baseline: adversarial motion prior (AMP_for_hardware settings, FACTS.md section 2)."""
 
     kind: Literal["amp"] = "amp"  # type: ignore[assignment]
-    discriminator_hidden: tuple[PositiveInt, ...] = (1024, 512)
+    discriminator_hidden: Hidden = (1024, 512)
     disc_coef: PositiveFloat = 5.0
     grad_penalty: PositiveFloat = 10.0
     amp_reward_coef: PositiveFloat = 2.0
     task_reward_lerp: Probability = 0.3
-    replay_size: PositiveInt = 1_000_000
+    replay_size: Transitions = 1_000_000
 
 
 class MotionTrackingSpec(PPOSpec):

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 from hilma.errors import HilmaUserError
 from hilma.spec.experiment import Experiment, referenced_suites
-from hilma.spec.load import load_document, load_spec, validate_adapter
+from hilma.spec.load import apply_overrides, load_document, load_spec, location, validate_adapter
 from hilma.spec.runner import RunnerSpec
 from pydantic import TypeAdapter
 
@@ -51,15 +52,47 @@ def load_experiment(path: str | Path, overrides: list[str] | None = None) -> tup
     return exp, suites
 
 
-def load_runner(name_or_path: str | None) -> RunnerSpec:
-    if name_or_path is None:
-        name_or_path = "local"
+def runner_path(name_or_path: str | None) -> Path | None:
+    """The file of a runner profile (a name under runners/, or a path); None for the built-in local one."""
+    name_or_path = name_or_path or "local"
     path = Path(name_or_path)
     if not path.suffix:
         path = PROJECT_ROOT / "runners" / f"{name_or_path}.yaml"
         if not path.exists():
-            return RunnerSpec(name=name_or_path) if name_or_path == "local" else _missing_runner(name_or_path)
-    return load_spec(RunnerSpec, path)
+            return None if name_or_path == "local" else _missing_runner(name_or_path)
+    return path
+
+
+def load_runner(name_or_path: str | None) -> RunnerSpec:
+    path = runner_path(name_or_path)
+    return RunnerSpec(name="local") if path is None else load_spec(RunnerSpec, path)
+
+
+def locator(path: str | Path | None, overrides: list[str] | None = None, default: str = "") -> Callable[[tuple], str]:
+    """field path -> `FILE:LINE` of that field in a spec file (or of the nearest enclosing one that is written),
+    for problems found after validation (hilma.run.capacity). A list item may be named: ("stages", "c", ...).
+    The file is read again only when a line is asked for; `default` answers when there is no file."""
+
+    def where(field: tuple) -> str:
+        if path is None:
+            return default
+        data, locations = load_document(path)
+        if overrides:
+            data = apply_overrides(data, locations, overrides)
+        at, node = [], data
+        for part in field:
+            if isinstance(node, list) and isinstance(part, str):
+                names = [i.get("name") if isinstance(i, dict) else None for i in node]
+                part = names.index(part) if part in names else part
+            at.append(part)
+            node = node[part] if isinstance(node, (dict, list)) and _has(node, part) else None
+        return location(locations, tuple(at), str(path))
+
+    return where
+
+
+def _has(node, part) -> bool:
+    return part in node if isinstance(node, dict) else isinstance(part, int) and 0 <= part < len(node)
 
 
 def _missing_runner(name: str):

@@ -8,9 +8,10 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from hilma.spec.algorithm import BaselineAlgorithm, ControllerAlgorithm, PlannerAlgorithm, PPOSpec, RLPDSpec
-from hilma.spec.base import FieldPathError, NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Spec, added_field, tagged_union
+from hilma.spec.base import FieldPathError, NonNegFloat, NonNegInt, PositiveFloat, Spec, added_field, tagged_union
 from hilma.spec.budget import Budget
 from hilma.spec.gait import GaitSpec
+from hilma.spec.limits import MAX_EPISODES, EnvCount, Transitions
 from hilma.spec.observation import ObservationSpec
 from hilma.spec.randomization import DynamicsRandomization, RandomizationSpec
 from hilma.spec.residual import ResidualSpec
@@ -38,7 +39,7 @@ class StandStage(StageBase):
     kind: Literal["stand"] = "stand"
     name: str = Field(pattern=NAME_PATTERN)
     duration_s: PositiveFloat = 2.0
-    num_envs: PositiveInt = 4
+    num_envs: EnvCount = 4
 
 
 class ControllerStage(StageBase):
@@ -117,7 +118,7 @@ class CollectStage(StageBase):
     name: str = Field(pattern=NAME_PATTERN)
     policy: str = Field(description="Name of the train_planner stage to roll out.")
     domain: str = TRAIN_DOMAIN
-    transitions: PositiveInt = 10_000
+    transitions: Transitions = 10_000
     exploration_std: NonNegFloat = added_field(
         0.1,
         description="[choice] Std of the Gaussian noise added to the planner's deterministic actions (in [-1, 1], "
@@ -150,7 +151,7 @@ class EvaluateStage(StageBase):
     name: str = Field(pattern=NAME_PATTERN)
     policies: tuple[str, ...] = Field(min_length=1, description="Stage names whose policies are evaluated.")
     domains: tuple[str, ...] = Field(default=(TRAIN_DOMAIN,), min_length=1)
-    episodes: NonNegInt | None = Field(default=None, description="None = the suite's protocol.")
+    episodes: NonNegInt | None = Field(default=None, le=MAX_EPISODES, description="None = the suite's protocol.")
 
 
 Stage = tagged_union(StandStage, ControllerStage, PlannerStage, CollectStage, BaselineStage, EvaluateStage)

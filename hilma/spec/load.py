@@ -13,6 +13,7 @@ from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from hilma.errors import HilmaUserError
 from hilma.spec.base import FieldPathError
+from hilma.spec.yaml_guard import YamlLimitError, compose, read_yaml_text
 
 Located = dict[tuple, tuple[str, int]]  # data path -> (file, line)
 M = TypeVar("M", bound=BaseModel)
@@ -24,25 +25,19 @@ SET_SOURCE = "--set"
 
 
 def _load_yaml_located(path: Path) -> tuple[Any, Located]:
+    text = read_yaml_text(path)
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise HilmaUserError(f"{path}: file not found") from None
-    except OSError as exc:
-        raise HilmaUserError(f"{path}: cannot read: {exc.strerror}") from None
-    loader = yaml.SafeLoader(text)
-    try:
-        node = loader.get_single_node()
+        node, loader = compose(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark else 1
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise HilmaUserError(f"{path}:{line}: <yaml>: malformed YAML: {problem}") from None
-    finally:
-        loader.dispose()
+    except YamlLimitError as exc:
+        raise HilmaUserError(f"{path}:{exc.line}: <yaml>: {exc.message}") from None
+    if node is None:  # no document: nothing but blank lines and comments
+        raise HilmaUserError(f"{path}:1: <root>: the file is empty (only blank lines or comments)")
     locations: Located = {}
-    if node is None:
-        return {}, locations
     return _construct(node, (), str(path), locations, loader), locations
 
 
@@ -132,7 +127,10 @@ def load_document(path: str | Path, _seen: tuple[Path, ...] = ()) -> tuple[dict,
         raise HilmaUserError(f"{path}:1: extends: circular extends ({' -> '.join(str(p) for p in _seen)})")
     data, locations = _load_yaml_located(path)
     if not isinstance(data, dict):
-        raise HilmaUserError(f"{path}:1: <root>: a spec file must be a mapping of fields")
+        line = locations.get((), (str(path), 1))[1]
+        what = "a list" if isinstance(data, list) else "empty (null)" if data is None else f"a {type(data).__name__}"
+        raise HilmaUserError(f"{path}:{line}: <root>: a spec file must be a mapping of fields (`name: value` "
+                             f"lines), this one is {what}")
     parents = data.pop("extends", None)
     if parents is None:
         return data, locations
@@ -168,9 +166,14 @@ def apply_overrides(data: dict, locations: Located, overrides: list[str]) -> dic
             raise HilmaUserError(f"{SET_SOURCE}: {text}: expected KEY=VALUE")
         key, raw = text.split("=", 1)
         try:
-            value = yaml.safe_load(raw) if raw.strip() else ""
+            value: Any = ""
+            if raw.strip():
+                node, loader = compose(raw)
+                value = None if node is None else loader.construct_document(node)
         except yaml.YAMLError:
             raise HilmaUserError(f"{SET_SOURCE}: {key}: value {raw!r} is not valid YAML") from None
+        except YamlLimitError as exc:
+            raise HilmaUserError(f"{SET_SOURCE}: {key}: {exc.message}") from None
         parts = [p for p in key.strip().split(".") if p]
         if not parts:
             raise HilmaUserError(f"{SET_SOURCE}: {text}: empty key")
@@ -237,7 +240,8 @@ def _data_path(data: Any, loc: tuple, last_is_field: bool = False) -> tuple:
     return path
 
 
-def _where(locations: Located, path: tuple, fallback: str) -> str:
+def location(locations: Located, path: tuple, fallback: str) -> str:
+    """`FILE:LINE` of a data path, or of the nearest enclosing one that is written (`--set` for overrides)."""
     for n in range(len(path), -1, -1):
         if path[:n] in locations:
             file, line = locations[path[:n]]
@@ -274,7 +278,7 @@ def validation_lines(exc: ValidationError, data: Any, locations: Located, source
             msg = f"unknown kind {err['ctx']['tag']!r}: expected one of {err['ctx']['expected_tags']}"
         elif err["type"] == "union_tag_not_found":
             msg = "needs a `kind` field to say which one it is"
-        lines.append(f"{_where(locations, path, source)}: {dotted(path)}: {msg}")
+        lines.append(f"{location(locations, path, source)}: {dotted(path)}: {msg}")
     return lines
 
 

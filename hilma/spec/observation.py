@@ -5,13 +5,14 @@ from __future__ import annotations
 from pydantic import Field
 
 from hilma.spec.base import NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Spec
+from hilma.spec.limits import MAX_HISTORY, MAX_IMAGE_PX
 
 
 class DepthSpec(Spec):
     """Ego depth by ray casting (mj_multiRay), downsampled size from the paper (43 x 29)."""
 
-    width_px: PositiveInt = 43
-    height_px: PositiveInt = 29
+    width_px: PositiveInt = Field(default=43, le=MAX_IMAGE_PX)
+    height_px: PositiveInt = Field(default=29, le=MAX_IMAGE_PX)
     fovy_deg: PositiveFloat = 58.0
     fovx_deg: PositiveFloat = 87.0
     near_m: PositiveFloat = 0.1
@@ -33,7 +34,7 @@ class ObservationSpec(Spec):
     """Observation layout. Task-specific parts (load, ball, goal) are fixed by the task kind."""
 
     history_steps: NonNegInt = Field(
-        default=4, description="Past steps kept: (o_k..o_{k-H}, a_{k-1}..a_{k-H}) (Sec. IV-B2)."
+        default=4, le=MAX_HISTORY, description="Past steps kept: (o_k..o_{k-H}, a_{k-1}..a_{k-H}) (Sec. IV-B2)."
     )
     phase: bool = True
     privileged_critic: bool = Field(

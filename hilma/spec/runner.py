@@ -5,11 +5,12 @@ from __future__ import annotations
 from pydantic import Field
 
 from hilma.spec.base import NonNegInt, PositiveFloat, PositiveInt, Spec
+from hilma.spec.limits import MAX_THREADS
 
 
 class JobResources(Spec):
-    num_cpus: PositiveFloat = 1.0
-    num_gpus: float = Field(default=0.0, ge=0)
+    num_cpus: PositiveFloat = Field(default=1.0, le=MAX_THREADS)
+    num_gpus: float = Field(default=0.0, ge=0, le=64)
 
 
 class RunnerSpec(Spec):
@@ -17,7 +18,7 @@ class RunnerSpec(Spec):
 
     name: str = "local"
     address: str | None = Field(default=None, description="None = start an embedded Ray; else connect here.")
-    num_cpus: PositiveInt | None = Field(default=None, description="CPUs of the embedded Ray (None = all).")
+    num_cpus: PositiveInt | None = Field(default=None, le=MAX_THREADS, description="CPUs of the embedded Ray (None = all).")
     tracking_uri: str | None = Field(default=None, description="None = sqlite:///<artifacts>/mlflow.db.")
     max_retries: NonNegInt = Field(default=2, description="Ray retries of a job whose worker died.")
     resources: dict[str, JobResources] = Field(
@@ -32,7 +33,7 @@ class RunnerSpec(Spec):
     )
     object_store_memory_mb: PositiveInt = 512
     torch_threads: PositiveInt = Field(
-        default=1,
+        default=1, le=MAX_THREADS,
         description="Torch intra-op threads per job. 1: the networks are small, MuJoCo has its own thread "
         "pool, and with 2 threads on 2 busy cores a PPO minibatch step was measured 13x slower.",
     )

@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import Field
 
 from hilma.spec.base import PositiveFloat, PositiveInt, Spec
+from hilma.spec.limits import MAX_THREADS
 
 
 class SimSpec(Spec):
@@ -28,7 +29,7 @@ class SimSpec(Spec):
     ls_iterations: PositiveInt = 10
     foot_condim: Literal[1, 3, 4, 6] = 3
     floor_friction: PositiveFloat = 1.0
-    threads: PositiveInt = Field(default=2, description="Worker threads stepping the batch of envs.")
+    threads: PositiveInt = Field(default=2, le=MAX_THREADS, description="Worker threads stepping the batch of envs.")
 
     @property
     def policy_dt_s(self) -> float:

@@ -6,7 +6,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from hilma.spec.base import NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Spec, tagged_union
+from hilma.spec.base import NonNegFloat, NonNegInt, PositiveFloat, Spec, tagged_union
+from hilma.spec.limits import MAX_EPISODE_S, MAX_EPISODES, EnvCount, Episodes
 from hilma.spec.sim import SimSpec
 
 
@@ -15,11 +16,11 @@ class TrackingSuite(Spec):
 
     kind: Literal["tracking"] = "tracking"
     name: str
-    episodes: PositiveInt = 8
-    episode_length_s: PositiveFloat = 80.0
+    episodes: Episodes = 8
+    episode_length_s: PositiveFloat = Field(default=80.0, le=MAX_EPISODE_S)
     resample_interval_s: PositiveFloat = 10.0
     seed: NonNegInt = 12345
-    num_envs: PositiveInt = 8
+    num_envs: EnvCount = 8
     sim: SimSpec | None = Field(default=None, description="None = the training simulator.")
     dynamics_randomization: bool = False
 
@@ -63,10 +64,11 @@ class NavLoadSuite(Spec):
         "early 'fall' of the base planner here was an upright robot whose trunk touched a tipped load.",
     )
     motor: MotorModel = MotorModel()
-    goals_relative_to_load_m: tuple[tuple[float, float], ...] = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
-    attempts_per_goal: PositiveInt = 2
+    goals_relative_to_load_m: tuple[tuple[float, float], ...] = Field(
+        default=((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)), max_length=MAX_EPISODES)
+    attempts_per_goal: Episodes = 2
     robot_start_behind_load_m: PositiveFloat = 1.0
-    timeout_s: PositiveFloat = 60.0
+    timeout_s: PositiveFloat = Field(default=60.0, le=MAX_EPISODE_S)
     success_radius_m: PositiveFloat = 0.6
     seed: NonNegInt = 2024
 

@@ -7,6 +7,7 @@ from typing import Any, Callable, ClassVar, Literal
 from pydantic import Field, field_validator
 
 from hilma.spec.base import NonNegFloat, PositiveFloat, PositiveInt, Range, Spec, added_field, rng, tagged_union
+from hilma.spec.limits import MAX_HISTORY
 from hilma.spec.reward import RewardTerm, check_terms, merge_terms, term
 
 
@@ -139,7 +140,7 @@ class DribbleTask(TaskWithTerms):
     speed_m_s: Range = rng(0.0, 1.0)
     angle_rad: Range = rng(-3.14159, 3.14159)
     command_resample_s: PositiveFloat = 7.0
-    position_history_steps: PositiveInt = 4
+    position_history_steps: PositiveInt = Field(default=4, le=MAX_HISTORY)
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "ball_speed": term(1.0),
@@ -157,7 +158,7 @@ class StepOStoneTask(TaskWithTerms):
     stone_width_m: Range = rng(0.03, 0.05)
     stone_height_m: Range = rng(0.05, 0.10)
     stone_length_m: Range = rng(0.2, 0.5)
-    num_stones: PositiveInt = 20
+    num_stones: PositiveInt = Field(default=20, le=1_000)  # bodies in one MuJoCo scene
     course_length_m: PositiveFloat = 5.0
     forward_speed_m_s: NonNegFloat = 0.4
     rewards: dict[str, RewardTerm] = Field(

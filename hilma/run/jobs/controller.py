@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -17,7 +16,9 @@ from hilma.learn.export import export_actor
 from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
 from hilma.run.context import JobContext
 from hilma.run.store import pretrained_dirs
-from hilma.storage import atomic_write_json, load_checkpoint, read_json
+from hilma.errors import HilmaUserError
+from hilma.storage import (atomic_write_bytes, atomic_write_json, load_checkpoint, load_latest_checkpoint,
+                           read_json)
 from hilma.spec.load import spec_hash
 
 CHECKPOINT = "ppo.pt"
@@ -74,13 +75,18 @@ def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None
             continue
         if lineage_hash(spec) != mine:
             continue
-        it = int(load_checkpoint(ckpt)["iter"])
+        try:
+            it = int(load_checkpoint(ckpt)["iter"])
+        except (HilmaUserError, KeyError, TypeError, ValueError):  # another job's damaged checkpoint: not a base
+            ctx.log(f"{ckpt}: not a readable checkpoint; not continuing from it")
+            continue
         if it <= target_iterations and (best is None or it > best[0]):
             best = (it, d)
     if best is None:
         return None
     it, d = best
-    shutil.copy2(d / "checkpoints" / CHECKPOINT, ctx.checkpoint_dir / CHECKPOINT)
+    # atomically: a copy cut short would be this job's latest checkpoint, unreadable
+    atomic_write_bytes(ctx.checkpoint_dir / CHECKPOINT, (d / "checkpoints" / CHECKPOINT).read_bytes())
     progress = read_json(d / "progress.json") or {"wall_s": 0.0}
     atomic_write_json(ctx.dir / "progress.json", {**progress, "continued_from": d.name, "continued_at": it})
     ctx.log(f"continuing job {d.name} (same spec but its budget) from iteration {it}")
@@ -99,12 +105,14 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
         runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.dir / "rsl_rl"), device="cpu")
     runner.checkpoint_path = ctx.checkpoint_dir / CHECKPOINT
-    if not runner.checkpoint_path.exists():
-        continue_from_lineage(ctx, budget.iterations or 1)
+    state = load_latest_checkpoint(runner.checkpoint_path, ctx.log)
+    if state is None and continue_from_lineage(ctx, budget.iterations or 1):
+        state = load_checkpoint(runner.checkpoint_path)
     progress_path = ctx.dir / "progress.json"
-    progress = read_json(progress_path) or {"wall_s": 0.0}
-    if runner.checkpoint_path.exists():
-        runner.load(str(runner.checkpoint_path))
+    # Training time so far belongs to the checkpoint: none (or none readable) means from scratch.
+    progress = (read_json(progress_path) if state is not None else None) or {"wall_s": 0.0}
+    if state is not None:
+        runner.load_state(state)
         ctx.log(f"resuming from checkpoint at iteration {runner.current_learning_iteration}")
     total = budget.iterations or 1
     samples_per_it = alg.num_steps_per_env * env.num_envs

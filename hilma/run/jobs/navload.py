@@ -34,7 +34,8 @@ from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
 from hilma.spec.suite import NavLoadSuite
 from hilma.spec.task import NavLoadTask
-from hilma.storage import atomic_torch_save, atomic_write_bytes, atomic_write_json, load_checkpoint, read_json
+from hilma.storage import (atomic_torch_save, atomic_write_bytes, atomic_write_json, load_checkpoint,
+                           load_latest_checkpoint, read_json)
 
 PLANNER_FILE = "policy/planner.pt"
 PRIOR_FILE = "prior_data.pt"
@@ -108,6 +109,21 @@ def load_planner(job_dir: Path):
     return act, spec
 
 
+def load_prior_data(path: Path, collect_stage: str) -> dict:
+    """The replay buffer a collect job wrote, or one line naming the file and the stage that rewrites it."""
+    redo = f"run the experiment again with --rerun {collect_stage}"
+    try:
+        state = load_checkpoint(path)
+    except HilmaUserError:
+        raise HilmaUserError(f"{path}: the prior data of collect stage {collect_stage!r} is not readable (a "
+                             f"damaged file?); {redo}") from None
+    problem = ReplayBuffer.state_problem(state)
+    if problem:
+        raise HilmaUserError(f"{path}: the prior data of collect stage {collect_stage!r} is not a replay buffer "
+                             f"({problem}); {redo}")
+    return state
+
+
 # ---------------------------------------------------------------- train_planner
 
 
@@ -141,7 +157,7 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
     online = ReplayBuffer(min(alg.buffer_size, total * env.num_envs + 1), env.obs_dim, env.act_dim)
     gen = torch.Generator().manual_seed(ctx.seed + 11)
     if rlpd:
-        prior_state = load_checkpoint(Path(ctx.inputs[stage.prior_data]["dir"]) / PRIOR_FILE)
+        prior_state = load_prior_data(Path(ctx.inputs[stage.prior_data]["dir"]) / PRIOR_FILE, stage.prior_data)
         prior_obs_dim = int(prior_state["obs"].shape[1])
         if prior_obs_dim != env.obs_dim:
             raise HilmaUserError(f"job {stage.name!r}: its prior data ({stage.prior_data}) has {prior_obs_dim}-dim "
@@ -161,8 +177,8 @@ def _train_planner(ctx: JobContext, env, controller: dict) -> dict[str, Any]:
     ckpt_path = ctx.checkpoint_dir / "planner.pt"
     step, stats = 0, {"episodes": 0, "successes": 0, "returns": [], "wall_s": 0.0}
     prior_done = False
-    if ckpt_path.exists():
-        ck = load_checkpoint(ckpt_path)
+    ck = load_latest_checkpoint(ckpt_path, ctx.log)
+    if ck is not None:
         agent.load_state_dict(ck["agent"])
         online.load_state_dict(ck["online"])
         step = int(ck["step"])
@@ -271,8 +287,8 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     buffer = ReplayBuffer(stage.transitions, env.obs_dim, env.act_dim)
     ckpt = ctx.checkpoint_dir / "collect.pt"
     episodes, successes, falls = 0, 0, 0
-    if ckpt.exists():
-        state = load_checkpoint(ckpt)
+    state = load_latest_checkpoint(ckpt, ctx.log)
+    if state is not None:
         if "buffer" not in state:  # written before the counts were kept: the transitions alone
             state = {"buffer": state, "counts": (0, 0, 0)}
         buffer.load_state_dict(state["buffer"])

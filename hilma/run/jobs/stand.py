@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from hilma.run.context import JobContext
-from hilma.storage import atomic_torch_save, load_checkpoint
+from hilma.storage import atomic_torch_save, load_latest_checkpoint
 from hilma.sim.scene import build_scene, home_state
 
 CHUNK_S = 0.5  # checkpoint cadence in simulated seconds
@@ -26,8 +26,8 @@ def run_stand_job(ctx: JobContext) -> dict[str, Any]:
     chunk = max(1, int(round(CHUNK_S / sim.timestep_s)))
     ckpt_path = ctx.checkpoint_dir / "stand.pt"
     step, heights = 0, []
-    if ckpt_path.exists():
-        ck = load_checkpoint(ckpt_path)
+    ck = load_latest_checkpoint(ckpt_path, ctx.log)
+    if ck is not None:
         step = int(ck["step"])
         heights = ck["heights"].tolist()
         for d, qp, qv in zip(datas, ck["qpos"].numpy(), ck["qvel"].numpy()):
