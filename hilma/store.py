@@ -6,7 +6,6 @@ It sits below both `eval/` and `run/`: evaluations find policies here, jobs writ
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from hilma.errors import HilmaUserError
 from hilma.spec.catalog import PROJECT_ROOT
 from hilma.spec.job import JobSpec
-from hilma.storage import atomic_write_json, read_json
+from hilma.storage import atomic_write_json, read_json, set_aside
 
 PRETRAINED_ROOT = PROJECT_ROOT / "artifacts" / "pretrained"  # shipped policies, committed with the code
 RESULT_FILE = "result.json"
@@ -150,13 +149,16 @@ class ArtifactStore:
         src = self.job_dir(job_hash)
         if read_result(src) is None:
             return None  # nothing, or a killed job: its checkpoints are what a rerun resumes from
-        stem = f"{job_hash}.replaced-{time.strftime('%Y%m%dT%H%M%S')}"
-        dst, n = src.with_name(stem), 1
-        while dst.exists():  # two reruns within one second keep both folders
-            n += 1
-            dst = src.with_name(f"{stem}-{n}")
-        src.rename(dst)
-        return dst
+        return set_aside(src, "replaced")  # two reruns within one second keep both folders
+
+    def set_aside_unreadable_result(self, job_hash: str) -> Path | None:
+        """Rename a result.json that is not a JSON object (damaged after its atomic write: a full disk, a copy
+        cut short) to `result.json.corrupt-<time>`: the job then counts as not completed and runs again,
+        resuming from its checkpoints. None if the result is readable or absent."""
+        path = self.job_dir(job_hash) / RESULT_FILE
+        if not path.is_file() or isinstance(read_json(path), dict):
+            return None
+        return set_aside(path, "corrupt")
 
     def write_result(self, result: JobResult) -> None:
         atomic_write_json(self.job_dir(result.hash) / RESULT_FILE, result.dump())

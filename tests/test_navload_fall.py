@@ -14,8 +14,7 @@ import torch
 from conftest import ROOT, SPECS
 from hilma.envs.frames import quat_to_rpy
 from hilma.envs.navload import Episode, NavLoadEnv
-from hilma.spec.observation import NoiseSpec, ObservationSpec
-from hilma.spec.task import NavLoadTask
+from hilma.spec.observation import NoiseSpec
 
 CONTROLLER = ROOT / "artifacts" / "pretrained" / "go1_trot"
 ZERO = np.zeros((2, 17))  # mid-range residuals and command
@@ -31,19 +30,20 @@ def factory():
     the controller's observation noise off: the noise draws share one RNG across envs, so without it an env's
     trajectory depends on the other envs' resets only through physics (none) and the test can demand bit-equality."""
     from hilma.compile import compile_experiment
-    from hilma.eval.policy_ref import controller_stage, load_policy
-    from hilma.run.jobs.navload import domain_for, env_factory
+    from hilma.envs.navload import NavLoadDomain, make_navload_env
+    from hilma.eval.policy_ref import load_controller
     from hilma.spec.catalog import load_experiment
 
     torch.set_num_threads(1)
     exp, suites = load_experiment(SPECS / "navload_rlpd.yaml")
     spec = compile_experiment(exp, suites).job("base_planner").spec
-    task = NavLoadTask.model_validate(spec["stage"]["task"])
-    make = env_factory(spec, CONTROLLER, domain_for(spec, "train", task), task,
-                       ObservationSpec.model_validate(spec["stage"]["observation"]))
-    quiet = controller_stage(load_policy(str(CONTROLLER))[1].spec).observation.model_copy(
+    task = spec.stage.task
+    policy, controller = load_controller(CONTROLLER)
+    quiet = controller.stage.observation.model_copy(
         update={"noise": NoiseSpec(attitude_rad=0, ang_vel_rad_s=0, joint_pos_rad=0, joint_vel_rad_s=0)})
-    return partial(make.func, *make.args, **{**make.keywords, "controller_observation": quiet})
+    controller = controller.model_copy(update={"stage": controller.stage.model_copy(update={"observation": quiet})})
+    return partial(make_navload_env, spec=spec, controller=(policy, controller),
+                   domain=NavLoadDomain.named("train", spec, task), task=task, observation=spec.stage.observation)
 
 
 def record_controller_steps(env: NavLoadEnv) -> list[dict]:
@@ -143,7 +143,7 @@ def test_trunk_contact_is_a_fall_only_where_the_domain_says_so(factory, is_fall)
         assert env.ctrl.sim.qpos[0, env.load_qpos + 2] > 0.3  # the load still lies on the robot
 
 
-def test_a_fall_counts_as_no_success_in_the_protocol(factory):
+def test_a_fall_counts_as_no_success_in_the_protocol(factory, monkeypatch):
     """Both attempts start with the load already in the goal disc; attempt 0's robot is tipped over before its
     first step. The env still reports success for it (the restarted episode's load is in the disc), but a fall
     is no success: 1 of 2."""
@@ -164,8 +164,8 @@ def test_a_fall_counts_as_no_success_in_the_protocol(factory):
             return out
 
     suite = NavLoadSuite(name="at_goal", goals_relative_to_load_m=((0.0, 0.0),), attempts_per_goal=2)
-    make = partial(TippedAtStart, *factory.args, **factory.keywords)
-    result = run_protocol(make, lambda obs: np.zeros((len(obs), 17), dtype=np.float32), suite, "zero", "train")
+    monkeypatch.setattr("hilma.envs.navload.NavLoadEnv", TippedAtStart)  # what the env factory builds
+    result = run_protocol(factory, lambda obs: np.zeros((len(obs), 17), dtype=np.float32), suite, "zero", "train")
     info = TippedAtStart.seen[0]
     assert len(TippedAtStart.seen) == 1  # both attempts ended on the first step
     assert info["success"].tolist() == [True, True] and info["fell"].tolist() == [True, False]

@@ -12,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 
 from conftest import SPECS, hilma
 from hilma.compile import compile_experiment

@@ -8,7 +8,8 @@ from typing import Any
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from hilma.storage import atomic_torch_save, load_checkpoint
+from hilma.errors import HilmaUserError
+from hilma.storage import atomic_torch_save, load_checkpoint, set_aside
 from hilma.tracking import MlflowLogWriter
 from hilma.spec.algorithm import PPOSpec
 
@@ -52,14 +53,29 @@ def checkpoint_iteration(path: Path) -> int:
     return int(path.stem.split("_")[1]) + 1
 
 
-def latest_checkpoint(directory: Path) -> Path | None:
-    """The checkpoint with the most iterations done in `directory` (rsl-rl's model_*.pt, or a legacy ppo.pt)."""
+def checkpoints(directory: Path) -> list[Path]:
+    """The checkpoints in `directory`, most iterations done first (rsl-rl's model_*.pt, then a legacy ppo.pt)."""
     directory = Path(directory)
-    models = sorted(directory.glob("model_*.pt"), key=checkpoint_iteration)
-    if models:
-        return models[-1]
-    legacy = directory / LEGACY_CHECKPOINT
-    return legacy if legacy.exists() else None
+    found = sorted(directory.glob("model_*.pt"), key=checkpoint_iteration, reverse=True)
+    return found + ([directory / LEGACY_CHECKPOINT] if (directory / LEGACY_CHECKPOINT).exists() else [])
+
+
+def latest_checkpoint(directory: Path) -> Path | None:
+    found = checkpoints(directory)
+    return found[0] if found else None
+
+
+def load_latest_checkpoint(directory: Path, log) -> tuple[Path, dict] | None:
+    """The newest readable checkpoint in `directory` and its state; an unreadable one (truncated by a kill or a
+    full disk) is set aside as NAME.corrupt-TIME with one line, and the one before it is used. None if none is
+    readable: training starts over, with nothing deleted."""
+    for path in checkpoints(directory):
+        try:
+            return path, load_checkpoint(path)
+        except HilmaUserError:
+            aside = set_aside(path, "corrupt")
+            log(f"{path}: unreadable checkpoint, set aside as {aside.name}; trying the one before it")
+    return None
 
 
 class HilmaOnPolicyRunner(OnPolicyRunner):
@@ -72,6 +88,7 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
     def save(self, path: str, infos: dict | None = None) -> None:
         state = self.alg.save()
         state["iter"] = self.current_learning_iteration  # rsl-rl's: the iteration just finished (0-based)
+        state["iterations_done"] = self.current_learning_iteration + 1
         state["torch_rng"] = torch.get_rng_state()
         path = Path(path)
         atomic_torch_save(state, path)
@@ -82,12 +99,13 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
             self.on_checkpoint(self.current_learning_iteration + 1)
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location=None) -> dict:
-        """Restore a checkpoint; `learn` then goes on with the next iteration."""
-        path = Path(path)
-        state = load_checkpoint(path)
+        return self.load_state(load_checkpoint(Path(path)), load_cfg, strict)
+
+    def load_state(self, state: dict, load_cfg: dict | None = None, strict: bool = True) -> dict:
+        """Resume from a checkpoint already read (e.g. by hilma.storage.load_latest_checkpoint)."""
         self.alg.load(state, load_cfg, strict)
-        done = int(state["iter"]) if path.name == LEGACY_CHECKPOINT else int(state["iter"]) + 1
-        self.current_learning_iteration = done
+        # `learn` goes on with the next iteration; a legacy ppo.pt's "iter" counted iterations done.
+        self.current_learning_iteration = int(state.get("iterations_done", state["iter"]))
         if "torch_rng" in state:
             torch.set_rng_state(state["torch_rng"])
         return {}

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -14,12 +13,13 @@ from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.eval.controller import METRIC_KEYS, evaluate_controller, write_report
 from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
 from hilma.learn.export import export_actor
-from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, checkpoint_iteration, latest_checkpoint, train_config
+from hilma.errors import HilmaUserError
+from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, latest_checkpoint, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
 from hilma.spec.hashing import lineage_hash
 from hilma.spec.suite import TrackingSuite
 from hilma.store import CHECKPOINT_DIR, pretrained_dirs, read_job_spec
-from hilma.storage import atomic_write_json, read_json
+from hilma.storage import atomic_write_bytes, atomic_write_json, load_checkpoint, read_json
 
 
 def make_env(ctx: JobContext, num_envs: int | None = None) -> ControllerEnv:
@@ -44,12 +44,13 @@ def policy_contract(env: ControllerEnv, stage) -> dict[str, Any]:
     }
 
 
-def _iterations_done(checkpoint: Path) -> int:
-    if checkpoint.name.startswith("model_"):
-        return checkpoint_iteration(checkpoint)
-    from hilma.storage import load_checkpoint
-
-    return int(load_checkpoint(checkpoint)["iter"])  # a legacy ppo.pt counts iterations done
+def _iterations_done(checkpoint: Path) -> int | None:
+    """Iterations done in another job's checkpoint; None if it is not readable (not a base to continue)."""
+    try:
+        state = load_checkpoint(checkpoint)
+        return int(state.get("iterations_done", state["iter"]))  # a legacy ppo.pt's "iter" counts them
+    except (HilmaUserError, KeyError, TypeError, ValueError, AttributeError):
+        return None
 
 
 def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None:
@@ -67,12 +68,16 @@ def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None
         if spec.kind != "train_controller" or lineage_hash(spec) != mine:
             continue
         it = _iterations_done(ckpt)
+        if it is None:
+            ctx.log(f"{ckpt}: not a readable checkpoint; not continuing from it")
+            continue
         if it <= target_iterations and (best is None or it > best[0]):
             best = (it, d, ckpt)
     if best is None:
         return None
     it, d, ckpt = best
-    shutil.copy2(ckpt, ctx.checkpoint_dir / ckpt.name)
+    # atomically: a copy cut short would be this job's latest checkpoint, unreadable
+    atomic_write_bytes(ctx.checkpoint_dir / ckpt.name, ckpt.read_bytes())
     progress = read_json(d / "progress.json") or {"wall_s": 0.0}
     atomic_write_json(ctx.dir / "progress.json", {**progress, "continued_from": d.name, "continued_at": it})
     ctx.log(f"continuing job {d.name} (same spec but its budget) from iteration {it}")
@@ -91,14 +96,15 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
         runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.checkpoint_dir), device="cpu")
     total = budget.iterations or 1
-    if latest_checkpoint(ctx.checkpoint_dir) is None:
-        continue_from_lineage(ctx, total)
+    found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
+    if found is None and continue_from_lineage(ctx, total):
+        found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
     progress_path = ctx.dir / "progress.json"
-    progress = read_json(progress_path) or {"wall_s": 0.0}
-    checkpoint = latest_checkpoint(ctx.checkpoint_dir)
-    if checkpoint is not None:
-        runner.load(str(checkpoint))
-        ctx.log(f"resuming from checkpoint at iteration {runner.current_learning_iteration}")
+    # Training time so far belongs to the checkpoint: none (or none readable) means from scratch.
+    progress = (read_json(progress_path) if found is not None else None) or {"wall_s": 0.0}
+    if found is not None:
+        runner.load_state(found[1])
+        ctx.log(f"resuming from {found[0].name} at iteration {runner.current_learning_iteration}")
     samples_per_it = alg.num_steps_per_env * env.num_envs
     clock = {"t": time.time(), "it": runner.current_learning_iteration}
     stopped_by = "iterations"

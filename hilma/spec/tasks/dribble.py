@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import Field
 
 from hilma.spec.base import PositiveFloat, PositiveInt, Range, rng
+from hilma.spec.limits import MAX_HISTORY
 from hilma.spec.reward import RewardTerm, term
 from hilma.spec.tasks.base import TaskWithTerms
 
@@ -23,7 +24,7 @@ class DribbleTask(TaskWithTerms):
     speed_m_s: Range = rng(0.0, 1.0)
     angle_rad: Range = rng(-3.14159, 3.14159)
     command_resample_s: PositiveFloat = 7.0
-    position_history_steps: PositiveInt = 4
+    position_history_steps: PositiveInt = Field(default=4, le=MAX_HISTORY)
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "ball_speed": term(1.0),

@@ -19,7 +19,7 @@ class StepOStoneTask(TaskWithTerms):
     stone_width_m: Range = rng(0.03, 0.05)
     stone_height_m: Range = rng(0.05, 0.10)
     stone_length_m: Range = rng(0.2, 0.5)
-    num_stones: PositiveInt = 20
+    num_stones: PositiveInt = Field(default=20, le=1_000)  # bodies in one MuJoCo scene
     course_length_m: PositiveFloat = 5.0
     forward_speed_m_s: NonNegFloat = 0.4
     rewards: dict[str, RewardTerm] = Field(
