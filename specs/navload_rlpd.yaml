@@ -14,7 +14,11 @@ stages:
     # [choice] episode_length_s 20 (task default 30): a push takes 2-25 s, and shorter episodes give the
     # same budget more starts (5,704 episodes instead of 3,904). Measured at this budget: 100% vs 75% in the
     # training sim, 58% vs 43% of training episodes ending in the goal (BENCHMARKS.md, "NavLoad trials").
-    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0}
+    # [choice] near_goal (weight 1, sigma 0.2 m): exp(-(d / sigma)^2) every planner step, so the load is
+    # brought to the goal's centre and left there; the paper's move_load and close_load alone pay for the way
+    # to the goal, and a policy that pushes the load through the goal loses nothing until it has passed it.
+    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
+           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
     # [choice] Action latency of 0-10 ms per episode in the training sim, nothing else randomised (gazebo-like
     # has 20 ms): some of the target's latency while the base keeps its training-sim success (100%; 0-20 ms:
     # 37.5%; BENCHMARKS.md, "Training-sim randomization for the base planner"). On the gazebo-like suite this
@@ -34,17 +38,16 @@ stages:
   - name: collect
     kind: collect
     policy: base_planner
-    domain: gazebo-like
+    # RLPD's target domain: real-like stands for the paper's real robot (Table I's sim-to-sim rows are zero-shot).
+    domain: real-like
     transitions: 10000
-    # [choice] Attempts end when the load reaches the goal, as Table I's (and a real robot's) do: otherwise
-    # the base pushes the load on past the goal and much of the prior data follows a success; with it 150 of
-    # the collection's 234 attempts end in the goal (BENCHMARKS.md, "RLPD on the fixed gazebo-like suite").
-    end_on_success: true
   - name: rlpd_planner
     kind: train_planner
     controller: controller
-    # Observes what the prior data holds; its online attempts end at the goal as the collection's do.
-    task: {kind: navload, robot_frame_obs: true, end_on_success: true}
+    # The base's task, so its reward is the prior data's (episodes that end at the goal disc's rim would
+    # teach the rim).
+    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
+           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
     # RLPD starts from prior data, so it learns from its first online step (no random warm-up).
     # [choice] bc_weight 1.0 (TD3+BC's form; its alpha 2.5 is 0.4): a behaviour-cloning term keeps the new
     # policy near the actions its critic has seen (without it they ended 0.3-0.9 of the [-1, 1] range from
@@ -54,12 +57,13 @@ stages:
     # suite".
     algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01,
                 bc_weight: 1.0}
-    domain: gazebo-like
+    domain: real-like
     prior_data: collect
     budget: {num_envs: 1, env_steps: 1000, checkpoint_every: 250}
   - name: evaluate
     kind: evaluate
     policies: [base_planner, rlpd_planner]
-    # gazebo-like is Table I's protocol (8 attempts); gazebo-like-24 is the same physics with 24 attempts,
-    # a tighter estimate (see specs/suites/gazebo-like-24.yaml).
-    domains: [train, gazebo-like, gazebo-like-24]
+    # Sim-to-sim (every method zero-shot, Table I): gazebo-like (its 8 attempts), gazebo-like-24 (the same
+    # physics, 24 attempts, a tighter estimate), gazebo-like-wide (goals in 8 directions). Target domain:
+    # real-like, where rlpd_planner was trained (the paper's real-world rows).
+    domains: [train, gazebo-like, gazebo-like-24, gazebo-like-wide, real-like]

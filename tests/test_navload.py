@@ -179,11 +179,13 @@ def _load_speed_after_drops(suite, seconds: float = 4.0) -> np.ndarray:
 
 
 def test_gazebo_like_load_comes_to_rest():
-    """A dropped load must settle: at impratio 10 this physics kept it bouncing at metres per second."""
+    """A dropped load must settle. With the solver's warmstart carried (plain MuJoCo stepping) it does at the
+    suite's impratio; started cold at every physics step, the same physics keeps it moving."""
     suite = load_suite("gazebo-like")
-    assert _load_speed_after_drops(suite).max() < 0.05
-    unstable = suite.model_copy(update={"sim": suite.sim.model_copy(update={"impratio": 10.0})})
-    assert _load_speed_after_drops(unstable).max() > 0.5  # the check can fail
+    assert suite.sim.impratio == 10.0 and suite.sim.warmstart == "carried"
+    assert _load_speed_after_drops(suite).max() < 0.02  # the protocol's "at rest"
+    cold = suite.model_copy(update={"sim": suite.sim.model_copy(update={"warmstart": "cold"})})
+    assert _load_speed_after_drops(cold).max() > 0.3  # the check can fail
 
 
 def test_protocol_is_table_one():

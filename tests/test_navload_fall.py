@@ -145,8 +145,8 @@ def test_trunk_contact_is_a_fall_only_where_the_domain_says_so(factory, is_fall)
 
 def test_a_fall_counts_as_no_success_in_the_protocol(factory, monkeypatch):
     """Both attempts start with the load already in the goal disc; attempt 0's robot is tipped over before its
-    first step. The env still reports success for it (the restarted episode's load is in the disc), but a fall
-    is no success: 1 of 2."""
+    first step. Its measures freeze at the fall (the restarted episode's load, also in the disc, does not count),
+    and a fall is no success: 1 of 2. Attempt 1 goes on until its load has been at rest for rest_s."""
     from hilma.eval.navload import run_protocol
     from hilma.spec.suite import NavLoadSuite
 
@@ -167,9 +167,11 @@ def test_a_fall_counts_as_no_success_in_the_protocol(factory, monkeypatch):
     monkeypatch.setattr("hilma.envs.navload.NavLoadEnv", TippedAtStart)  # what the env factory builds
     result = run_protocol(factory, lambda obs: np.zeros((len(obs), 17), dtype=np.float32), suite, "zero", "train")
     info = TippedAtStart.seen[0]
-    assert len(TippedAtStart.seen) == 1  # both attempts ended on the first step
-    assert info["success"].tolist() == [True, True] and info["fell"].tolist() == [True, False]
+    assert info["fell"].tolist() == [True, False] and info["entered"].tolist() == [False, True]
     rows = result["episodes"]
     assert [(r["attempt"], r["fell"], r["success"]) for r in rows] == [(0, True, False), (1, False, True)]
-    assert result["success_rate"] == 0.5
+    assert rows[0]["end_time_s"] == round(float(info["elapsed_s"][0]), 2)  # ended on the first planner step
+    assert rows[1]["time_s"] == 0.02 and rows[1]["at_rest"] and rows[1]["end_time_s"] >= suite.rest_s
+    assert len(TippedAtStart.seen) > 1  # attempt 1 ran on until its load was at rest
+    assert result["success_rate"] == 0.5 and result["falls"] == 1
     assert result["avg_time_s"] == rows[1]["time_s"]  # the fallen attempt's time is not averaged in

@@ -13,6 +13,7 @@ from tensordict import TensorDict
 from hilma.compile import spaces
 from hilma.envs import locomotion_terms as terms
 from hilma.envs.frames import YawFrame, quat_to_rpy, world_to_footprint, wrap_angle
+from hilma.errors import NotImplementedInHilma
 from hilma.gait.bezier import FootReferences, pair_params_to_legs
 from hilma.gait.cpg import gait_phase
 from hilma.gait.go1 import NEUTRAL_FOOT_XY
@@ -99,8 +100,12 @@ class ControllerEnv(VecEnv):
                 kp=robot.kp_nm_per_rad, kd=robot.kd_nms_per_rad,
                 torque_limit=np.asarray(robot.torque_limit_nm) * cfg.stall_torque_scale,
                 zero_torque_speed=cfg.zero_torque_speed_rad_s,
-                joint_qpos=self.index.joint_qpos, joint_dof=self.index.joint_dof, base_body=robot.base_body)
+                joint_qpos=self.index.joint_qpos, joint_dof=self.index.joint_dof, base_body=robot.base_body,
+                warmstart=sim.warmstart)
         else:
+            if sim.warmstart != "cold":
+                raise NotImplementedInHilma("sim.warmstart: carried is built for explicit PD (the gazebo-like "
+                                            "suites) only; the training sim steps a policy step per batched call")
             self.sim = BatchedSim(self.model, n, threads=sim.threads, seed=cfg.seed, per_env_models=per_env,
                                   base_body=robot.base_body)
         self.latency_steps = int(round(cfg.latency_s / sim.timestep_s))

@@ -48,6 +48,7 @@ class NavLoadDomain:
     noise_near_std_m: float = 0.0
     noise_near_radius_m: float = 0.6
     trunk_contact_is_fall: bool = True  # the controller's base_contact termination (training: as trained)
+    load_solref: tuple[float, float] | None = None  # the load's contact stiffness (None: MuJoCo's default)
 
     @classmethod
     def training(cls, sim: SimSpec, task: NavLoadTask) -> "NavLoadDomain":
@@ -69,13 +70,13 @@ class NavLoadDomain:
                    stall_torque_scale=m.stall_torque_scale, latency_s=suite.action_latency_s,
                    noise_far_std_m=suite.position_noise.far_std_m, noise_near_std_m=suite.position_noise.near_std_m,
                    noise_near_radius_m=suite.position_noise.near_radius_m,
-                   trunk_contact_is_fall=suite.trunk_contact_is_fall)
+                   trunk_contact_is_fall=suite.trunk_contact_is_fall, load_solref=suite.load_solref)
 
     def load_object(self) -> SceneObject:
         half = tuple(x / 2 for x in self.load_size_m)
         return SceneObject(name=LOAD, shape="chamfered_box" if self.load_chamfer else "box", size=half,
                            mass=self.load_mass_kg, pos=(1.0, 0.0, half[2] + 0.001), friction=self.load_friction,
-                           rgba=(0.8, 0.45, 0.2, 1.0))
+                           rgba=(0.8, 0.45, 0.2, 1.0), solref=self.load_solref)
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,8 @@ class NavLoadEnv:
                  controller_policy: Callable[[torch.Tensor], torch.Tensor],
                  domain: NavLoadDomain, num_envs: int = 1, seed: int = 0,
                  randomization: RandomizationSpec | None = None, episode_length_s: float | None = None,
-                 terminate_on_success: bool = False, success_radius_m: float | None = None,
+                 success_radius_m: float | None = None, end_at_rest: bool = False,
+                 rest_speed_m_s: float = 0.02, rest_s: float = 1.0,
                  episodes: list[Episode] | None = None):
         self.task, self.domain = task, domain
         self.num_envs = n = num_envs
@@ -103,7 +105,9 @@ class NavLoadEnv:
         self.policy = controller_policy
         self.episodes = episodes  # fixed starts (evaluation protocol); None = sample from the task
         self.next_episode = 0
-        self.terminate_on_success = terminate_on_success
+        # The evaluation protocol's attempts end (terminated) once the load, having entered the success disc, has
+        # been at rest (speed < rest_speed_m_s for rest_s); training episodes run to their length.
+        self.end_at_rest, self.rest_speed, self.rest_s = end_at_rest, rest_speed_m_s, rest_s
         self.success_radius = success_radius_m if success_radius_m is not None else task.success_radius_m
         if randomization is None:  # a fixed domain: evaluation, collection, or a target domain
             randomization = PLANNER_RANDOMIZATION
@@ -120,6 +124,7 @@ class NavLoadEnv:
         m = self.ctrl.model
         jid = m.joint(f"{LOAD}_root").id
         self.load_qpos = int(m.jnt_qposadr[jid])
+        self.load_dof = int(m.jnt_dofadr[jid])
         self.res_low, self.res_high = np.asarray(residual.lows()), np.asarray(residual.highs())
         self.cmd_low, self.cmd_high = self.ctrl.cmd_low, self.ctrl.cmd_high
         self.obs_layout = spaces.planner_obs_layout(task, observation)
@@ -134,6 +139,14 @@ class NavLoadEnv:
         self.elapsed_s = np.zeros(n)
         self.prev_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
+        # Per episode, updated every controller step (frozen at a fall, whose step resets the robot): the load's
+        # distance to the goal, path length, time at rest, and whether / when it entered the success disc.
+        self.final_dist = np.zeros(n)
+        self.path_len = np.zeros(n)
+        self.rest_time = np.zeros(n)
+        self.entered = np.zeros(n, dtype=bool)
+        self.entry_time = np.full(n, np.nan)
+        self._last_load_xy = np.zeros((n, 2))
         self.recorded_qpos: list[np.ndarray] | None = None  # set to [] to record env 0 at the controller rate
         self.reset()
 
@@ -187,6 +200,30 @@ class NavLoadEnv:
         self.steps[ids] = 0
         self.elapsed_s[ids] = 0.0
         self.prev_dist[ids] = self.load_goal_dist()[ids]
+        self.final_dist[ids] = self.prev_dist[ids]
+        self.path_len[ids] = 0.0
+        self.rest_time[ids] = 0.0
+        self.entered[ids] = False
+        self.entry_time[ids] = np.nan
+        self._last_load_xy[ids] = self.load_xy()[ids]
+
+    def load_speed(self) -> np.ndarray:
+        """Linear speed of the load's centre (m/s)."""
+        return np.linalg.norm(self.ctrl.sim.qvel[:, self.load_dof:self.load_dof + 3], axis=1)
+
+    def _track(self, live: np.ndarray) -> None:
+        """After a controller step: update the episode's load measures of the envs still in their episode."""
+        xy = self.load_xy()
+        dist = np.linalg.norm(xy - self.goal, axis=1)
+        moved = np.linalg.norm(xy - self._last_load_xy, axis=1)
+        still = self.load_speed() < self.rest_speed
+        self.path_len = np.where(live, self.path_len + moved, self.path_len)
+        self.rest_time = np.where(live, np.where(still, self.rest_time + self.dt_ctrl, 0.0), self.rest_time)
+        self.final_dist = np.where(live, dist, self.final_dist)
+        newly = live & ~self.entered & (dist <= self.success_radius)
+        self.entry_time[newly] = self.elapsed_s[newly]
+        self.entered |= newly
+        self._last_load_xy = np.where(live[:, None], xy, self._last_load_xy)
 
     # ------------------------------------------------------------------ readout
 
@@ -254,8 +291,10 @@ class NavLoadEnv:
             if done.any():
                 self.ctrl.set_goals(pairs, cmd)  # a controller auto-reset resampled goals: keep the planner's
                 obs = self.ctrl.get_observations()  # the step's observation holds the resampled ones
+            live = ~fell & ~(done & ~extras["time_outs"].numpy().astype(bool))
             fell |= done & ~extras["time_outs"].numpy().astype(bool)
             self.elapsed_s += self.dt_ctrl
+            self._track(live)
             new_swing = (self.ctrl.is_swing & ~start_swing).any(axis=1)
             if k > 0 and new_swing.all():
                 break
@@ -271,11 +310,14 @@ class NavLoadEnv:
             reward += parts[name]
         reward[fell] = 0.0  # the controller reset these envs mid-step: the distances jumped
         success = terms.success(dist, self.success_radius)
-        terminated = fell | (success & self.terminate_on_success)
+        at_rest = self.rest_time >= self.rest_s
+        terminated = fell | (self.end_at_rest & self.entered & at_rest)
         truncated = ~terminated & ((self.steps >= self.max_planner_steps) | (success & self.task.end_on_success))
         self.prev_dist = dist.copy()  # _start() rewrites prev_dist of reset envs in place
         info = {"success": success, "fell": fell, "elapsed_s": self.elapsed_s.copy(), "reward_terms": parts,
-                "load_goal_dist": dist}
+                "load_goal_dist": dist, "final_dist": self.final_dist.copy(), "at_rest": at_rest,
+                "entered": self.entered.copy(), "entry_time_s": self.entry_time.copy(),
+                "path_len_m": self.path_len.copy()}
         done = terminated | truncated
         final_obs = self.observe()
         info["final_obs"] = final_obs

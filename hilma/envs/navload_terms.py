@@ -24,7 +24,13 @@ def close_load(s: NavLoadState, sigma_per_m: float) -> np.ndarray:
     return np.exp(-sigma_per_m * s.robot_load_dist)
 
 
-REWARD_TERMS = {f.__name__: f for f in (move_load, close_load)}
+def near_goal(s: NavLoadState, sigma_m: float) -> np.ndarray:
+    """exp(-(d_k / sigma)^2): the load is at the goal, not on the way to it. Paid every planner step, so it
+    pays to bring the load to the centre and leave it there rather than push it through the goal."""
+    return np.exp(-np.square(s.load_goal_dist / sigma_m))
+
+
+REWARD_TERMS = {f.__name__: f for f in (move_load, close_load, near_goal)}
 
 
 def success(load_goal_dist: np.ndarray, radius_m: float) -> np.ndarray:

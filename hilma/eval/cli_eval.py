@@ -85,7 +85,7 @@ def _planner_refs_of_latest_run(store: ArtifactStore) -> list[tuple[str, JobResu
 
 
 def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots, smoke: bool) -> dict[str, Any]:
-    from hilma.eval.navload import plot_paths, results_table
+    from hilma.eval.navload import plot_paths, precision_table, results_table
     from hilma.eval.policy_ref import resolve_planner_ref
     from hilma.registry import planner_task_for_suite
 
@@ -102,7 +102,8 @@ def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots
             plot_paths(out, Path(plots) / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}_{suite.name}.png",
                        suite.success_radius_m)
         results.append(out)
-    return {"suite": suite.name, "smoke": smoke, "results": results, "table": results_table(results)[0]}
+    return {"suite": suite.name, "smoke": smoke, "results": results,
+            "table": results_table(results)[0] + "\n" + precision_table(results)}
 
 
 def track_evaluation(out: dict[str, Any], artifacts: Path, tracking_uri: str | None,

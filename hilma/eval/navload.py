@@ -11,6 +11,7 @@ from functools import partial
 
 from hilma.envs.navload import Episode, NavLoadDomain, NavLoadEnv, make_navload_env
 from hilma.eval.policy_ref import controller_of, load_controller
+from hilma.eval.stats import wilson_interval
 from hilma.learn.planner_policy import load_planner
 from hilma.spec.experiment import TRAIN_DOMAIN
 from hilma.spec.suite import NavLoadSuite
@@ -27,35 +28,43 @@ def protocol_episodes(suite: NavLoadSuite) -> list[tuple[Episode, int, int]]:
     return out
 
 
-GOAL_NAMES = {(1.0, 0.0): "front", (-1.0, 0.0): "behind", (0.0, 1.0): "left", (0.0, -1.0): "right"}
+def goal_name(dx: float, dy: float) -> str:
+    """A goal by where it lies from the load, as seen from the robot's start: 'front 1.0 m', '135 deg 0.8 m'."""
+    import math
+
+    deg = round(math.degrees(math.atan2(dy, dx))) % 360
+    side = {0: "front", 90: "left", 180: "behind", 270: "right"}.get(deg, f"{deg} deg")
+    return f"{side} {math.hypot(dx, dy):.1f} m"
+
+
+def radius_key(radius_m: float) -> str:
+    """The result key of success at a precision disc: success_rate_r30cm."""
+    return f"success_rate_r{round(radius_m * 100)}cm"
 
 
 def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray], np.ndarray],
                  suite: NavLoadSuite, policy_name: str, domain_name: str,
                  video_path: Path | None = None) -> dict[str, Any]:
-    """All attempts side by side (one env each); an attempt ends on success, a fall, or the timeout."""
+    """All attempts side by side (one env each). An attempt ends on a fall, at the timeout, or once the load,
+    having entered Table I's disc, has come to rest; one attempt serves every radius."""
     items = protocol_episodes(suite)
-    env = make_env(episodes=[e for e, _, _ in items], num_envs=len(items), terminate_on_success=True,
-                   episode_length_s=suite.timeout_s, success_radius_m=suite.success_radius_m)
+    env = make_env(episodes=[e for e, _, _ in items], num_envs=len(items), end_at_rest=True,
+                   episode_length_s=suite.timeout_s, success_radius_m=suite.success_radius_m,
+                   rest_speed_m_s=suite.rest_speed_m_s, rest_s=suite.rest_s)
     obs = env.reset()
     if video_path is not None:
         env.recorded_qpos = [env.ctrl.sim.qpos[0].copy()]
     active = np.ones(len(items), dtype=bool)
     rows: list[dict[str, Any] | None] = [None] * len(items)
     paths = [[(*env.robot_xy()[i], *env.load_xy()[i])] for i in range(len(items))]
+    recorded = None
     while active.any():
         obs, _, terminated, truncated, info = env.step(act(obs))
         for i in np.nonzero(active)[0]:
-            paths[i].append((*env.robot_xy()[i], *env.load_xy()[i]) if not (terminated[i] or truncated[i])
-                            else paths[i][-1])
-            if terminated[i] or truncated[i]:
-                ep, g, attempt = items[i]
-                ok = bool(info["success"][i] and not info["fell"][i])
-                rows[i] = {"goal": GOAL_NAMES.get(tuple(suite.goals_relative_to_load_m[g]), str(g)),
-                           "goal_xy": list(ep.goal_xy), "attempt": attempt, "success": ok,
-                           "fell": bool(info["fell"][i]), "time_s": round(float(info["elapsed_s"][i]), 2),
-                           "final_load_goal_dist_m": round(float(info["load_goal_dist"][i]), 3),
-                           "path": [list(map(float, p)) for p in paths[i]]}
+            ended = terminated[i] or truncated[i]
+            paths[i].append((*env.robot_xy()[i], *env.load_xy()[i]) if not ended else paths[i][-1])
+            if ended:
+                rows[i] = _attempt_row(suite, items[i], info, i, paths[i])
                 active[i] = False
                 if i == 0 and env.recorded_qpos is not None:  # the first attempt is over: stop recording
                     recorded, env.recorded_qpos = env.recorded_qpos, None
@@ -65,11 +74,47 @@ def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray]
 
         video = str(write_video(env.ctrl.model, np.asarray(recorded), Path(video_path), policy_dt_s=env.dt_ctrl))
     env.close()
-    done = [r for r in rows if r is not None]
-    wins = [r for r in done if r["success"]]
-    return {"policy": policy_name, "task": "navload", "domain": domain_name,
-            "success_rate": len(wins) / len(done), "avg_time_s": float(np.mean([r["time_s"] for r in wins]))
-            if wins else None, "episodes": done, **({"video": video} if video else {})}
+    out = summarize(suite, [r for r in rows if r is not None])
+    return {"policy": policy_name, "task": "navload", "domain": domain_name, **out,
+            **({"video": video} if video else {})}
+
+
+def _attempt_row(suite: NavLoadSuite, item: tuple[Episode, int, int], info: dict, i: int,
+                 path: list) -> dict[str, Any]:
+    ep, g, attempt = item
+    fell = bool(info["fell"][i])
+    entered = bool(info["entered"][i]) and not fell
+    at_rest = bool(info["at_rest"][i]) and not fell
+    final = float(info["final_dist"][i])
+    row = {"goal": goal_name(*suite.goals_relative_to_load_m[g]), "goal_xy": list(ep.goal_xy),
+           "attempt": attempt, "success": entered, "fell": fell,
+           "time_s": round(float(info["entry_time_s"][i]), 2) if entered else None,
+           "end_time_s": round(float(info["elapsed_s"][i]), 2), "at_rest": at_rest,
+           "final_load_goal_dist_m": round(final, 3), "path_len_m": round(float(info["path_len_m"][i]), 3),
+           "path": [list(map(float, p)) for p in path]}
+    for r in suite.precision_radii_m:
+        row[radius_key(r)] = at_rest and final <= r
+    return row
+
+
+def summarize(suite: NavLoadSuite, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success at every radius with its 95% Wilson interval, time to success, final distance, falls."""
+    n = len(rows)
+    out: dict[str, Any] = {"attempts": n}
+    for key, hits in [("success_rate", [r["success"] for r in rows])] + [
+            (radius_key(r), [row[radius_key(r)] for row in rows]) for r in suite.precision_radii_m]:
+        k = int(sum(hits))
+        lo, hi = wilson_interval(k, n)
+        out.update({key: k / n if n else 0.0, f"{key}_successes": k, f"{key}_ci_low": lo, f"{key}_ci_high": hi})
+    wins = [r["time_s"] for r in rows if r["success"]]
+    final = np.array([r["final_load_goal_dist_m"] for r in rows])
+    out.update({"avg_time_s": float(np.mean(wins)) if wins else None,
+                "final_dist_median_m": float(np.median(final)) if n else None,
+                "final_dist_p90_m": float(np.percentile(final, 90)) if n else None,
+                "path_len_mean_m": float(np.mean([r["path_len_m"] for r in rows])) if n else None,
+                "falls": int(sum(r["fell"] for r in rows)), "success_radius_m": suite.success_radius_m,
+                "precision_radii_m": list(suite.precision_radii_m), "episodes": rows})
+    return out
 
 
 def results_table(results: list[dict[str, Any]]) -> tuple[str, str]:
@@ -96,28 +141,104 @@ def results_table(results: list[dict[str, Any]]) -> tuple[str, str]:
     return "\n".join(lines) + "\n", "\n".join(csv) + "\n"
 
 
+def _rate(r: dict[str, Any], key: str) -> str:
+    if key not in r:
+        return "-"
+    return (f"{r[f'{key}_successes']}/{r['attempts']} ({100 * r[key]:.0f}%, "
+            f"{100 * r[f'{key}_ci_low']:.0f}-{100 * r[f'{key}_ci_high']:.0f})")
+
+
+def precision_table(results: list[dict[str, Any]]) -> str:
+    """Markdown: per policy and domain, success at every radius (k/n, rate, 95% Wilson interval), the load's
+    final distance to the goal, its path, falls."""
+    radii = sorted({x for r in results for x in r.get("precision_radii_m", [])}, reverse=True)
+    head = (["method", "domain", f"success @ {results[0]['success_radius_m']:g} m (entered)" if results else "success"]
+            + [f"at rest @ {x:g} m" for x in radii]
+            + ["final distance median / p90 (m)", "load path (m)", "falls"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in results:
+        dist = ("-" if r.get("final_dist_median_m") is None else
+                f"{r['final_dist_median_m']:.2f} / {r['final_dist_p90_m']:.2f}")
+        path = "-" if r.get("path_len_mean_m") is None else f"{r['path_len_mean_m']:.2f}"
+        cells = [r["policy"], r["domain"], _rate(r, "success_rate")] + [_rate(r, radius_key(x)) for x in radii] \
+            + [dist, path, str(r.get("falls", "-"))]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def plot_paths(result: dict[str, Any], path: Path, success_radius_m: float) -> None:
-    """Top-down robot and load paths per attempt, goals as discs (like the paper's Fig. 4)."""
+    """Top-down robot and load paths (like the paper's Fig. 4), one panel per goal direction: the goal discs
+    labelled, each attempt numbered at the load's end point with its final distance, colours in the legend."""
+    import math
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    fig, ax = plt.subplots(figsize=(6, 6))
-    for ep in result["episodes"]:
-        p = np.asarray(ep["path"])
-        color = "tab:green" if ep["success"] else "tab:red"
-        ax.plot(p[:, 0], p[:, 1], color=color, lw=1, alpha=0.7)
-        ax.plot(p[:, 2], p[:, 3], color=color, lw=2, ls="--")
-        ax.add_patch(plt.Circle(ep["goal_xy"], success_radius_m, fill=False, color="tab:blue", alpha=0.5))
-    ax.plot([], [], color="k", lw=1, label="robot")
-    ax.plot([], [], color="k", lw=2, ls="--", label="load")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(f"{result['policy']} on {result['domain']}: {100 * result['success_rate']:.1f}% success")
-    ax.legend(loc="upper left")
-    fig.tight_layout()
+    episodes = result["episodes"]
+    radii = result.get("precision_radii_m", [])
+    fine = radius_key(min(radii)) if radii else None
+    coarse = radius_key(max(radii)) if radii else None
+
+    def direction(ep) -> int:
+        start = np.asarray(ep["path"][0][2:4])
+        d = np.asarray(ep["goal_xy"]) - start
+        return round(math.degrees(math.atan2(d[1], d[0])) / 45.0) % 8
+
+    groups: dict[int, list] = {}
+    for ep in episodes:
+        groups.setdefault(direction(ep), []).append(ep)
+    keys = sorted(groups)
+    cols = min(4, len(keys))
+    rows_n = math.ceil(len(keys) / cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(4.2 * cols, 4.2 * rows_n + 0.9), squeeze=False)
+    colours = {"rest": "tab:green", "entered": "tab:orange", "failed": "tab:red", "fell": "k"}
+    for ax, key in zip(axes.flat, keys):
+        for ep in groups[key]:
+            p = np.asarray(ep["path"])
+            outcome = ("fell" if ep["fell"] else "rest" if coarse and ep.get(coarse) else
+                       "entered" if ep["success"] else "failed")
+            c = colours[outcome]
+            ax.plot(p[:, 0], p[:, 1], color=c, lw=0.8, alpha=0.6)
+            ax.plot(p[:, 2], p[:, 3], color=c, lw=2.0, ls="--")
+            ax.plot(p[0, 2], p[0, 3], "o", color="0.3", ms=5)
+            ax.plot(p[-1, 2], p[-1, 3], "x", color=c, ms=7, mew=2)
+            ax.annotate(f"#{episodes.index(ep)} {ep['final_load_goal_dist_m']:.2f} m", (p[-1, 2], p[-1, 3]),
+                        textcoords="offset points", xytext=(4, 4), fontsize=7, color=c)
+        for gx, gy in {tuple(ep["goal_xy"]) for ep in groups[key]}:
+            ax.add_patch(plt.Circle((gx, gy), success_radius_m, fill=False, color="tab:blue", ls="--", alpha=0.7))
+            for r in radii:
+                ax.add_patch(plt.Circle((gx, gy), r, fill=False, color="tab:blue", ls=":", alpha=0.7))
+            ax.plot(gx, gy, "+", color="tab:blue", ms=9)
+        ax.set_aspect("equal")
+        ax.set_title(f"goals at {45 * key} deg ({len(groups[key])} attempts)", fontsize=9)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.autoscale_view()
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    handles = [Line2D([], [], color="0.3", lw=0.8, label="robot path"),
+               Line2D([], [], color="0.3", lw=2, ls="--", label="load path"),
+               Line2D([], [], color="0.3", marker="o", ls="", label="load start"),
+               Line2D([], [], color="0.3", marker="x", ls="", mew=2, label="load end (#attempt, final distance)"),
+               Line2D([], [], color="tab:blue", ls="--", label=f"goal disc {success_radius_m:g} m (Table I)")]
+    if radii:
+        handles.append(Line2D([], [], color="tab:blue", ls=":", label=f"precision discs {', '.join(f'{r:g}' for r in radii)} m"))
+        handles.append(Line2D([], [], color=colours["rest"], lw=3, label=f"at rest within {max(radii):g} m"))
+    handles += [Line2D([], [], color=colours["entered"], lw=3, label=f"entered {success_radius_m:g} m only"),
+                Line2D([], [], color=colours["failed"], lw=3, label="goal not reached"),
+                Line2D([], [], color=colours["fell"], lw=3, label="fell")]
+    rate = f"{100 * result['success_rate']:.1f}% entered {success_radius_m:g} m"
+    if coarse:
+        rate += f", {100 * result[coarse]:.1f}% at rest within {max(radii):g} m"
+    if fine and fine != coarse:
+        rate += f", {100 * result[fine]:.1f}% within {min(radii):g} m"
+    fig.suptitle(f"{result['policy']} on {result['domain']}: {rate} ({result.get('attempts', len(episodes))} "
+                 "attempts)", fontsize=11)
+    fig.legend(handles=handles, loc="lower center", ncol=min(5, len(handles)), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.08 if rows_n == 1 else 0.05, 1, 0.95))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)

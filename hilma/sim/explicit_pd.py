@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from hilma.sim.batch import BatchedSim
+from hilma.sim.batch import FULL, BatchedSim
 
 
 class ExplicitPDSim(BatchedSim):
@@ -18,9 +18,14 @@ class ExplicitPDSim(BatchedSim):
 
     def __init__(self, models, num_envs=None, threads=2, seed=0, *, kp: np.ndarray, kd: np.ndarray,
                  torque_limit: np.ndarray, zero_torque_speed: np.ndarray | None, latency_steps: int = 0,
-                 joint_qpos: np.ndarray, joint_dof: np.ndarray, **kw):
+                 joint_qpos: np.ndarray, joint_dof: np.ndarray, warmstart: str = "cold", **kw):
         self.prev_targets: np.ndarray | None = None  # set before BatchedSim's constructor calls reset()
+        self._env_data: list[mujoco.MjData] | None = None
         super().__init__(models, num_envs, threads, seed, **kw)
+        if warmstart not in ("cold", "carried"):
+            raise ValueError(f"warmstart must be 'cold' or 'carried', got {warmstart!r}")
+        if warmstart == "carried":  # each env's own MjData keeps its qacc_warmstart from step to step
+            self._env_data = [mujoco.MjData(m) for m in self.models]
         n, nu = self.num_envs, self.nu
         self.kp_nominal = np.broadcast_to(np.asarray(kp, float), (nu,)).copy()
         self.kd_nominal = np.broadcast_to(np.asarray(kd, float), (nu,)).copy()
@@ -55,11 +60,31 @@ class ExplicitPDSim(BatchedSim):
             limit = self.available_torque(dq)
             self.torque = np.clip(self.kp * (target - q) - self.kd * dq, -limit, limit)
             self._ctrl[:] = self.torque
+            if self._env_data is not None:
+                bad |= self._advance_carried(self.torque)
+                continue
             cbuf[:, 0] = self.torque
             bad |= self._advance(cbuf, sbuf, dbuf)
         self.prev_targets = targets.copy()
         self.bad = bad
         return bad
+
+    def _advance_carried(self, torque: np.ndarray) -> np.ndarray:
+        """One physics step of every env with mj_step on its own MjData: the solver starts from the
+        acceleration of that env's previous step, as in plain MuJoCo. Same outputs as `_advance`."""
+        was_bad = self._bad_rows(self._state)
+        for i, d in enumerate(self._env_data):
+            if was_bad[i]:
+                self._sensordata[i] = np.nan  # not simulated until reset, as in `_advance`
+                continue
+            m = self.models[i]
+            mujoco.mj_setState(m, d, self._state[i], FULL)  # FULLPHYSICS leaves qacc_warmstart as it was
+            d.ctrl[:] = torque[i]
+            mujoco.mj_step(m, d)
+            mujoco.mj_getState(m, d, self._state[i], FULL)
+            self._sensordata[i] = d.sensordata
+        self.bad = was_bad | self._bad_rows(self._state)
+        return self.bad
 
     @property
     def step_controls(self) -> np.ndarray:
@@ -70,6 +95,9 @@ class ExplicitPDSim(BatchedSim):
     def reset(self, env_ids, qpos, qvel=None, ctrl=None) -> None:
         # ctrl given by callers is a joint target; the motors' ctrl is a torque: start at zero.
         super().reset(env_ids, qpos, qvel, None if ctrl is None else np.zeros_like(np.atleast_2d(ctrl)))
+        if self._env_data is not None:  # a new episode's solver starts cold, as after mj_resetData
+            for i in (range(self.num_envs) if env_ids is None else np.atleast_1d(env_ids)):
+                self._env_data[int(i)].qacc_warmstart[:] = 0.0
         if self.prev_targets is not None and ctrl is not None:
             ids = np.arange(self.num_envs) if env_ids is None else np.asarray(env_ids)
             self.prev_targets[ids] = ctrl

@@ -61,6 +61,7 @@ class SceneObject:
     free: bool = True
     condim: int = 3
     chamfer_m: float = 0.03  # chamfered_box only: how much of each edge is bevelled away
+    solref: tuple[float, float] | None = None  # contact (time constant s, damping ratio); None = MuJoCo's
 
     def __post_init__(self):
         if self.shape not in _SHAPES:
@@ -146,6 +147,8 @@ def _add_object(spec: mujoco.MjSpec, obj: SceneObject) -> None:
         contype=1,
         conaffinity=1,
     )
+    if obj.solref is not None:
+        geom.solref = list(obj.solref)
     if obj.free:
         geom.mass = obj.mass  # inertia follows from the shape, uniform density
 

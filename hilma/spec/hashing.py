@@ -23,7 +23,7 @@ CODE_VERSIONS: dict[str, int] = {
     "train_planner": 1,
     "collect": 1,
     "train_baseline": 1,
-    "evaluate": 1,
+    "evaluate": 2,  # 2: NavLoad attempts run until the load rests (or the timeout); success at every radius
 }
 
 # Budget fields that only say how long to train: controller jobs that differ only in these form one lineage,

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from hilma.spec.base import PositiveFloat, PositiveInt, Spec
+from hilma.spec.base import PositiveFloat, PositiveInt, Spec, added_field
 from hilma.spec.limits import MAX_THREADS
 
 
@@ -30,6 +30,13 @@ class SimSpec(Spec):
     foot_condim: Literal[1, 3, 4, 6] = 3
     floor_friction: PositiveFloat = 1.0
     threads: PositiveInt = Field(default=2, le=MAX_THREADS, description="Worker threads stepping the batch of envs.")
+    warmstart: Literal["cold", "carried"] = added_field(
+        "cold",
+        description="The contact solver's warmstart across calls into MuJoCo. cold: each batched call starts it "
+        "from zero (mujoco.rollout returns no warmstart), which is every policy step in the training sim and "
+        "every physics step with explicit PD. carried: each env keeps its own MjData and steps with mj_step, "
+        "as plain MuJoCo does (explicit PD only; slower, one Python call per env and physics step).",
+    )
 
     @property
     def policy_dt_s(self) -> float:

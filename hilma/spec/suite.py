@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from hilma.spec.base import NonNegFloat, NonNegInt, PositiveFloat, Spec, tagged_union
+from hilma.spec.base import NonNegFloat, NonNegInt, PositiveFloat, Spec, added_field, tagged_union
 from hilma.spec.limits import MAX_EPISODE_S, MAX_EPISODES, EnvCount, Episodes
 from hilma.spec.sim import SimSpec
 
@@ -52,13 +52,16 @@ class NavLoadSuite(Spec):
     kind: Literal["navload"] = "navload"
     name: str
     sim: SimSpec = SimSpec(
-        timestep_s=0.001, substeps=20, cone="elliptic", impratio=3.0, foot_condim=6,
+        timestep_s=0.001, substeps=20, cone="elliptic", impratio=10.0, foot_condim=6, warmstart="carried",
         iterations=50, floor_friction=0.8,
     )
     load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.28, 0.22, 0.17)
     load_mass_kg: PositiveFloat = 2.0
     load_friction: PositiveFloat = 0.65
     load_chamfer: bool = Field(default=True, description="Not a perfect cube: bevelled edges (a mesh-free hull).")
+    load_solref: tuple[PositiveFloat, PositiveFloat] | None = added_field(
+        None, description="The load's contact (time constant s, damping ratio): how soft it meets the floor and "
+        "the robot; None = MuJoCo's default (0.02, 1).")
     position_noise: PositionNoise = PositionNoise()
     explicit_pd: bool = Field(default=True, description="PD every physics step on torque motors (not actuators).")
     action_latency_s: NonNegFloat = 0.02
@@ -74,7 +77,14 @@ class NavLoadSuite(Spec):
     attempts_per_goal: Episodes = 2
     robot_start_behind_load_m: PositiveFloat = 1.0
     timeout_s: PositiveFloat = Field(default=60.0, le=MAX_EPISODE_S)
-    success_radius_m: PositiveFloat = 0.6
+    success_radius_m: PositiveFloat = Field(default=0.6, description="Table I's goal disc: an attempt succeeds "
+                                            "when the load's centre enters it (time of entry = its time).")
+    precision_radii_m: tuple[PositiveFloat, ...] = added_field(
+        (0.3, 0.15), description="Smaller discs: success there means the load is at rest inside the disc when "
+        "the attempt ends.")
+    rest_speed_m_s: PositiveFloat = added_field(0.02, description="The load is at rest below this speed ...")
+    rest_s: PositiveFloat = added_field(1.0, description="... held this long. An attempt ends when the load, "
+                                        "having entered the success disc, is at rest, or at timeout_s.")
     seed: NonNegInt = 2024
 
     def smoke(self) -> "NavLoadSuite":

@@ -8,11 +8,12 @@ sim:
   timestep_s: 0.001
   substeps: 20
   cone: elliptic
-  # [choice] impratio 3 (training: 1): elliptic cones with stiffer friction, and a load that comes to rest.
-  # The suite steps the load with a cold solver warmstart each physics step; so stepped, a dropped load
-  # settles at impratio 1-5, while at 10 it still moves at up to 3.6 m/s after 3 s and leaps away from the
-  # robot (tests/test_navload.py; BENCHMARKS.md, "The gazebo-like load never came to rest").
-  impratio: 3.0
+  # [choice] impratio 10 (training: 1): elliptic cones with stiffer friction than training's. Stepped as plain
+  # MuJoCo steps (the solver warmstart carried from physics step to physics step), a dropped spinning load
+  # comes to rest at impratio 1-10 and not at 30 within 4 s; 10 is the stiffest measured value that settles
+  # (tests/test_navload.py; BENCHMARKS.md, "The gazebo-like load never came to rest").
+  impratio: 10.0
+  warmstart: carried
   foot_condim: 6
   iterations: 50
   floor_friction: 0.8

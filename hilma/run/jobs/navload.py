@@ -14,7 +14,7 @@ from hilma.compile.symmetry import planner_action_mirror, planner_obs_mirror
 from hilma.envs.navload import NavLoadDomain, make_navload_env
 from hilma.envs.subproc import SubprocEnv
 from hilma.errors import HilmaUserError, NotImplementedInHilma
-from hilma.eval.navload import evaluate_planner, plot_paths, results_table
+from hilma.eval.navload import evaluate_planner, plot_paths, precision_table, radius_key, results_table
 from hilma.eval.policy_ref import controller_of, load_controller
 from hilma.learn.augment import mirrored_sampler
 from hilma.learn.droq import DroQ
@@ -262,13 +262,16 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
         for domain in stage.domains:
             suite = _protocol_suite(ctx, domain)
             res = evaluate_planner(inp, ctx.store, suite, domain, name)
-            ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% success, avg time "
-                    f"{res['avg_time_s'] if res['avg_time_s'] is None else round(res['avg_time_s'], 1)} s")
-            ctx.metrics({f"eval/{name}/{domain}/success_rate": res["success_rate"],
-                         f"eval/{name}/{domain}/avg_time_s": res["avg_time_s"] or 0.0}, 0)
+            avg = "n/a (no success)" if res["avg_time_s"] is None else f"{res['avg_time_s']:.1f} s"
+            ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% entered the goal disc, "
+                    f"{100 * res[radius_key(max(suite.precision_radii_m))]:.1f}% at rest within "
+                    f"{max(suite.precision_radii_m):g} m, avg time {avg}")
+            ctx.metrics({f"eval/{name}/{domain}/{k}": float(v) for k, v in res.items()
+                         if isinstance(v, (int, float)) and not isinstance(v, bool)}, 0)
             plot_paths(res, ctx.dir / "plots" / f"{name}_{domain}.png", suite.success_radius_m)
             results.append(res)
     md, csv = results_table(results)
+    md += "\n" + precision_table(results)
     atomic_write_bytes(ctx.dir / "table.md", md.encode())
     atomic_write_bytes(ctx.dir / "table.csv", csv.encode())
     atomic_write_json(ctx.dir / "results.json", {"results": results})

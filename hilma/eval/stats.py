@@ -1,0 +1,21 @@
+"""Interval estimates for evaluation figures."""
+
+from __future__ import annotations
+
+import math
+
+Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
+
+
+def wilson_interval(successes: int, attempts: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a success rate (Wilson 1927): well behaved at 0% and 100% and for few
+    attempts, where the normal approximation's p +- z sqrt(p(1-p)/n) collapses to a point."""
+    if attempts <= 0:
+        return (0.0, 1.0)
+    if not 0 <= successes <= attempts:
+        raise ValueError(f"successes must be in [0, {attempts}], got {successes}")
+    p = successes / attempts
+    z2 = z * z
+    centre = (p + z2 / (2 * attempts)) / (1 + z2 / attempts)
+    half = z * math.sqrt(p * (1 - p) / attempts + z2 / (4 * attempts * attempts)) / (1 + z2 / attempts)
+    return (max(0.0, centre - half), min(1.0, centre + half))
