@@ -136,6 +136,7 @@ def ui(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS), port: int = 5000,
        host: str = typer.Option("127.0.0.1", help="Bind address (loopback unless told otherwise)."),
        tracking_uri: Optional[str] = None) -> None:
     """Start the MLflow UI over the same store, to compare runs."""
+    import signal
     import subprocess
 
     from hilma.tracking import default_tracking_uri
@@ -144,7 +145,43 @@ def ui(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS), port: int = 5000,
     typer.echo(f"MLflow UI on http://{host}:{port} over {uri}")
     cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host,
            "--port", str(port), "--workers", "1"]
-    raise typer.Exit(subprocess.call(cmd))
+    # `mlflow ui` runs its web server and job consumers as children of its own: a signal to `hilma ui` alone left
+    # them holding the port. So they get a session (process group) of their own, stopped as one when `hilma ui`
+    # gets SIGTERM, SIGHUP (its terminal closed: the server, off that terminal now, would not get it) or Ctrl-C,
+    # or when the server exits.
+    def on_signal(signum, _frame):
+        raise typer.Exit(128 + signum)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGHUP)
+                if signal.getsignal(sig) is not signal.SIG_IGN}  # under nohup, a hangup stays ignored
+    proc = None
+    try:
+        proc = subprocess.Popen(cmd, start_new_session=True)
+        code = proc.wait()  # Ctrl-C: KeyboardInterrupt from here
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if proc is not None:
+            _stop_group(proc)
+    raise typer.Exit(code if code >= 0 else 128 - code)  # killed by signal N: 128+N, as a shell says
+
+
+def _stop_group(proc, grace_s: float = 10.0) -> None:
+    """SIGTERM the process group `proc` leads; SIGKILL what is left of it after `grace_s`."""
+    import signal
+    import time
+
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        deadline = time.monotonic() + grace_s
+        while time.monotonic() < deadline:
+            proc.poll()  # reap the leader: a zombie still counts as a member of its group
+            os.killpg(proc.pid, 0)  # ProcessLookupError once the whole group has exited
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()
 
 
 @app.command("eval")

@@ -1,5 +1,6 @@
-# Default runner: an embedded Ray started by `hilma run` on this machine, MLflow in
-# sqlite:///<artifacts>/mlflow.db. Resources are per job kind; jobs that fit run side by side.
+# Default runner: an embedded Ray started by `hilma run` on this machine, listening on 127.0.0.1 only
+# (README.md, "Security"), MLflow in sqlite:///<artifacts>/mlflow.db. Resources are per job kind; jobs that
+# fit run side by side.
 name: local
 address: null
 num_cpus: null

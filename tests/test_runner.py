@@ -162,11 +162,12 @@ def test_cluster_runner_against_loopback_head(tmp_path, write):
     ray_bin = Path(sys.executable).with_name("ray")
     port = _free_port()
     # --block keeps the head's processes in this process group, so the test stops only them (`ray stop`
-    # would kill every Ray on the machine, a researcher's running `hilma run` included).
+    # would kill every Ray on the machine, a researcher's running `hilma run` included). Started as
+    # runners/cluster.yaml says: listening on loopback only, which hilma has to dial as 127.0.0.1.
     head = subprocess.Popen([str(ray_bin), "start", "--head", "--block", "--node-ip-address=127.0.0.1",
                              f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
                              "--disable-usage-stats"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True)
+                            start_new_session=True, env={**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"})
     try:
         assert _wait_for_port(port, 120), "the Ray head did not start"
         runner = write("cluster.yaml", f"name: loopback\naddress: 127.0.0.1:{port}\n")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 import traceback
@@ -75,6 +76,43 @@ def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, p
     return result
 
 
+# Ray 2.61 binds its gRPC servers (GCS, raylet, workers, agents), agent HTTP and metrics ports to loopback only
+# when the node IP is loopback; otherwise to every interface or the machine's address. And it turns a loopback
+# node IP (`_node_ip_address="127.0.0.1"`, `ray start --node-ip-address=127.0.0.1`, an address 127.0.0.1:PORT)
+# into the machine's address, except where this flag is off, as it is on macOS and Windows
+# (ray/_private/services.py: get_node_ip_address, resolve_ip_for_localhost). Its only other effect is to refuse
+# `ray start --address` (a worker node joining), which a machine-local Ray never does.
+_RAY_CLUSTER_FLAG = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
+@contextlib.contextmanager
+def _loopback_ray():
+    """While Ray starts (or connects to a loopback head): node IP 127.0.0.1, so every listener is loopback."""
+    from ray._private import ray_constants
+
+    saved_env, saved_flag = os.environ.get(_RAY_CLUSTER_FLAG), ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[_RAY_CLUSTER_FLAG] = "0"  # Ray's processes read it when they import ray
+    ray_constants.ENABLE_RAY_CLUSTER = False  # this process read it already
+    try:
+        yield
+    finally:  # put back: a later ray.init in this process may be for a remote cluster
+        ray_constants.ENABLE_RAY_CLUSTER = saved_flag
+        if saved_env is None:
+            os.environ.pop(_RAY_CLUSTER_FLAG, None)
+        else:
+            os.environ[_RAY_CLUSTER_FLAG] = saved_env
+
+
+def _is_loopback(address: str) -> bool:
+    import ipaddress
+
+    host = address.split("://")[-1].rpartition(":")[0].strip("[]")
+    try:
+        return host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
     import ray
 
@@ -84,14 +122,18 @@ def _init_ray(runner: RunnerSpec, store_root: Path) -> None:
     if runner.address:
         _check_reachable(runner)
         try:
-            ray.init(address=runner.address, log_to_driver=True)
+            # A loopback head listens on loopback only; without this Ray would dial the external IP instead.
+            with _loopback_ray() if _is_loopback(runner.address) else contextlib.nullcontext():
+                ray.init(address=runner.address, log_to_driver=True)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise HilmaUserError(f"runner {runner.name}: cannot connect to Ray at {runner.address}: {exc}") from None
     else:
         # address="local": a fresh instance even where `ray start` left a cluster record (ray.init() would join
-        # that cluster, or fail on a stale record, as a killed head leaves one).
-        ray.init(address="local", num_cpus=runner.num_cpus, include_dashboard=False, log_to_driver=True,
-                 object_store_memory=runner.object_store_memory_mb * 1024 * 1024)
+        # that cluster, or fail on a stale record, as a killed head leaves one). Loopback only, as Ray runs
+        # without authentication (tests/test_loopback.py checks every listener).
+        with _loopback_ray():
+            ray.init(address="local", num_cpus=runner.num_cpus, include_dashboard=False, log_to_driver=True,
+                     object_store_memory=runner.object_store_memory_mb * 1024 * 1024)
 
 
 def _publish_tables(results: dict[str, dict], exp_dir: Path, parent: "tracking.Run") -> None:
