@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import torch
 
 from hilma.errors import HilmaUserError
@@ -94,6 +95,32 @@ def load_checkpoint(path: Path) -> Any:
         return _torch_load(path)
     except Exception as exc:  # a truncated or foreign file
         raise HilmaUserError(f"{path}: not a readable hilma checkpoint ({type(exc).__name__})") from None
+
+
+# ---------------------------------------------------------------- state of envs and loops, for checkpoints
+# Checkpoints load with weights_only: numpy state goes in as tensors (bit for bit, dtype kept) and numpy
+# generators as their bit generator's state (a dict of ints and strings).
+
+
+NO_ENV_STATE = "resumes without the env state"  # the note for a checkpoint written before it was kept
+
+
+def array_state(a: np.ndarray | None) -> torch.Tensor | None:
+    """A copy of `a` as a tensor of the same dtype (None stays None)."""
+    return None if a is None else torch.from_numpy(np.array(a, order="C", copy=True))
+
+
+def state_array(t: torch.Tensor | None) -> np.ndarray | None:
+    """array_state's inverse: a numpy array of its own (never sharing the loaded tensor's memory)."""
+    return None if t is None else np.array(t.numpy(), copy=True)
+
+
+def rng_state(rng: np.random.Generator) -> dict:
+    return rng.bit_generator.state
+
+
+def set_rng_state(rng: np.random.Generator, state: dict) -> None:
+    rng.bit_generator.state = state
 
 
 def set_aside(path: Path, tag: str) -> Path:

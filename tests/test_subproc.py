@@ -7,6 +7,7 @@ import signal
 
 import numpy as np
 import pytest
+import torch
 
 from hilma.envs.subproc import EnvWorkerError, SubprocEnv
 
@@ -28,6 +29,14 @@ class CountingEnv:
 
     def close(self):
         self.t[:] = -1  # closed
+
+    def state_dict(self):
+        return {"t": torch.from_numpy(self.t.copy())}
+
+    def load_state_dict(self, state):
+        if state["t"].shape != self.t.shape:
+            raise ValueError(f"a state of {state['t'].shape[0]} envs")
+        self.t[:] = state["t"].numpy()
 
 
 def failing_env(num_envs: int):
@@ -56,3 +65,16 @@ def test_child_errors_and_deaths_are_reported():
     with pytest.raises(EnvWorkerError, match="died"):
         env.step(np.zeros((1, 2)))
     env.close()
+
+
+def test_child_env_state_round_trips_and_a_wrong_one_is_refused():
+    with SubprocEnv(CountingEnv, num_envs=2) as env, SubprocEnv(CountingEnv, num_envs=2) as other:
+        env.reset(), other.reset()
+        env.step(np.zeros((2, 2)))
+        state = env.get_state()
+        assert torch.equal(state["t"], torch.ones(2, dtype=torch.float64))
+        other.set_state(state)
+        assert other.step(np.zeros((2, 2)))[0].tolist() == env.step(np.zeros((2, 2)))[0].tolist() == [[2.0], [2.0]]
+        with pytest.raises(ValueError, match="a state of 3 envs"):
+            other.set_state({"t": torch.zeros(3, dtype=torch.float64)})
+        assert other.step(np.zeros((2, 2)))[0].tolist() == [[3.0], [3.0]]  # the child goes on as it was

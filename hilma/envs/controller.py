@@ -29,8 +29,18 @@ from hilma.spec.residual import ResidualSpec
 from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
 from hilma.spec.tasks.locomotion import LocomotionTask
+from hilma.storage import array_state, rng_state, set_rng_state, state_array
 
 TOUCH_THRESHOLD_N = 1.0
+
+# ControllerEnv.state_dict(): the env's own arrays that decide its future (besides the sim's, the rng's and the
+# few below). The last ones are _read()'s copies: a push changes qvel after _read(), so until the next step
+# they are not what _read() would compute from the sim state.
+STATE_ARRAYS = ("t", "bezier_pairs", "command", "resample_timer", "push_timer", "desired_yaw", "friction",
+                "latched_world", "was_swing", "is_swing", "phi", "target_fp", "action", "last_action", "targets",
+                "_actor_obs", "_priv_obs",
+                "rpy", "q", "dq", "lin_vel_yaw", "sensordata_feet", "contact", "trunk_contact", "foot_fp")
+STATE_ARRAYS_IN_PLACE = ("_episode_length", "_episode_sum_rows")  # others hold views of these
 
 
 def columns(idx: np.ndarray) -> np.ndarray | slice:
@@ -419,6 +429,61 @@ class ControllerEnv(VecEnv):
         self.extras = {"time_outs": torch.from_numpy(time_out & ~terminated & ~bad), "log": episode}
         return (self._observations(), torch.from_numpy(reward.astype(np.float32)),
                 torch.from_numpy(done.astype(np.int64)), self.extras)
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def state_dict(self) -> dict:
+        """Everything that decides this env's future, as tensors and plain values (a weights_only checkpoint):
+        the sim (physics state, sensordata, ctrl, latencies, per-env randomized models), episode counters,
+        goals and their foot references, timers, gait clocks, touchdown points, observation histories, actions,
+        the rng and the NaN-reset count. load_state_dict() of an env of the same config goes on bit for bit
+        as this one would."""
+        return {
+            "num_envs": self.num_envs, "sim": self.sim.state_dict(), "rng": rng_state(self.rng),
+            "clock": self.clock, "nan_resets": self.nan_resets,
+            "arrays": {k: array_state(getattr(self, k)) for k in STATE_ARRAYS + STATE_ARRAYS_IN_PLACE},
+            "foot_refs": {"terms": [array_state(x) for x in self.foot_refs.terms],
+                          "points": array_state(self.foot_refs.points)},
+            "latched_fp": array_state(self._latched_fp),
+            "refs_ahead": None if self._refs_ahead is None else [array_state(x) for x in self._refs_ahead],
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a state_dict() of an env of this config; ValueError (and nothing changed) if it does not fit."""
+        if int(state["num_envs"]) != self.num_envs:
+            raise ValueError(f"an env state of {int(state['num_envs'])} envs does not fit this env of "
+                             f"{self.num_envs} envs")
+        arrays = {k: state_array(v) for k, v in state["arrays"].items()}
+        missing = set(STATE_ARRAYS + STATE_ARRAYS_IN_PLACE) - set(arrays)
+        if missing:
+            raise ValueError(f"the env state has no {sorted(missing)}")
+        for k in STATE_ARRAYS + STATE_ARRAYS_IN_PLACE:
+            mine = getattr(self, k)
+            if arrays[k].shape != mine.shape or arrays[k].dtype != mine.dtype:
+                raise ValueError(f"env state {k!r}: {arrays[k].dtype}{arrays[k].shape}, this env has "
+                                 f"{mine.dtype}{mine.shape}")
+        terms_ = [state_array(x) for x in state["foot_refs"]["terms"]]
+        points = state_array(state["foot_refs"]["points"])
+        if [x.shape for x in terms_] != [x.shape for x in self.foot_refs.terms] or \
+                points.shape != self.foot_refs.points.shape:
+            raise ValueError("the env state's foot references do not fit this env")
+        latched_fp, ahead = state_array(state["latched_fp"]), state["refs_ahead"]
+        rng, clock, nan_resets = state["rng"], float(state["clock"]), int(state["nan_resets"])
+        self.sim.load_state_dict(state["sim"])
+        self._read()  # the views of the restored sim state (base position, gyro, frame); then the saved copies
+        for k in STATE_ARRAYS:
+            setattr(self, k, arrays[k])
+        for k in STATE_ARRAYS_IN_PLACE:
+            getattr(self, k)[...] = arrays[k]
+        for mine, saved in zip(self.foot_refs.terms, terms_):
+            mine[...] = saved
+        self.foot_refs.points[...] = points
+        self._latched_fp = latched_fp
+        self._refs_ahead = None if ahead is None else tuple(state_array(x) for x in ahead)
+        set_rng_state(self.rng, rng)
+        self.clock = clock
+        self.nan_resets = nan_resets
+        self._nan_resets_logged = (self.nan_resets, torch.tensor(float(self.nan_resets)))
 
     def set_goals(self, bezier_pairs: np.ndarray, command: np.ndarray) -> None:
         """A planner's goal for every env: Bezier points (N,2,7) of both pairs and the CPG command (N,3)."""

@@ -26,6 +26,7 @@ from hilma.spec.robot import RobotSpec
 from hilma.spec.sim import SimSpec
 from hilma.spec.suite import NavLoadSuite
 from hilma.spec.tasks.navload import NavLoadTask
+from hilma.storage import array_state, rng_state, set_rng_state, state_array
 
 LOAD = "load"
 
@@ -187,6 +188,39 @@ class NavLoadEnv:
         self.steps[ids] = 0
         self.elapsed_s[ids] = 0.0
         self.prev_dist[ids] = self.load_goal_dist()[ids]
+
+    # ------------------------------------------------------------------ checkpoints
+
+    STATE_ARRAYS = ("goal", "steps", "elapsed_s", "prev_dist", "episode_ids")
+
+    def state_dict(self) -> dict:
+        """This env's own state (goals, step counts, times, distances, episode ids, the next fixed episode, the
+        rng of its starts and noise) and its controller env's (ControllerEnv.state_dict), as tensors."""
+        return {"num_envs": self.num_envs, "arrays": {k: array_state(getattr(self, k)) for k in self.STATE_ARRAYS},
+                "next_episode": self.next_episode, "rng": rng_state(self.rng), "controller": self.ctrl.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a state_dict() of an env of this config (ValueError, nothing changed, if it does not fit)."""
+        if int(state["num_envs"]) != self.num_envs:
+            raise ValueError(f"a NavLoad env state of {int(state['num_envs'])} envs does not fit this env of "
+                             f"{self.num_envs} envs")
+        arrays = {k: state_array(state["arrays"][k]) for k in self.STATE_ARRAYS}
+        next_episode, rng = int(state["next_episode"]), state["rng"]
+        for k, v in arrays.items():
+            if v.shape != getattr(self, k).shape:
+                raise ValueError(f"NavLoad env state {k!r}: shape {v.shape}, this env has {getattr(self, k).shape}")
+        self.ctrl.load_state_dict(state["controller"])
+        for k, v in arrays.items():
+            setattr(self, k, v)
+        self.next_episode = next_episode
+        set_rng_state(self.rng, rng)
+
+    # The SubprocEnv interface, in process.
+    def get_state(self) -> dict:
+        return self.state_dict()
+
+    def set_state(self, state: dict) -> None:
+        self.load_state_dict(state)
 
     # ------------------------------------------------------------------ readout
 

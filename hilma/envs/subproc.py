@@ -8,11 +8,27 @@ deterministic under a seed.
 
 from __future__ import annotations
 
+import io
 import multiprocessing as mp
 import traceback
 from typing import Any, Callable
 
 import numpy as np
+
+
+def _state_bytes(state) -> bytes:
+    """An env state as torch.save bytes: tensors cross the pipe as plain bytes, not as shared-memory handles."""
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    return buf.getvalue()
+
+
+def _bytes_state(data: bytes):
+    import torch
+
+    return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
 
 
 def _worker(conn, make_env: Callable[..., Any], kwargs: dict) -> None:
@@ -28,6 +44,15 @@ def _worker(conn, make_env: Callable[..., Any], kwargs: dict) -> None:
                 conn.send(("ok", env.step(arg)))
             elif cmd == "reset":
                 conn.send(("ok", env.reset()))
+            elif cmd == "get_state":
+                conn.send(("ok", _state_bytes(env.state_dict())))
+            elif cmd == "set_state":
+                try:
+                    env.load_state_dict(_bytes_state(arg))
+                except (ValueError, KeyError) as exc:  # a state that does not fit: the env goes on as it was
+                    conn.send(("unfit", f"{type(exc).__name__}: {exc}"))
+                else:
+                    conn.send(("ok", None))
             elif cmd == "close":
                 env.close()
                 conn.send(("ok", None))
@@ -66,6 +91,8 @@ class SubprocEnv:
             status, value = self._conn.recv()
         except (EOFError, ConnectionError, OSError):
             raise EnvWorkerError(f"the env worker process died (exit code {self._proc.exitcode})") from None
+        if status == "unfit":
+            raise ValueError(value)
         if status == "error":
             name, msg, tb = value
             raise EnvWorkerError(f"env worker: {name}: {msg}\n{tb}")
@@ -74,6 +101,17 @@ class SubprocEnv:
     def reset(self) -> np.ndarray:
         self._send(("reset", None))
         return self._recv()
+
+    def get_state(self) -> dict:
+        """The child env's state_dict() (for a checkpoint; between steps)."""
+        self._send(("get_state", None))
+        return _bytes_state(self._recv())
+
+    def set_state(self, state: dict) -> None:
+        """The child env's load_state_dict(state); a state that does not fit raises ValueError here (and the
+        child's env goes on as it was)."""
+        self._send(("set_state", _state_bytes(state)))
+        self._recv()
 
     def step_async(self, actions: np.ndarray) -> None:
         self._send(("step", np.asarray(actions)))

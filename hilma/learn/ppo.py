@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+from collections import deque
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
 from hilma.errors import HilmaUserError
-from hilma.storage import atomic_torch_save, load_checkpoint, set_aside
+from hilma.storage import NO_ENV_STATE, atomic_torch_save, load_checkpoint, set_aside
 from hilma.tracking import MlflowLogWriter
 from hilma.spec.algorithm import PPOSpec
 
@@ -81,15 +82,40 @@ def load_latest_checkpoint(directory: Path, log) -> tuple[Path, dict] | None:
 class HilmaOnPolicyRunner(OnPolicyRunner):
     """OnPolicyRunner whose checkpoints are written atomically where rsl-rl asks (log_dir/model_{it}.pt, every
     save_interval iterations and at the end; the older ones beyond KEEP_CHECKPOINTS removed) and load with
-    weights_only. `on_checkpoint(iterations_done)` runs after each save."""
+    weights_only. `on_checkpoint(iterations_done)` runs after each save.
+
+    A checkpoint holds all that decides the rest of training, so that a killed and resumed job ends bit-identical
+    to one run straight through: rsl-rl's (networks, optimizer with its adaptive learning rate), the torch RNG,
+    the env's state (`env.state_dict()`: `learn` then starts from `env.get_observations()` of that very state)
+    and the logger's episode buffers (the logged metrics). rsl-rl's rollout storage is emptied by every update,
+    so it holds nothing across iterations."""
 
     on_checkpoint = None
+
+    def _logger_state(self) -> dict:
+        lg = self.logger
+        return {"rewbuffer": list(lg.rewbuffer), "lenbuffer": list(lg.lenbuffer),
+                "cur_reward_sum": lg.cur_reward_sum.clone(), "cur_episode_length": lg.cur_episode_length.clone(),
+                "tot_timesteps": int(lg.tot_timesteps), "tot_time": float(lg.tot_time)}
+
+    def _load_logger_state(self, state: dict) -> None:
+        lg = self.logger
+        if state["cur_reward_sum"].shape != lg.cur_reward_sum.shape:
+            return  # another number of envs: the episode buffers start afresh
+        lg.rewbuffer = deque(state["rewbuffer"], maxlen=lg.rewbuffer.maxlen)
+        lg.lenbuffer = deque(state["lenbuffer"], maxlen=lg.lenbuffer.maxlen)
+        lg.cur_reward_sum.copy_(state["cur_reward_sum"])
+        lg.cur_episode_length.copy_(state["cur_episode_length"])
+        lg.tot_timesteps, lg.tot_time = int(state["tot_timesteps"]), float(state["tot_time"])
 
     def save(self, path: str, infos: dict | None = None) -> None:
         state = self.alg.save()
         state["iter"] = self.current_learning_iteration  # rsl-rl's: the iteration just finished (0-based)
         state["iterations_done"] = self.current_learning_iteration + 1
         state["torch_rng"] = torch.get_rng_state()
+        if hasattr(self.env, "state_dict"):
+            state["env_state"] = self.env.state_dict()
+        state["logger_state"] = self._logger_state()
         path = Path(path)
         atomic_torch_save(state, path)
         for old in sorted(path.parent.glob("model_*.pt"), key=checkpoint_iteration)[:-KEEP_CHECKPOINTS]:
@@ -101,9 +127,27 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location=None) -> dict:
         return self.load_state(load_checkpoint(Path(path)), load_cfg, strict)
 
-    def load_state(self, state: dict, load_cfg: dict | None = None, strict: bool = True) -> dict:
-        """Resume from a checkpoint already read (e.g. by hilma.storage.load_latest_checkpoint)."""
+    def load_state(self, state: dict, load_cfg: dict | None = None, strict: bool = True,
+                   log: Callable[[str], None] = print) -> dict:
+        """Resume from a checkpoint already read (e.g. by hilma.storage.load_latest_checkpoint). One without the
+        env's state (written before it was kept, or not fitting this env) still resumes, said in one `log` line:
+        the env then goes on from its state as built (a fresh reset)."""
+        env_state = state.get("env_state")
+        problem = None
+        if env_state is None:
+            problem = "written before checkpoints kept it"
+        elif not hasattr(self.env, "load_state_dict"):
+            problem = "this env cannot restore a state"
         self.alg.load(state, load_cfg, strict)
+        if problem is None:
+            try:
+                self.env.load_state_dict(env_state)
+            except (ValueError, KeyError, TypeError, AttributeError) as exc:
+                problem = f"it does not fit this env: {exc}"
+        if problem is not None:
+            log(f"{NO_ENV_STATE} ({problem}); the env starts afresh")
+        if "logger_state" in state:
+            self._load_logger_state(state["logger_state"])
         # `learn` goes on with the next iteration; a legacy ppo.pt's "iter" counted iterations done.
         self.current_learning_iteration = int(state.get("iterations_done", state["iter"]))
         if "torch_rng" in state:

@@ -9,10 +9,14 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from hilma.storage import array_state, rng_state, set_rng_state, state_array
+
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, history, plugin state
 CTRL = mujoco.mjtState.mjSTATE_CTRL.value
 FLOOR_GEOM = "floor"
 MAX_QVEL = 1.0e3  # |qvel| above this (rad/s or m/s) = diverged
+# The model fields set_model_params writes (mj_setConst derives the rest from them).
+MODEL_PARAM_FIELDS = ("actuator_gainprm", "actuator_biasprm", "geom_friction", "body_mass", "body_inertia")
 
 
 def _as_ids(env_ids, n: int) -> np.ndarray:
@@ -123,8 +127,7 @@ class BatchedSim:
             (m0.actuator_gaintype == mujoco.mjtGain.mjGAIN_FIXED) & (m0.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE)
         )
         # each env's nominal parameters, which set_model_params scales (per env: models may differ)
-        fields = ("actuator_gainprm", "actuator_biasprm", "geom_friction", "body_mass", "body_inertia")
-        self._nominal = {f: np.stack([getattr(m, f).copy() for m in self.models]) for f in fields}
+        self._nominal = {f: np.stack([getattr(m, f).copy() for m in self.models]) for f in MODEL_PARAM_FIELDS}
         # actuated joint qpos address per actuator (for reset's default ctrl)
         self._act_qpos = np.full(self.nu, -1, dtype=np.int64)
         for a in range(self.nu):
@@ -337,6 +340,55 @@ class BatchedSim:
         self._load(i, self._scratch, self._ctrl[i])
         mujoco.mj_forward(self.models[i], self._scratch)
         return self._scratch
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict:
+        """Everything that decides the envs' future, as tensors: the physics state rows, sensordata (computed
+        inside the last physics step, not recomputable from the state), the last ctrl (what a latency still
+        applies), the bad flags, latencies, `rng`, and each env's randomized model parameters. (The solver
+        warmstart is not state: each step() starts it from zero.)"""
+        state = {"num_envs": self.num_envs, "nstate": self.nstate, "state": array_state(self._state),
+                 "sensordata": array_state(self._sensordata), "ctrl": array_state(self._ctrl),
+                 "bad": array_state(self.bad), "latency_steps": array_state(self.latency_steps),
+                 "rng": rng_state(self.rng)}
+        if self.per_env_models:
+            state["models"] = {f: array_state(np.stack([getattr(m, f) for m in self.models]))
+                               for f in MODEL_PARAM_FIELDS}
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a state_dict() of a BatchedSim of the same scene and size (ValueError otherwise)."""
+        if (int(state["num_envs"]), int(state["nstate"])) != (self.num_envs, self.nstate):
+            raise ValueError(f"a sim state of {int(state['num_envs'])} envs x {int(state['nstate'])} state numbers "
+                             f"does not fit this sim of {self.num_envs} envs x {self.nstate}")
+        models = state.get("models")
+        if models is not None and not self.per_env_models:
+            raise ValueError("the sim state holds per-env models, this sim shares one model")
+        arrays = {k: state_array(state[k]) for k in ("state", "sensordata", "ctrl", "bad", "latency_steps")}
+        for name, mine in (("state", self._state), ("sensordata", self._sensordata), ("ctrl", self._ctrl),
+                           ("bad", self.bad), ("latency_steps", self.latency_steps)):
+            if arrays[name].shape != mine.shape:
+                raise ValueError(f"sim state {name!r}: shape {arrays[name].shape}, this sim has {mine.shape}")
+        if models is not None:
+            params = {f: state_array(models[f]) for f in MODEL_PARAM_FIELDS}
+            for f in MODEL_PARAM_FIELDS:
+                if params[f].shape != self._nominal[f].shape:
+                    raise ValueError(f"sim state model field {f!r}: shape {params[f].shape}, this sim has "
+                                     f"{self._nominal[f].shape}")
+            for i, m in enumerate(self.models):
+                # as set_model_params: mj_setConst derives the mass-dependent constants when the mass changed
+                mass_changed = not (np.array_equal(m.body_mass, params["body_mass"][i])
+                                    and np.array_equal(m.body_inertia, params["body_inertia"][i]))
+                for f in MODEL_PARAM_FIELDS:
+                    getattr(m, f)[...] = params[f][i]
+                if mass_changed:
+                    mujoco.mj_setConst(m, self._scratch)
+        self._state[...] = arrays["state"]
+        self._sensordata[...] = arrays["sensordata"]
+        self._ctrl[...] = arrays["ctrl"]
+        self.bad = arrays["bad"]
+        self.set_latency(None, arrays["latency_steps"])
+        set_rng_state(self.rng, state["rng"])
 
     # ------------------------------------------------------------------ randomisation
     @staticmethod

@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 
 from hilma.sim.batch import BatchedSim
+from hilma.storage import array_state, state_array
 
 
 class ExplicitPDSim(BatchedSim):
@@ -73,6 +74,21 @@ class ExplicitPDSim(BatchedSim):
         if self.prev_targets is not None and ctrl is not None:
             ids = np.arange(self.num_envs) if env_ids is None else np.asarray(env_ids)
             self.prev_targets[ids] = ctrl
+
+    def state_dict(self) -> dict:
+        """BatchedSim's, plus the targets a latency still applies and the per-env PD gains."""
+        return {**super().state_dict(), "prev_targets": array_state(self.prev_targets), "kp": array_state(self.kp),
+                "kd": array_state(self.kd), "torque": array_state(self.torque)}
+
+    def load_state_dict(self, state: dict) -> None:
+        if "kp" not in state:
+            raise ValueError("the sim state is not an explicit-PD sim's")
+        kp, kd, torque = (state_array(state[k]) for k in ("kp", "kd", "torque"))
+        if kp.shape != self.kp.shape or kd.shape != self.kd.shape or torque.shape != self.torque.shape:
+            raise ValueError(f"explicit PD state of gains {tuple(kp.shape)}, this sim has {self.kp.shape}")
+        super().load_state_dict(state)
+        self.prev_targets = state_array(state["prev_targets"])
+        self.kp, self.kd, self.torque = kp, kd, torque
 
     def set_model_params(self, env_ids, kp_scale=None, kd_scale=None, friction_scale=None,
                          base_mass_add_kg=None) -> None:

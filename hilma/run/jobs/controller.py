@@ -103,7 +103,7 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     # Training time so far belongs to the checkpoint: none (or none readable) means from scratch.
     progress = (read_json(progress_path) if found is not None else None) or {"wall_s": 0.0}
     if found is not None:
-        runner.load_state(found[1])
+        runner.load_state(found[1], log=lambda line: ctx.log(f"{found[0].name}: {line}"))
         ctx.log(f"resuming from {found[0].name} at iteration {runner.current_learning_iteration}")
     samples_per_it = alg.num_steps_per_env * env.num_envs
     clock = {"t": time.time(), "it": runner.current_learning_iteration}

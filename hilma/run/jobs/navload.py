@@ -25,10 +25,11 @@ from hilma.run.context import JobContext
 from hilma.spec.experiment import TRAIN_DOMAIN
 from hilma.spec.suite import NavLoadSuite
 from hilma.store import read_job_spec
-from hilma.storage import (atomic_torch_save, atomic_write_bytes, atomic_write_json, load_checkpoint,
-                           load_latest_checkpoint)
+from hilma.storage import (NO_ENV_STATE, array_state, atomic_torch_save, atomic_write_bytes, atomic_write_json,
+                           load_checkpoint, load_latest_checkpoint, rng_state, set_rng_state, state_array)
 
 PRIOR_FILE = "prior_data.pt"
+COLLECT_CHECKPOINT_EVERY = 1000  # transitions between a collection's checkpoints
 
 
 def load_prior_data(path: Path, collect_stage: str) -> dict:
@@ -104,22 +105,41 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
             gen.set_state(ck["sample_rng"])
         stats.update(episodes=int(ck["episodes"]), successes=int(ck["successes"]), wall_s=float(ck["wall_s"]))
         ctx.log(f"resuming from checkpoint at step {step} ({len(online):,} transitions kept)")
+    # The rollout between steps (the env's state, its observation, the returns so far, the warm-up rng): in
+    # every checkpoint of the loop, so that a resumed job goes on exactly as the job run straight through.
+    loop: dict[str, Any] = {}
 
     def save_checkpoint() -> None:  # everything a resumed job needs, prior updates counted as done
-        atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": step,
-                           "episodes": stats["episodes"], "successes": stats["successes"],
-                           "wall_s": stats["wall_s"], "prior_updates_done": True,
-                           "sample_rng": gen.get_state()}, ckpt_path)
+        state = {"agent": agent.state_dict(), "online": online.state_dict(), "step": step,
+                 "episodes": stats["episodes"], "successes": stats["successes"], "wall_s": stats["wall_s"],
+                 "prior_updates_done": True, "sample_rng": gen.get_state()}
+        if loop:
+            state["loop"] = {"env": env.get_state(), "obs": array_state(loop["obs"]),
+                             "ep_return": array_state(loop["ep_return"]), "rng": rng_state(loop["rng"]),
+                             "returns": torch.tensor(stats["returns"], dtype=torch.float64),
+                             "losses": dict(loop["losses"])}
+        atomic_torch_save(state, ckpt_path)
 
     if rlpd and alg.prior_updates and not prior_done:
         # The online buffer is still empty, so `sample` draws prior rows only (mirrored too, if asked).
         _pretrain_on_prior(ctx, agent, sample, alg.prior_updates)
         save_checkpoint()
-    obs = env.reset()
-    ep_return = np.zeros(env.num_envs)
-    rng = np.random.default_rng(ctx.seed + step)
+    saved_loop = ck.get("loop") if ck is not None else None
+    if saved_loop is not None and _restore_env(ctx, env, saved_loop["env"], ckpt_path):
+        obs = state_array(saved_loop["obs"])
+        ep_return = state_array(saved_loop["ep_return"])
+        rng = np.random.default_rng()
+        set_rng_state(rng, saved_loop["rng"])
+        stats["returns"] = saved_loop["returns"].tolist()
+        losses: dict[str, float] = {k: float(v) for k, v in saved_loop["losses"].items()}
+    else:
+        if step > 0 and saved_loop is None:  # (a checkpoint at step 0 is that of the prior updates: no rollout yet)
+            ctx.log(f"{ckpt_path.name}: {NO_ENV_STATE} (written before checkpoints kept it); the env starts afresh")
+        obs = env.reset()
+        ep_return = np.zeros(env.num_envs)
+        rng = np.random.default_rng(ctx.seed + step)
+        losses = {}
     t0, last_log = time.time(), time.time()
-    losses: dict[str, float] = {}
     while step < total:
         if step < alg.warmup_steps:
             action = rng.uniform(-1, 1, size=(env.num_envs, env.act_dim)).astype(np.float32)
@@ -140,6 +160,7 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
             ep_return[i] = 0.0
         obs = next_obs
         step += 1
+        loop.update(obs=obs, ep_return=ep_return, rng=rng, losses=losses)
         if step % stage.budget.checkpoint_every == 0 or step == total:
             stats["wall_s"] += time.time() - t0
             t0 = time.time()
@@ -164,6 +185,17 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
             "policy": PLANNER_FILE,
             "summary": f"{step} planner steps in {stage.domain}, {stats['episodes']} episodes, "
                        f"{stats['successes']} successes, {stats['wall_s'] / 60:.1f} min"}
+
+
+def _restore_env(ctx: JobContext, env, state: dict, ckpt_path: Path) -> bool:
+    """Put a checkpoint's env state into `env` (in process or a SubprocEnv); False, said in one line, if it does
+    not fit (the env then starts afresh)."""
+    try:
+        env.set_state(state)
+    except (ValueError, KeyError) as exc:
+        ctx.log(f"{ckpt_path.name}: {NO_ENV_STATE} (it does not fit this env: {exc}); the env starts afresh")
+        return False
+    return True
 
 
 def _pretrain_on_prior(ctx: JobContext, agent: DroQ, sample, updates: int) -> None:
@@ -209,11 +241,20 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
         if "buffer" not in state:  # a checkpoint of the transitions alone: no counts
             state = {"buffer": state, "counts": (0, 0, 0)}
         buffer.load_state_dict(state["buffer"])
-        # The episodes counted before the kill (the ones in flight then are not counted).
+        # The episodes counted before the kill; those in flight then go on with the env state (from a checkpoint
+        # written before it was kept they start over, uncounted).
         episodes, successes, falls = (int(x) for x in state["counts"])
         ctx.log(f"resuming collection at {len(buffer):,} transitions")
-    rng = np.random.default_rng(ctx.seed + len(buffer))
-    obs = env.reset()
+    saved_loop = state.get("loop") if state is not None else None
+    if saved_loop is not None and _restore_env(ctx, env, saved_loop["env"], ckpt):
+        obs = state_array(saved_loop["obs"])
+        rng = np.random.default_rng()
+        set_rng_state(rng, saved_loop["rng"])
+    else:
+        if state is not None and saved_loop is None:
+            ctx.log(f"{ckpt.name}: {NO_ENV_STATE} (written before checkpoints kept it); the env starts afresh")
+        rng = np.random.default_rng(ctx.seed + len(buffer))
+        obs = env.reset()
     t0 = time.time()
     while len(buffer) < stage.transitions:
         action = with_exploration(act(obs), stage.exploration_std, rng)
@@ -226,9 +267,11 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
         successes += int((info["success"] & done & ~info["fell"]).sum())
         falls += int(info["fell"].sum())
         obs = next_obs
-        if len(buffer) % 1000 < env.num_envs or len(buffer) >= stage.transitions:
-            atomic_torch_save({"buffer": buffer.state_dict(),
-                               "counts": torch.tensor([episodes, successes, falls])}, ckpt)
+        if len(buffer) % COLLECT_CHECKPOINT_EVERY < env.num_envs or len(buffer) >= stage.transitions:
+            # the env's state, its observation and the exploration rng: a resumed collection goes on exactly
+            atomic_torch_save({"buffer": buffer.state_dict(), "counts": torch.tensor([episodes, successes, falls]),
+                               "loop": {"env": env.get_state(), "obs": array_state(obs), "rng": rng_state(rng)}},
+                              ckpt)
             ctx.log(f"{len(buffer):,}/{stage.transitions:,} transitions in {stage.domain}")
     atomic_torch_save(buffer.state_dict(), ctx.dir / PRIOR_FILE)
     env.close()
