@@ -10,7 +10,7 @@ from hilma.compile import compile_experiment
 from hilma.learn.replay import ReplayBuffer
 from hilma.run.context import JobContext
 from hilma.run.jobs.navload import PRIOR_FILE, run_collect_job
-from hilma.store import ArtifactStore
+from hilma.store import ArtifactStore, pretrained_dir, read_result
 from hilma.spec.catalog import load_experiment
 from hilma.storage import atomic_torch_save, load_checkpoint
 
@@ -22,7 +22,7 @@ def _collect_context(root) -> JobContext:
         f"stages.collect.transitions={TRANSITIONS}", "stages.collect.domain=train"])
     job = compile_experiment(exp, suites).job("collect")
     store = ArtifactStore(root)
-    base = store.result(job.spec.inputs["base_planner"])  # pretrained:navload_base, found by hash
+    base = read_result(pretrained_dir("navload_base"))  # the shipped base, whatever the spec's base is now, found by hash
     assert base is not None
     return JobContext(job=job, dir=store.job_dir(job.hash), inputs={"base_planner": base}, run=None)
 

@@ -20,7 +20,7 @@ from hilma.compile import compile_experiment
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.run.context import JobContext
 from hilma.spec.catalog import load_experiment
-from hilma.store import ArtifactStore
+from hilma.store import ArtifactStore, pretrained_dir, read_result
 from hilma.storage import load_checkpoint
 
 # ---------------------------------------------------------------- comparison helpers
@@ -183,11 +183,10 @@ def planner_ctx(root: Path, cpus: int) -> JobContext:
 
 
 def collect_ctx(root: Path) -> JobContext:
-    # the gazebo-like domain: explicit PD, motor limits, action latency and position noise
+    # the real-like target domain: explicit PD, motor limits, action latency, position noise, carried warmstart
     exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", [f"stages.collect.transitions={COLLECT_TRANSITIONS}"])
     job = compile_experiment(exp, suites).job("collect")
-    store = ArtifactStore(root)
-    base = store.result(job.spec.inputs["base_planner"])  # pretrained:navload_base
+    base = read_result(pretrained_dir("navload_base"))  # the shipped base, whatever the spec's base is now
     assert base is not None
     return JobContext(job=job, dir=_job_dir(root, job), inputs={"base_planner": base}, run=None)
 
