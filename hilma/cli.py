@@ -19,6 +19,71 @@ app.add_typer(bench_app, name="bench")
 
 DEFAULT_ARTIFACTS = Path("artifacts")
 SetOpt = typer.Option(None, "--set", help="Override a field: a.b.c=value (list items by index or name).")
+SMOKE_NOTE = "smoke run: budgets cut to the minimum; these numbers are not results"
+
+
+def _version_line() -> str:
+    """`hilma 0.1.0`, and the commit when hilma runs from a git checkout."""
+    import subprocess
+    from importlib import metadata
+
+    try:
+        version = metadata.version("hilma")
+    except metadata.PackageNotFoundError:
+        version = "unknown (not installed)"
+    line = f"hilma {version}"
+    root = Path(__file__).resolve().parents[1]
+    if (root / ".git").exists():
+        try:
+            out = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                                 text=True, timeout=5)
+            dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                   capture_output=True, text=True, timeout=5).stdout.strip()
+            if out.returncode == 0 and out.stdout.strip():
+                line += f" (git {out.stdout.strip()}{', uncommitted changes' if dirty else ''})"
+        except (OSError, subprocess.SubprocessError):
+            pass
+    return line
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        typer.echo(_version_line())
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _main(version: bool = typer.Option(False, "--version", callback=_show_version, is_eager=True,
+                                       help="Print hilma's version (and git commit) and exit.")) -> None:
+    """HiLMa-Res experiments: validate, compile, run, evaluate, compare."""
+
+
+def _artifacts_root(path: Path, write: bool = True) -> Path:
+    """Check an --artifacts root before anything else uses it: one line, not a traceback from deep inside
+    (mkdir, sqlite, MLflow). A root that exists must be a folder, and no part of its path a file; one that
+    is written to must be creatable and writable (tried, not guessed from permission bits)."""
+    import errno
+    import tempfile
+
+    path = Path(path).expanduser()
+    probe = path
+    while not probe.exists() and not probe.is_symlink() and probe != probe.parent:
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        why = "is a file, not a folder" if probe == path else f"lies under {probe}, a file, not a folder"
+        raise HilmaUserError(f"--artifacts {path}: {why}")
+    if not write:
+        return path
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=".hilma-write-check-", dir=path)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        why = exc.strerror or errno.errorcode.get(exc.errno or 0, str(exc))
+        where = f" ({exc.filename})" if exc.filename and Path(exc.filename) != path else ""
+        raise HilmaUserError(f"--artifacts {path}: cannot write there: {why}{where}") from None
+    return path
 
 
 def _spec_kind(path: Path) -> str:
@@ -95,11 +160,16 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
         rerun: Optional[list[str]] = typer.Option(None, help="Rerun this job (repeatable) and all downstream, "
                                                   "from scratch (previous results kept as with --force).")) -> None:
     """Run an experiment: every job on Ray, logged to MLflow, cached by spec hash."""
-    from hilma.run.scheduler import run_graph
     from hilma.spec.catalog import load_runner, locator, runner_path
 
+    artifacts = _artifacts_root(artifacts)
     graph = _compile(spec, overrides, smoke)
     profile = load_runner(runner)
+    jobs = graph.topological()
+    typer.echo(f"[run] {graph.experiment}: {len(jobs)} job{'s' if len(jobs) != 1 else ''} "
+               f"({', '.join(j.name for j in jobs)}){', smoke budgets' if smoke else ''}, hash {graph.hash}")
+    from hilma.run.scheduler import run_graph
+
     try:
         results = run_graph(graph, artifacts, profile, tracking_uri, force=force, rerun=tuple(rerun or ()),
                             spec_where=locator(spec, overrides or []),
@@ -109,6 +179,8 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
     for name, res in results.items():
         if res.summary:
             typer.echo(f"{name}: {res.summary}")
+    if smoke:
+        typer.echo(SMOKE_NOTE)
 
 
 @app.command()
@@ -117,6 +189,7 @@ def ls(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root.")) -
     from hilma.store import ArtifactStore
     from hilma.storage import read_json
 
+    artifacts = _artifacts_root(artifacts, write=False)
     store = ArtifactStore(artifacts)
     exp_root = artifacts / "experiments"
     if not exp_root.is_dir():
@@ -141,6 +214,7 @@ def ui(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS), port: int = 5000,
 
     from hilma.tracking import default_tracking_uri
 
+    artifacts = _artifacts_root(artifacts)  # MLflow creates its database there
     uri = tracking_uri or default_tracking_uri(artifacts)
     typer.echo(f"MLflow UI on http://{host}:{port} over {uri}")
     cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host,
@@ -160,15 +234,21 @@ def eval_cmd(suite: str = typer.Option(..., help="Suite name (specs/suites/) or 
                                                         "artifacts)."),
              track: bool = typer.Option(True, help="Log results, videos and plots to MLflow (hilma-eval).")) -> None:
     """Evaluate policies on a suite."""
+    from hilma.progress import status
+
+    artifacts = _artifacts_root(artifacts, write=track)  # --track writes MLflow's database there
     from hilma.eval.cli_eval import EVAL_EXPERIMENT as EVAL_EXPERIMENT_NAME
     from hilma.eval.cli_eval import evaluate_cli, track_evaluation
 
     out = evaluate_cli(suite, policy or [], artifacts, video=video, plots=plots, smoke=smoke)
     if track:
+        status("[eval] logging to MLflow...")
         out["mlflow_run_id"] = track_evaluation(out, artifacts, tracking_uri, plots)
     typer.echo(json.dumps(out, indent=2) if as_json else out.get("table", json.dumps(out, indent=2)))
     if track and not as_json:
         typer.echo(f"logged to MLflow (experiment {EVAL_EXPERIMENT_NAME}, run {out['mlflow_run_id']})")
+    if smoke:
+        status(SMOKE_NOTE)
 
 
 @app.command()

@@ -27,3 +27,23 @@ class HilmaJobError(Exception):
 
 class NotImplementedInHilma(HilmaUserError):
     """A capability the schema describes but the compiler or runner does not build yet."""
+
+
+
+def did_you_mean(name: object, valid, prefix: str = "") -> str:
+    """"; did you mean X?" for the name of `valid` closest to `name` (two when both are as close), or "" when
+    none is close (difflib's ratio under 0.6)."""
+    import difflib
+
+    name = str(name)
+    scored = sorted(((difflib.SequenceMatcher(None, name, str(v)).ratio(), str(v)) for v in valid),
+                    key=lambda t: -t[0])
+    close = [v for r, v in scored if r >= 0.6 and r >= scored[0][0] - 0.05][:2]
+    return f"; did you mean {' or '.join(prefix + c for c in close)}?" if close else ""
+
+
+def choices(name: object, valid, what: str = "valid", prefix: str = "") -> str:
+    """" (valid: a, b, c); did you mean b?": what to append to a line about an unknown `name`. `prefix` goes
+    before the suggestion (`pretrained:`)."""
+    valid = [str(v) for v in valid]
+    return f" ({what}: {', '.join(valid) if valid else 'none'}){did_you_mean(name, valid, prefix)}"

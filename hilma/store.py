@@ -11,7 +11,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from hilma.errors import HilmaUserError
+from hilma.errors import HilmaUserError, choices, did_you_mean
 from hilma.spec.catalog import PROJECT_ROOT
 from hilma.spec.job import JobSpec
 from hilma.storage import atomic_write_json, read_json, set_aside
@@ -123,8 +123,7 @@ class ArtifactStore:
         if not path.exists() and self.job_dir(ref).is_dir():
             path = self.job_dir(ref)  # a bare job hash
         if not path.exists():
-            raise HilmaUserError(f"{ref}: no such policy (expected pretrained:NAME, a job directory, "
-                                 f"a job hash under {self.root}/jobs, or a checkpoint file)")
+            raise HilmaUserError(self._missing(ref))
         if path.is_file():
             if path.parent.name != CHECKPOINT_DIR:
                 raise HilmaUserError(f"{ref}: a checkpoint file must lie in a job directory's {CHECKPOINT_DIR}/ "
@@ -133,6 +132,20 @@ class ArtifactStore:
         if path.name == "policy" and (path.parent / SPEC_FILE).exists():
             path = path.parent  # <job>/policy given: the job is one level up
         return path, None
+
+    def _missing(self, ref: str) -> str:
+        """Why a REF that names nothing here names nothing: a missing file, or an unknown name or hash."""
+        expected = (f"a --policy is pretrained:NAME, a job directory, a job hash under {self.root}/jobs, or a "
+                    "checkpoint file")
+        pretrained = [p.name for p in pretrained_dirs()]
+        if "/" in ref or "\\" in ref or Path(ref).suffix or ref.startswith((".", "~")):
+            return f"{ref}: no such file or directory ({expected})"
+        hashes = sorted(p.name for p in (self.root / "jobs").glob("*") if p.is_dir()) \
+            if (self.root / "jobs").is_dir() else []
+        if ref in pretrained:
+            return f"{ref}: no such file, directory or job hash; did you mean pretrained:{ref}?"
+        hint = did_you_mean(ref, pretrained, PRETRAINED_PREFIX) or did_you_mean(ref, hashes)
+        return f"{ref}: no such file, directory or job hash ({expected}){hint}"
 
     def status(self, job_hash: str) -> str:
         res = self.result(job_hash)
@@ -179,6 +192,8 @@ def pretrained_dirs() -> list[Path]:
 def pretrained_dir(name: str) -> Path:
     path = pretrained_root() / name
     if not (path / RESULT_FILE).exists():
-        known = ", ".join(p.name for p in pretrained_dirs()) or "none shipped yet"
-        raise HilmaUserError(f"pretrained:{name}: no such pretrained policy (known: {known})")
+        known = [p.name for p in pretrained_dirs()]
+        raise HilmaUserError(f"pretrained:{name}: no such pretrained policy"
+                             + (choices(name, known, "shipped", PRETRAINED_PREFIX) if known else
+                                f" (none shipped under {pretrained_root()})"))
     return path

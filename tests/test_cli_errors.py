@@ -7,12 +7,15 @@ import pytest
 from conftest import SPECS, hilma
 
 CASES = {
-    "malformed": ("name: x\nstages: [\n  {name: s, kind: stand\n", ":4: <yaml>: malformed YAML"),
+    "malformed": ("name: x\nstages: [\n  {name: s, kind: stand\n", ":3: <yaml>: malformed YAML: a '{' opened on "
+                  "this line is never closed with '}' (the file ends on line 4)"),
     "unknown_field": ("name: x\nstages:\n  - name: s\n    kind: stand\n    duraton_s: 3\n",
-                      ":5: stages[0].duraton_s: unknown field"),
+                      ":5: stages.s.duraton_s: unknown field (fields here: seed, kind, name, duration_s, num_envs); "
+                      "did you mean duration_s?"),
     "out_of_range": ("name: x\nstages:\n  - name: s\n    kind: stand\n    num_envs: -4\n",
-                     ":5: stages[0].num_envs: Input should be greater than 0"),
-    "unknown_kind": ("name: x\nstages:\n  - name: s\n    kind: walk\n", ":3: stages[0]: unknown kind 'walk'"),
+                     ":5: stages.s.num_envs: Input should be greater than 0"),
+    "unknown_kind": ("name: x\nstages:\n  - name: s\n    kind: walk\n", ":4: stages.s.kind: unknown kind 'walk' "
+                     "(kinds: stand, train_controller, train_planner, collect, train_baseline, evaluate)"),
     "duplicate_key": ("name: x\nname: y\nstages: [{name: s, kind: stand}]\n", ":2: name: duplicate key"),
 }
 
@@ -29,7 +32,7 @@ def test_bad_spec_exits_2_with_location(write, case):
 
 def test_bad_override_and_missing_file(tmp_path):
     out = hilma("compile", SPECS / "stand.yaml", "--set", "stages.stand.num_envs=zero")
-    assert out.returncode == 2 and "--set: stages[0].num_envs: Input should be a valid integer" in out.stderr
+    assert out.returncode == 2 and "--set: stages.stand.num_envs: Input should be a valid integer" in out.stderr
     out = hilma("compile", tmp_path / "nope.yaml")
     assert out.returncode == 2 and "nope.yaml: file not found" in out.stderr
     assert "Traceback" not in out.stderr

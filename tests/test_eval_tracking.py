@@ -128,7 +128,8 @@ def test_cli_eval_json(job, tmp_path):
     out = hilma(*args, "--video", tmp_path / "ep.mp4", "--plots", tmp_path / "plots")
     rendered = not (out.returncode == 2 and "offscreen rendering unavailable" in out.stderr)
     if not rendered:  # no offscreen GL on this machine: a one-line user error, exit 2; the rest must still work
-        assert len(out.stderr.strip().splitlines()) == 1
+        # one line says so; the others on stderr are the evaluation's progress lines before it
+        assert len([x for x in out.stderr.strip().splitlines() if not x.startswith("[eval] ")]) == 1
         out = hilma(*args, "--plots", tmp_path / "plots")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)

@@ -149,15 +149,15 @@ PLANNER = "name: x\nstages:\n  - {name: c, kind: train_controller}\n  - name: p\
 
 @pytest.mark.parametrize("text, expected", [
     ("name: x\nstages:\n  - name: s\n    kind: stand\n    num_envs: 1000000000000\n",
-     ":5: stages[0].num_envs: Input should be less than or equal to 16384"),
+     ":5: stages.s.num_envs: Input should be less than or equal to 16384"),
     ("name: x\nstages:\n  - name: c\n    kind: train_controller\n    budget: {num_envs: 100000}\n",
-     ":5: stages[0].budget.num_envs: Input should be less than or equal to 16384"),
+     ":5: stages.c.budget.num_envs: Input should be less than or equal to 16384"),
     (PLANNER + "    algorithm: {kind: droq, buffer_size: 100000000000}\n",
-     ":7: stages[1].algorithm.buffer_size: Input should be less than or equal to 10000000"),
+     ":7: stages.p.algorithm.buffer_size: Input should be less than or equal to 10000000"),
     (PLANNER + "    algorithm: {kind: droq, critic_hidden: [1000000, 1000000]}\n",
-     ":7: stages[1].algorithm.critic_hidden[0]: Input should be less than or equal to 8192"),
+     ":7: stages.p.algorithm.critic_hidden[0]: Input should be less than or equal to 8192"),
     (PLANNER + "    algorithm: {kind: droq}\n    budget: {env_steps: 10000000000000}\n",
-     ":8: stages[1].budget.env_steps: Input should be less than or equal to 100000000"),
+     ":8: stages.p.budget.env_steps: Input should be less than or equal to 100000000"),
 ], ids=["stand-num-envs", "budget-num-envs", "buffer-size", "layer-width", "env-steps"])
 def test_sizes_past_any_machine_fail_validation(write, text, expected):
     path = write("big.yaml", text)
@@ -172,7 +172,7 @@ def test_collect_transitions_and_suite_attempts_are_bounded(write):
                            "  - {name: k, kind: collect, policy: p, transitions: 1000000000}\n")
     with pytest.raises(HilmaUserError) as err:
         load_spec(Experiment, path)
-    assert err.value.lines == [f"{path}:5: stages[2].transitions: Input should be less than or equal to 10000000"]
+    assert err.value.lines == [f"{path}:5: stages.k.transitions: Input should be less than or equal to 10000000"]
     suite = write("suites/s.yaml", "kind: navload\nname: s\nattempts_per_goal: 1000000\n")
     line = _one_line_exit_2(hilma("validate", suite, timeout=100))
     assert line == f"{suite}:3: attempts_per_goal: Input should be less than or equal to 10000"

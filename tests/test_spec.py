@@ -102,8 +102,8 @@ def test_extends_deep_merges_and_set_overrides(write):
 @pytest.mark.parametrize(
     "text, expected",
     [
-        ("name: x\nstages: [{name: s, kind: stand, duration_s: .nan}]\n", "stages[0].duration_s"),
-        ("name: x\nstages: [{name: s, kind: stand, num_envs: 0}]\n", "stages[0].num_envs"),
+        ("name: x\nstages: [{name: s, kind: stand, duration_s: .nan}]\n", "stages.s.duration_s"),
+        ("name: x\nstages: [{name: s, kind: stand, num_envs: 0}]\n", "stages.s.num_envs"),
         ("name: x\nstages:\n  - name: c\n    kind: train_controller\n    task: {kind: locomotion}\n"
          "residual_bogus: 1\n", "residual_bogus"),
     ],
@@ -128,23 +128,23 @@ def test_planner_randomization_is_for_the_training_sim_only(write):
                             "    domain: gazebo-like\n    randomization: {dynamics: {enabled: true}}\n")
     with pytest.raises(HilmaUserError) as err:
         load_spec(Experiment, path)
-    assert "stages[1]" in err.value.lines[0] and "meets that domain's physics as it is" in err.value.lines[0]
+    assert "stages.p" in err.value.lines[0] and "meets that domain's physics as it is" in err.value.lines[0]
     path = write("lat.yaml", "name: x\nstages:\n  - name: c\n    kind: train_controller\n"
                              "    randomization: {dynamics: {latency_s: [-0.01, 0.02]}}\n")
     with pytest.raises(HilmaUserError) as err:
         load_spec(Experiment, path)
-    assert err.value.lines[0].startswith(f"{path}:5: stages[0].randomization.dynamics") and ">= 0" in err.value.lines[0]
+    assert err.value.lines[0].startswith(f"{path}:5: stages.c.randomization.dynamics") and ">= 0" in err.value.lines[0]
     path = write("part.yaml", "name: x\nstages:\n  - {name: c, kind: train_controller}\n  - name: p\n"
                               "    kind: train_planner\n    controller: c\n    algorithm: {kind: droq}\n"
                               "    randomization: {dynamics: {latency_s: [0.0, 0.02]}}\n")
     with pytest.raises(HilmaUserError) as err:  # would switch on every default range: must choose
         load_spec(Experiment, path)
-    assert "stages[1].randomization.dynamics.enabled: say true or false" in err.value.lines[0]
+    assert "stages.p.randomization.dynamics.enabled: say true or false" in err.value.lines[0]
     path = write("long.yaml", "name: x\nstages:\n  - name: c\n    kind: train_controller\n"
                               "    randomization: {dynamics: {latency_s: [0.0, 0.05]}}\n")
     with pytest.raises(HilmaUserError) as err:
         load_spec(Experiment, path)
-    assert "stages[0].randomization.dynamics.latency_s: at most one policy step (0.02 s" in err.value.lines[0]
+    assert "stages.c.randomization.dynamics.latency_s: at most one policy step (0.02 s" in err.value.lines[0]
 
 
 def test_unordered_range_and_bad_reference(write):
@@ -156,7 +156,7 @@ def test_unordered_range_and_bad_reference(write):
                              " policies: [s]}\n  - {name: f, kind: evaluate, policies: [nope]}\n")
     with pytest.raises(HilmaUserError) as err:
         load_spec(Experiment, path)
-    assert err.value.lines[0].startswith(f"{path}:4: stages[1].policies: 's' is a stand stage")
+    assert err.value.lines[0].startswith(f"{path}:4: stages.e.policies: 's' is a stand stage")
 
 
 def test_missing_kind_is_explained(write):
@@ -164,7 +164,7 @@ def test_missing_kind_is_explained(write):
                            "    algorithm: {utd_ratio: 3}\n")
     with pytest.raises(HilmaUserError) as err:
         load_spec(Experiment, path)
-    assert f"{path}:6: stages[0].algorithm: needs a `kind` field" in str(err.value)
+    assert f"{path}:6: stages.p.algorithm: needs a `kind` field" in str(err.value)
 
 
 def test_reward_overrides_merge_term_by_term_and_are_checked(write):
@@ -180,6 +180,6 @@ def test_reward_overrides_merge_term_by_term_and_are_checked(write):
     with pytest.raises(HilmaUserError) as err:
         load_spec(Experiment, path)
     text = str(err.value)
-    assert f"{path}:7: stages[0].task.rewards: fly: unknown reward term" in text
-    assert f"{path}:10: stages[0].task.terminations: tilt: missing parameter(s) max_rad; tilt: unknown " \
-           "parameter(s) max_deg (takes: max_rad)" in text
+    assert f"{path}:7: stages.c.task.rewards: fly: unknown reward term" in text
+    assert f"{path}:10: stages.c.task.terminations: tilt: missing parameter(s) max_rad; tilt: unknown " \
+           "parameter(s) max_deg (takes: max_rad); did you mean max_rad?" in text

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from hilma.errors import HilmaUserError
+from hilma.progress import status
 from hilma.registry import planner_task_for_suite
 from hilma.store import ArtifactStore, JobResult
 from hilma.storage import atomic_write_json, read_json
@@ -55,7 +56,10 @@ def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | No
     resolved = [resolve_policy_ref(ref, Path(artifacts)) for ref in policies]  # fail fast on any bad REF
     many = len(resolved) > 1
     results = []
+    run = spec.smoke() if smoke else spec
     for i, res in enumerate(resolved):
+        status(f"[eval] {res.ref} on {spec.name}: loading the policy and building {min(run.num_envs, run.episodes)} "
+               f"envs for {run.episodes} episodes of {run.episode_length_s:g} s...")
         policy, _ = load_policy(res)
         out = evaluate_controller(policy, res.spec, spec, smoke=smoke,
                                   video_path=_per_policy(video, i, res, many, False),
@@ -94,7 +98,10 @@ def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots
     refs = [(r, resolve_planner_ref(r, store)) for r in policies] if policies else _planner_refs_of_latest_run(store)
     suite = suite.smoke() if smoke else suite
     results = []
+    attempts = len(suite.goals_relative_to_load_m) * suite.attempts_per_goal
     for name, res in refs:
+        status(f"[eval] {name} on {suite.name}: loading the planner and its controller, building {attempts} envs "
+               f"({attempts} attempts of at most {suite.timeout_s:g} s side by side)...")
         vid = None if video is None else (Path(video) if len(refs) == 1 else
                                           Path(video).with_name(f"{Path(video).stem}-{name}{Path(video).suffix}"))
         out = evaluate(res, store, suite, suite.name, name, vid)

@@ -11,6 +11,7 @@ import numpy as np
 
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.learn.controller_policy import controller_stage
+from hilma.progress import Progress
 from hilma.spec.job import JobSpec
 from hilma.spec.suite import TrackingSuite
 from hilma.storage import atomic_write_bytes, atomic_write_json
@@ -61,7 +62,8 @@ def _rms(sq: float, n: float) -> float | None:
 
 
 def _run_batch(env: ControllerEnv, policy: Callable, active: int, transient_steps: int,
-               trace_steps: int, video_steps: int) -> tuple[_Sums, np.ndarray, np.ndarray, dict]:
+               trace_steps: int, video_steps: int, bar: Progress | None = None
+               ) -> tuple[_Sums, np.ndarray, np.ndarray, dict]:
     """One episode per env; envs >= `active` run along but are not counted. Returns sums, fell, lengths, trace."""
     n = env.num_envs
     sums = _Sums(n)
@@ -106,7 +108,11 @@ def _run_batch(env: ControllerEnv, policy: Callable, active: int, transient_step
         since_goal[resampled] = 0
         if resampled[0] and measure[0]:
             trace["goal_change_step"].append(step + 1)
+        if bar is not None:
+            bar.update(1)
         if not alive.any():
+            if bar is not None:  # every episode of the batch ended early (falls): its steps are done
+                bar.update(env.max_episode_length - step - 1)
             break
     return sums, fell, length, {k: np.asarray(v) for k, v in trace.items()}
 
@@ -133,13 +139,16 @@ def evaluate_controller(policy: Callable, job_spec: JobSpec, suite: TrackingSuit
     total = {"swing_sq": 0.0, "swing_n": 0.0, "stance_sq": 0.0, "stance_n": 0.0,
              "vel_sq": np.zeros(3), "vel_n": 0.0}
     first_trace = None
+    batches = math.ceil(suite.episodes / n)
+    bar = Progress(batches * env.max_episode_length, f"[eval] {name} on {suite.name}", "steps")
     try:
-        for b in range(math.ceil(suite.episodes / n)):
+        for b in range(batches):
             if b:
                 env.reset_all()
             active = min(n, suite.episodes - b * n)
+            bar.update(0, f"{b * n}/{suite.episodes} episodes finished")
             sums, fell, length, trace = _run_batch(env, policy, active, transient_steps,
-                                                   trace_steps if b == 0 else 0, video_steps if b == 0 else 0)
+                                                   trace_steps if b == 0 else 0, video_steps if b == 0 else 0, bar)
             if b == 0:
                 first_trace = trace
             for i in range(active):
@@ -185,6 +194,7 @@ def evaluate_controller(policy: Callable, job_spec: JobSpec, suite: TrackingSuit
 
             out["video"] = str(write_video(env.model, first_trace["qpos"], Path(video_path), policy_dt_s=dt))
     finally:
+        bar.close(f"{len(rows)}/{suite.episodes} episodes finished")
         env.sim.close()
     out["wall_s"] = round(time.time() - t0, 2)
     out["summary"] = summary_line(out)

@@ -12,6 +12,7 @@ from functools import partial
 from hilma.envs.navload import Episode, NavLoadDomain, NavLoadEnv, make_navload_env
 from hilma.eval.policy_ref import controller_of, load_controller
 from hilma.learn.planner_policy import load_planner
+from hilma.progress import Progress
 from hilma.spec.experiment import TRAIN_DOMAIN
 from hilma.spec.suite import NavLoadSuite
 from hilma.store import ArtifactStore, JobResult, read_job_spec
@@ -43,6 +44,9 @@ def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray]
     active = np.ones(len(items), dtype=bool)
     rows: list[dict[str, Any] | None] = [None] * len(items)
     paths = [[(*env.robot_xy()[i], *env.load_xy()[i])] for i in range(len(items))]
+    # The bar counts planner steps up to the timeout (the attempts run side by side: the ETA is the longest
+    # one's); beside it, how many attempts have finished.
+    bar = Progress(env.max_planner_steps, f"[eval] {policy_name} on {domain_name}", "planner steps")
     while active.any():
         obs, _, terminated, truncated, info = env.step(act(obs))
         for i in np.nonzero(active)[0]:
@@ -59,6 +63,9 @@ def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray]
                 active[i] = False
                 if i == 0 and env.recorded_qpos is not None:  # the first attempt is over: stop recording
                     recorded, env.recorded_qpos = env.recorded_qpos, None
+        bar.update(1, f"{int((~active).sum())}/{len(items)} attempts finished")
+    bar.set(bar.total, f"{len(items)}/{len(items)} attempts finished")
+    bar.close()
     video = None
     if video_path is not None:
         from hilma.eval.video import write_video

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hilma.compile.graph import Job
+from hilma.progress import Progress
 from hilma.spec.job import JobSpec
 from hilma.store import CHECKPOINT_DIR, ArtifactStore, JobResult
 from hilma.tracking import Run
@@ -49,6 +50,11 @@ class JobContext:
 
     def log(self, message: str) -> None:
         print(f"[{self.job.name}] {message}", flush=True)
+
+    def progress(self, total: int, unit: str, start: int = 0, what: str = "") -> Progress:
+        """A bar for the job's main loop (drawn by the driver when it runs on a terminal; see hilma.progress).
+        No lines of its own: the job logs its own lines (`log`) every so often."""
+        return Progress(total, f"[{self.job.name}]" + (f" {what}" if what else ""), unit, start=start, lines=False)
 
     def metrics(self, values: dict[str, float], step: int) -> None:
         if self.run is not None:

@@ -9,7 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from hilma.compile.graph import Job, JobGraph
-from hilma.errors import HilmaJobError, HilmaUserError
+from hilma import progress
+from hilma.errors import HilmaJobError, HilmaUserError, choices
 from hilma import tracking
 from hilma.run.capacity import Where, check_capacity, local_machine, ray_machine
 from hilma.run.executors import check_buildable, executor_for
@@ -76,6 +77,7 @@ def _init_ray(runner: RunnerSpec) -> None:
         return
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     if runner.address:
+        print(f"[run] connecting to Ray at {runner.address}...", flush=True)
         _check_reachable(runner)
         try:
             ray.init(address=runner.address, log_to_driver=True)
@@ -84,8 +86,21 @@ def _init_ray(runner: RunnerSpec) -> None:
     else:
         # address="local": a fresh instance even where `ray start` left a cluster record (ray.init() would join
         # that cluster, or fail on a stale record, as a killed head leaves one).
+        progress.share_with_workers()  # bars in the workers iff this terminal shows them
+        t0 = time.time()
+        print(f"[run] starting Ray (local, {runner.num_cpus or _machine_cpus()} CPUs)...", flush=True)
         ray.init(address="local", num_cpus=runner.num_cpus, include_dashboard=False, log_to_driver=True,
                  object_store_memory=runner.object_store_memory_mb * 1024 * 1024)
+        print(f"[run] Ray started in {time.time() - t0:.1f} s", flush=True)
+
+
+def _machine_cpus() -> int:
+    try:  # what Ray itself will count (cgroup limits included)
+        from ray._private.utils import get_num_cpus
+
+        return int(get_num_cpus())
+    except Exception:  # noqa: BLE001 - a private helper: fall back on the OS's count
+        return os.cpu_count() or 1
 
 
 def _publish_tables(results: dict[str, JobResult], exp_dir: Path, parent: "tracking.Run") -> None:
@@ -127,7 +142,7 @@ def plan(jobs: list[Job], store: ArtifactStore, force: bool = False,
     names = [j.name for j in jobs]
     unknown = [r for r in rerun if r not in names]
     if unknown:
-        raise HilmaUserError(f"--rerun: no job named {', '.join(unknown)} (jobs: {', '.join(names)})")
+        raise HilmaUserError(f"--rerun: no job named {', '.join(unknown)}" + choices(unknown[0], names, "jobs"))
     again = set(rerun)
     for j in jobs:
         if any(n in again for n in j.needs):
@@ -189,6 +204,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
         _check_fits(to_run, jobs, runner, graph.experiment, spec_where, runner_where)
 
     commit = tracking.git_commit()
+    log(f"[run] opening the MLflow store ({tracking_uri})")
     parent = tracking.Run.create(tracking_uri, graph.experiment, artifacts, f"{graph.experiment}",
                                  {"hilma.spec_hash": graph.hash, "hilma.git_commit": commit,
                                   "hilma.smoke": str(graph.smoke), "hilma.job_kind": "experiment"})

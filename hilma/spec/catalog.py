@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-from hilma.errors import HilmaUserError
+from hilma.errors import HilmaUserError, choices
 from hilma.spec.experiment import Experiment, referenced_suites
 from hilma.spec.load import apply_overrides, load_document, load_spec, location, validate_adapter
 from hilma.spec.runner import RunnerSpec
@@ -31,6 +31,14 @@ def suite_search_dirs(spec_path: Path | None) -> list[Path]:
     return list(dict.fromkeys(dirs))
 
 
+def suite_names(spec_path: Path | None = None) -> list[str]:
+    """The suites a name can select: `<dir>/<name>.yaml` in the search dirs, first dir first."""
+    names: list[str] = []
+    for d in suite_search_dirs(spec_path):
+        names += [n for n in sorted(p.stem for p in d.glob("*.yaml")) if n not in names]
+    return names
+
+
 def load_suite(name_or_path: str, spec_path: Path | None = None) -> Suite:
     path = Path(name_or_path)
     if not path.suffix:
@@ -40,7 +48,8 @@ def load_suite(name_or_path: str, spec_path: Path | None = None) -> Suite:
                 break
         else:
             where = ", ".join(str(d) for d in suite_search_dirs(spec_path))
-            raise HilmaUserError(f"suite {name_or_path!r} not found (looked in {where})")
+            raise HilmaUserError(f"suite {name_or_path!r} not found in {where}"
+                                 + choices(name_or_path, suite_names(spec_path), "suites"))
     data, locations = load_document(path)
     return validate_adapter(_SUITE_ADAPTER, data, locations, str(path))
 
@@ -96,4 +105,6 @@ def _has(node, part) -> bool:
 
 
 def _missing_runner(name: str):
-    raise HilmaUserError(f"runner profile {name!r} not found under {PROJECT_ROOT / 'runners'}")
+    names = sorted({"local", *(p.stem for p in (PROJECT_ROOT / "runners").glob("*.yaml"))})
+    raise HilmaUserError(f"runner profile {name!r} not found under {PROJECT_ROOT / 'runners'}"
+                         + choices(name, names, "profiles"))

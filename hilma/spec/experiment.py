@@ -7,6 +7,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
+from hilma.errors import choices
 from hilma.spec.algorithm import BaselineAlgorithm, ControllerAlgorithm, PlannerAlgorithm, PPOSpec, RLPDSpec
 from hilma.spec.base import FieldPathError, NonNegFloat, NonNegInt, PositiveFloat, Spec, added_field, tagged_union
 from hilma.spec.budget import Budget
@@ -191,8 +192,7 @@ class Experiment(Spec):
                     if ref not in by_name:
                         raise FieldPathError(
                             ("stages", i, field),
-                            f"{ref!r} is not an earlier stage "
-                            f"(known: {', '.join(by_name) or 'none'})"
+                            f"{ref!r} is not an earlier stage" + choices(ref, by_name, "known"),
                         )
                     if by_name[ref] not in allowed:
                         raise FieldPathError(

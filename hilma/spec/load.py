@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import copy
+import re
+import types
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
 
 import yaml
-from pydantic import BaseModel, TypeAdapter, ValidationError
+from pydantic import BaseModel, Tag, TypeAdapter, ValidationError
 
-from hilma.errors import HilmaUserError
+from hilma.errors import HilmaUserError, choices
 from hilma.spec.base import FieldPathError
 from hilma.spec.yaml_guard import YamlLimitError, compose, read_yaml_text
 
@@ -27,9 +29,7 @@ def _load_yaml_located(path: Path) -> tuple[Any, Located]:
     try:
         node, loader = compose(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark else 1
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        line, problem = yaml_error_location(exc)
         raise HilmaUserError(f"{path}:{line}: <yaml>: malformed YAML: {problem}") from None
     except YamlLimitError as exc:
         raise HilmaUserError(f"{path}:{exc.line}: <yaml>: {exc.message}") from None
@@ -37,6 +37,39 @@ def _load_yaml_located(path: Path) -> tuple[Any, Located]:
         raise HilmaUserError(f"{path}:1: <root>: the file is empty (only blank lines or comments)")
     locations: Located = {}
     return _construct(node, (), str(path), locations, loader), locations
+
+
+def yaml_error_location(exc: yaml.YAMLError) -> tuple[int, str]:
+    """(1-based line, message) of a YAML syntax error, at the line where the mistake is.
+
+    PyYAML's `problem_mark` is where the parser gave up, its `context_mark` where the construct it was reading
+    began. For an unclosed quote the parser gives up at the end of the file, for an unclosed bracket at the
+    first line that cannot be inside one, and for a `key value` line missing its ':' on the line after: there
+    the mistake is at the context mark. Elsewhere (a bad indent, a tab, a stray ':') it is at the problem mark.
+    """
+    cm, pm = getattr(exc, "context_mark", None), getattr(exc, "problem_mark", None)
+    context, problem = getattr(exc, "context", None) or "", getattr(exc, "problem", None) or ""
+    if not problem:
+        problem = (str(exc).splitlines() or ["malformed"])[0]
+    if cm is not None and pm is not None and cm.line != pm.line:
+        at, later = cm.line + 1, pm.line + 1
+        if "quoted scalar" in context and "end of stream" in problem:
+            return at, f"a quoted string starts on this line and is never closed (the file ends on line {later})"
+        if "simple key" in context:
+            return at, f"{problem} on this line (a `key: value` line without its ':'?)"
+        if context.startswith("while parsing a flow") and ("<stream end>" in problem or "got ':'" in problem):
+            bracket = "[" if "sequence" in context else "{"
+            closer = "]" if bracket == "[" else "}"
+            found = f"the file ends on line {later}" if "<stream end>" in problem else f"{problem} on line {later}"
+            return at, f"a '{bracket}' opened on this line is never closed with '{closer}' ({found})"
+    line = pm.line + 1 if pm is not None else cm.line + 1 if cm is not None else 1
+    if "'\\t'" in problem:
+        problem = "a tab character: YAML indents (and separates `key: value`) with spaces, never tabs"
+    elif problem == "mapping values are not allowed here":
+        problem += " (a value holding ': ' needs quotes; or this line is indented deeper than the one above)"
+    elif context.startswith("while parsing a block") and "expected <block end>" in problem:
+        problem = f"{problem} (this line's indentation does not match the lines above it)"
+    return line, problem
 
 
 def _construct(node, at: tuple, file: str, locations: Located, loader) -> Any:
@@ -182,7 +215,10 @@ def apply_overrides(data: dict, locations: Located, overrides: list[str]) -> dic
             if isinstance(node, list):
                 idx = _list_index(node, part)
                 if idx is None:
-                    raise HilmaUserError(f"{SET_SOURCE}: {key}: no list item {part!r} at {'.'.join(map(str, at))}")
+                    names = [i["name"] for i in node if isinstance(i, dict) and isinstance(i.get("name"), str)]
+                    valid = names if names else [str(i) for i in range(len(node))]
+                    raise HilmaUserError(f"{SET_SOURCE}: {key}: no list item {part!r} in {dotted(at, data)}"
+                                         + choices(part, valid, "names" if names else "indices"))
                 at += (idx,)
                 if last:
                     node[idx] = value
@@ -197,7 +233,7 @@ def apply_overrides(data: dict, locations: Located, overrides: list[str]) -> dic
                         locations[at] = (SET_SOURCE, 0)  # a mapping made by this --set: its errors are the --set's
                     node = node.setdefault(part, {})
             else:
-                raise HilmaUserError(f"{SET_SOURCE}: {key}: {'.'.join(map(str, at))} is not a mapping")
+                raise HilmaUserError(f"{SET_SOURCE}: {key}: {dotted(at, data)} is not a mapping")
         for k in [k for k in locations if k[: len(at)] == at]:
             del locations[k]
         locations[at] = (SET_SOURCE, 0)
@@ -247,14 +283,96 @@ def location(locations: Located, path: tuple, fallback: str) -> str:
     return f"{fallback}:1"
 
 
-def dotted(path: tuple) -> str:
-    out = ""
+def dotted(path: tuple, data: Any = None) -> str:
+    """`stages.base_planner.budget.num_envs`: a field path as the user writes it. With `data`, a list item
+    that has a `name` is called by it (`--set` takes it so, and after `extends:` merges lists by name, the
+    merged index is not the index in any file); other list items by index, `critic_hidden[0]`."""
+    out, node = "", data
     for p in path:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+        name = None
+        if isinstance(p, int) and isinstance(node, list) and 0 <= p < len(node):
+            item = node[p]
+            if isinstance(item, dict) and isinstance(item.get("name"), str) and item["name"]:
+                name = item["name"]
+            node = item
+        elif isinstance(node, dict) and not isinstance(p, int) and p in node:
+            node = node[p]
+        else:
+            node = None
+        if isinstance(p, int) and name is None:
+            out += f"[{p}]"
+        else:
+            seg = name if name is not None else str(p)
+            out += f".{seg}" if out else seg
     return out or "<root>"
 
 
-def validation_lines(exc: ValidationError, data: Any, locations: Located, source: str) -> list[str]:
+def _members(tp: Any) -> list[Any]:
+    return [a for a in get_args(tp) if a is not type(None)]
+
+
+def _tag(tp: Any) -> str | None:
+    if get_origin(tp) is Annotated:
+        for meta in get_args(tp)[1:]:
+            if isinstance(meta, Tag):
+                return meta.tag
+    return None
+
+
+def _strip(tp: Any) -> Any:
+    while get_origin(tp) is Annotated:
+        tp = get_args(tp)[0]
+    return tp
+
+
+def _type_at(tp: Any, loc: tuple) -> Any:
+    """The type at a pydantic error location (union tags included) under the type `tp`; None if unknown."""
+    for part in loc:
+        tp = _strip(tp)
+        origin = get_origin(tp)
+        if origin in (Union, types.UnionType):
+            members = _members(tp)
+            tagged = [m for m in members if _tag(m) == part]
+            if tagged:
+                tp = tagged[0]
+                continue  # the part was the tag: the member's own fields come next
+            if len(members) == 1:
+                tp = _strip(members[0])
+                origin = get_origin(tp)
+            else:
+                return None
+        if isinstance(tp, type) and issubclass(tp, BaseModel):
+            field = tp.model_fields.get(part) if isinstance(part, str) else None
+            if field is None and "kind" in tp.model_fields and tp.model_fields["kind"].default == part:
+                continue  # the tag of a one-member union, which pydantic reduced to the member
+            if field is None:
+                return None
+            tp = field.annotation
+        elif origin in (list, tuple, set, frozenset) and isinstance(part, int):
+            args = [a for a in get_args(tp) if a is not Ellipsis]
+            tp = args[0] if len(args) == 1 or origin is not tuple else (args[part] if part < len(args) else None)
+        elif origin is dict:
+            tp = get_args(tp)[1]
+        else:
+            return None
+    tp = _strip(tp)
+    if get_origin(tp) in (Union, types.UnionType) and len(_members(tp)) == 1:
+        tp = _strip(_members(tp)[0])
+    return tp
+
+
+def _fields_of(root: Any, loc: tuple) -> list[str] | None:
+    """The field names of the model at `loc` (the location of an unknown field, without it)."""
+    tp = _type_at(root, loc) if root is not None else None
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return list(tp.model_fields)
+    return None
+
+
+def validation_lines(exc: ValidationError, data: Any, locations: Located, source: str,
+                     model: Any = None) -> list[str]:
+    """One `FILE:LINE: field.path: message` line per error; `model` (the validated type) lets an unknown field's
+    line list the fields there are."""
     lines = []
     errors = exc.errors()
     for err in errors:
@@ -269,22 +387,38 @@ def validation_lines(exc: ValidationError, data: Any, locations: Located, source
         path = _data_path(data, loc, last_is_field=err["type"] == "missing" or isinstance(inner, FieldPathError))
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
-            msg = "unknown field"
+            fields = _fields_of(model, loc[:-1])
+            msg = "unknown field" + (choices(loc[-1], fields, "fields here") if fields else "")
         elif msg.startswith("Value error, "):
             msg = msg[len("Value error, "):]
         elif err["type"] == "union_tag_invalid":
-            msg = f"unknown kind {err['ctx']['tag']!r}: expected one of {err['ctx']['expected_tags']}"
+            kinds = re.findall(r"'([^']*)'", str(err["ctx"]["expected_tags"]))
+            msg = f"unknown kind {err['ctx']['tag']!r}" + choices(err["ctx"]["tag"], kinds, "kinds")
+            node = _node_at(data, path)
+            if isinstance(node, dict) and "kind" in node:
+                path += ("kind",)  # the line (or --set) that wrote the kind
         elif err["type"] == "union_tag_not_found":
             msg = "needs a `kind` field to say which one it is"
-        lines.append(f"{location(locations, path, source)}: {dotted(path)}: {msg}")
+        lines.append(f"{location(locations, path, source)}: {dotted(path, data)}: {msg}")
     return lines
+
+
+def _node_at(data: Any, path: tuple) -> Any:
+    for part in path:
+        if isinstance(data, dict) and part in data:
+            data = data[part]
+        elif isinstance(data, list) and isinstance(part, int) and 0 <= part < len(data):
+            data = data[part]
+        else:
+            return None
+    return data
 
 
 def validate(model: type[M], data: Any, locations: Located, source: str) -> M:
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise HilmaUserError(validation_lines(exc, data, locations, source)) from None
+        raise HilmaUserError(validation_lines(exc, data, locations, source, model)) from None
 
 
 def validate_adapter(adapter: TypeAdapter, data: Any, locations: Located, source: str) -> Any:
@@ -292,7 +426,8 @@ def validate_adapter(adapter: TypeAdapter, data: Any, locations: Located, source
     try:
         return adapter.validate_python(data)
     except ValidationError as exc:
-        raise HilmaUserError(validation_lines(exc, data, locations, source)) from None
+        model = getattr(adapter, "_type", None)  # the adapted type, for the fields of an unknown field's line
+        raise HilmaUserError(validation_lines(exc, data, locations, source, model)) from None
 
 
 def load_spec(model: type[M], path: str | Path, overrides: list[str] | None = None) -> M:

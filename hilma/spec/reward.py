@@ -7,6 +7,7 @@ from typing import Any, Callable
 
 from pydantic import Field
 
+from hilma.errors import choices, did_you_mean
 from hilma.spec.base import Finite, Spec
 
 
@@ -46,7 +47,7 @@ def check_terms(terms: dict[str, Any], registry: dict[str, Callable[..., Any]], 
     for name, t in terms.items():
         fn = registry.get(name)
         if fn is None:
-            problems.append(f"{name}: unknown {what} (known: {', '.join(sorted(registry))})")
+            problems.append(f"{name}: unknown {what}{choices(name, sorted(registry), 'known')}")
             continue
         params = t.params if isinstance(t, RewardTerm) else t
         sig = list(inspect.signature(fn).parameters.values())[1:]
@@ -56,6 +57,7 @@ def check_terms(terms: dict[str, Any], registry: dict[str, Callable[..., Any]], 
             problems.append(f"{name}: missing parameter(s) {', '.join(missing)}")
         if unknown:
             problems.append(f"{name}: unknown parameter(s) {', '.join(unknown)} "
-                            f"(takes: {', '.join(p.name for p in sig) or 'none'})")
+                            f"(takes: {', '.join(p.name for p in sig) or 'none'})"
+                            + "".join(did_you_mean(u, [p.name for p in sig]) for u in unknown))
     if problems:
         raise ValueError("; ".join(problems))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -116,15 +117,21 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
         last = runner.logger.writer.last if runner.logger.writer is not None else {}
         rate = max(done - clock["it"], 0) * samples_per_it / max(now - clock["t"], 1e-9)
         clock.update(t=now, it=done)
-        ctx.log(f"it {done}/{total}  reward {last.get('Train/mean_reward', float('nan')):.2f}  "
-                f"ep_len {last.get('Train/mean_episode_length', float('nan')):.0f}  "
-                f"foot_tracking {last.get('Episode_Reward/foot_tracking', float('nan')):.3f}  "
+        ctx.log(f"it {done}/{total}  {_train_stats(last, done)}  "
                 f"{rate:,.0f} samples/s  ETA {(total - done) * samples_per_it / max(rate, 1e-9) / 60:.1f} min")
         if budget.max_wall_s and progress["wall_s"] >= budget.max_wall_s and done < total:
             raise StopTraining
 
     runner.on_checkpoint = on_checkpoint
     start = runner.current_learning_iteration
+    bar = ctx.progress(total, "iterations", start=min(start, total), what="PPO")
+    log_iteration = runner.logger.log
+
+    def log_and_count(*args, **kwargs):  # rsl-rl logs once per iteration: the bar counts them
+        log_iteration(*args, **kwargs)
+        bar.set(min(int(kwargs.get("it", runner.current_learning_iteration)) + 1, total))
+
+    runner.logger.log = log_and_count
     if start < total:
         with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
             try:
@@ -135,6 +142,7 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
                 runner.logger.stop_logging_writer()
             else:
                 runner.current_learning_iteration += 1  # learn() leaves it at the last (0-based) iteration
+    bar.close()
     it = runner.current_learning_iteration
     actor = runner.alg.get_policy()
     exported = export_actor(actor, ctx.dir / "policy", policy_contract(env, stage))
@@ -155,6 +163,21 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     result["summary"] = (f"{it} iterations, {result['samples']:,} samples, {result['train_wall_s']:.0f} s"
                          + (f"; eval: {result['eval'].get('summary', '')}" if "eval" in result else ""))
     return result
+
+
+def _train_stats(last: dict, iterations: int) -> str:
+    """Reward, episode length and foot tracking of the last iteration; rsl-rl has none until an episode ends
+    (a smoke run's 2 iterations are shorter than an episode): say so instead of printing nan."""
+    def value(key: str) -> float | None:
+        v = last.get(key)
+        return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else None
+
+    reward, ep_len, foot = (value(k) for k in ("Train/mean_reward", "Train/mean_episode_length",
+                                                "Episode_Reward/foot_tracking"))
+    if reward is None:
+        return f"reward n/a (no episode finished in {iterations} iterations)"
+    return (f"reward {reward:.2f}  ep_len {'n/a' if ep_len is None else f'{ep_len:.0f}'}  "
+            f"foot_tracking {'n/a' if foot is None else f'{foot:.3f}'}")
 
 
 def evaluate_controller_job(ctx: JobContext, suite: TrackingSuite) -> dict[str, Any]:

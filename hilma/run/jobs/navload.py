@@ -120,6 +120,7 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
     rng = np.random.default_rng(ctx.seed + step)
     t0, last_log = time.time(), time.time()
     losses: dict[str, float] = {}
+    bar = ctx.progress(total, "planner steps", start=step, what="training")
     while step < total:
         if step < alg.warmup_steps:
             action = rng.uniform(-1, 1, size=(env.num_envs, env.act_dim)).astype(np.float32)
@@ -140,6 +141,7 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
             ep_return[i] = 0.0
         obs = next_obs
         step += 1
+        bar.update(1, f"{stats['episodes']} episodes, {stats['successes']} successes")
         if step % stage.budget.checkpoint_every == 0 or step == total:
             stats["wall_s"] += time.time() - t0
             t0 = time.time()
@@ -156,6 +158,7 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
             ctx.log(f"step {step}/{total}  episodes {stats['episodes']}  successes {stats['successes']}  "
                     f"return(last 20) {np.mean(stats['returns'][-20:]) if stats['returns'] else 0:.2f}  "
                     f"{rate:.1f} steps/s  ETA {(total - step) / max(rate, 1e-9) / 60:.1f} min")
+    bar.close()
     save_planner(ctx.dir / PLANNER_FILE, agent.actor, env.obs_dim, env.act_dim)
     samples = step * env.num_envs
     return {"samples": samples, "planner_steps": step, "train_wall_s": round(stats["wall_s"], 1),
@@ -169,13 +172,16 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
 def _pretrain_on_prior(ctx: JobContext, agent: DroQ, sample, updates: int) -> None:
     """RLPD's optional updates on the prior data alone (RLPDSpec.prior_updates), before any online step."""
     t0, last_log = time.time(), time.time()
+    bar = ctx.progress(updates, "updates", what="prior-data updates")
     for k in range(1, updates + 1):
         losses = agent.update(sample)
+        bar.update(1)
         if time.time() - last_log > 30 or k == updates:
             last_log = time.time()
             rate = k / max(time.time() - t0, 1e-9)
             ctx.log(f"prior updates {k}/{updates}  q {losses['q']:.2f}  critic loss {losses['critic_loss']:.4f}  "
                     f"{rate:.1f} updates/s  ETA {(updates - k) / rate / 60:.1f} min")
+    bar.close()
     ctx.metrics({f"planner/prior_{k}": v for k, v in losses.items()}, 0)
 
 
@@ -215,6 +221,7 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     rng = np.random.default_rng(ctx.seed + len(buffer))
     obs = env.reset()
     t0 = time.time()
+    bar = ctx.progress(stage.transitions, "transitions", start=len(buffer), what=f"collecting in {stage.domain}")
     while len(buffer) < stage.transitions:
         action = with_exploration(act(obs), stage.exploration_std, rng)
         next_obs, reward, terminated, truncated, info = env.step(action)
@@ -226,10 +233,12 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
         successes += int((info["success"] & done & ~info["fell"]).sum())
         falls += int(info["fell"].sum())
         obs = next_obs
+        bar.set(len(buffer), f"{episodes} episodes, {successes} in the goal, {falls} falls")
         if len(buffer) % 1000 < env.num_envs or len(buffer) >= stage.transitions:
             atomic_torch_save({"buffer": buffer.state_dict(),
                                "counts": torch.tensor([episodes, successes, falls])}, ckpt)
             ctx.log(f"{len(buffer):,}/{stage.transitions:,} transitions in {stage.domain}")
+    bar.close()
     atomic_torch_save(buffer.state_dict(), ctx.dir / PRIOR_FILE)
     env.close()
     return {"transitions": len(buffer), "samples": len(buffer), "domain": stage.domain, "episodes": episodes,
@@ -262,8 +271,8 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
         for domain in stage.domains:
             suite = _protocol_suite(ctx, domain)
             res = evaluate_planner(inp, ctx.store, suite, domain, name)
-            ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% success, avg time "
-                    f"{res['avg_time_s'] if res['avg_time_s'] is None else round(res['avg_time_s'], 1)} s")
+            avg = "n/a (no success)" if res["avg_time_s"] is None else f"{res['avg_time_s']:.1f} s"
+            ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% success, avg time {avg}")
             ctx.metrics({f"eval/{name}/{domain}/success_rate": res["success_rate"],
                          f"eval/{name}/{domain}/avg_time_s": res["avg_time_s"] or 0.0}, 0)
             plot_paths(res, ctx.dir / "plots" / f"{name}_{domain}.png", suite.success_radius_m)

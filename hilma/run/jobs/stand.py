@@ -42,17 +42,20 @@ def run_stand_job(ctx: JobContext) -> dict[str, Any]:
     for d in datas:
         d.ctrl[:] = ctrl
         mujoco.mj_forward(model, d)
+    bar = ctx.progress(total_steps, "physics steps", start=step)
     while step < total_steps:
         n = min(chunk, total_steps - step)
         for d in datas:
             mujoco.mj_step(model, d, nstep=n)
         step += n
+        bar.set(step)
         h = float(np.mean([d.qpos[2] for d in datas]))
         heights.append(h)
         ctx.metrics({"stand/trunk_height_m": h}, step)
         atomic_torch_save({"step": step, "heights": torch.tensor(heights),
                            "qpos": torch.tensor(np.stack([d.qpos for d in datas])),
                            "qvel": torch.tensor(np.stack([d.qvel for d in datas]))}, ckpt_path)
+    bar.close()
     final = np.stack([d.qpos.copy() for d in datas])
     drift = float(np.max(np.linalg.norm(final[:, :2] - qpos0[:2], axis=1)))
     height = float(np.mean(final[:, 2]))
