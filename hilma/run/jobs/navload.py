@@ -140,6 +140,7 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
         rng = np.random.default_rng(ctx.seed + step)
         losses = {}
     t0, last_log = time.time(), time.time()
+    bar = ctx.progress(total, "planner steps", start=step, what="training")
     while step < total:
         if step < alg.warmup_steps:
             action = rng.uniform(-1, 1, size=(env.num_envs, env.act_dim)).astype(np.float32)
@@ -161,6 +162,7 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
         obs = next_obs
         step += 1
         loop.update(obs=obs, ep_return=ep_return, rng=rng, losses=losses)
+        bar.update(1, f"{stats['episodes']} episodes, {stats['successes']} successes")
         if step % stage.budget.checkpoint_every == 0 or step == total:
             stats["wall_s"] += time.time() - t0
             t0 = time.time()
@@ -177,6 +179,7 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
             ctx.log(f"step {step}/{total}  episodes {stats['episodes']}  successes {stats['successes']}  "
                     f"return(last 20) {np.mean(stats['returns'][-20:]) if stats['returns'] else 0:.2f}  "
                     f"{rate:.1f} steps/s  ETA {(total - step) / max(rate, 1e-9) / 60:.1f} min")
+    bar.close()
     save_planner(ctx.dir / PLANNER_FILE, agent.actor, env.obs_dim, env.act_dim)
     samples = step * env.num_envs
     return {"samples": samples, "planner_steps": step, "train_wall_s": round(stats["wall_s"], 1),
@@ -201,13 +204,16 @@ def _restore_env(ctx: JobContext, env, state: dict, ckpt_path: Path) -> bool:
 def _pretrain_on_prior(ctx: JobContext, agent: DroQ, sample, updates: int) -> None:
     """RLPD's optional updates on the prior data alone (RLPDSpec.prior_updates), before any online step."""
     t0, last_log = time.time(), time.time()
+    bar = ctx.progress(updates, "updates", what="prior-data updates")
     for k in range(1, updates + 1):
         losses = agent.update(sample)
+        bar.update(1)
         if time.time() - last_log > 30 or k == updates:
             last_log = time.time()
             rate = k / max(time.time() - t0, 1e-9)
             ctx.log(f"prior updates {k}/{updates}  q {losses['q']:.2f}  critic loss {losses['critic_loss']:.4f}  "
                     f"{rate:.1f} updates/s  ETA {(updates - k) / rate / 60:.1f} min")
+    bar.close()
     ctx.metrics({f"planner/prior_{k}": v for k, v in losses.items()}, 0)
 
 
@@ -256,6 +262,7 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
         rng = np.random.default_rng(ctx.seed + len(buffer))
         obs = env.reset()
     t0 = time.time()
+    bar = ctx.progress(stage.transitions, "transitions", start=len(buffer), what=f"collecting in {stage.domain}")
     while len(buffer) < stage.transitions:
         action = with_exploration(act(obs), stage.exploration_std, rng)
         next_obs, reward, terminated, truncated, info = env.step(action)
@@ -267,12 +274,14 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
         successes += int((info["success"] & done & ~info["fell"]).sum())
         falls += int(info["fell"].sum())
         obs = next_obs
+        bar.set(len(buffer), f"{episodes} episodes, {successes} in the goal, {falls} falls")
         if len(buffer) % COLLECT_CHECKPOINT_EVERY < env.num_envs or len(buffer) >= stage.transitions:
             # the env's state, its observation and the exploration rng: a resumed collection goes on exactly
             atomic_torch_save({"buffer": buffer.state_dict(), "counts": torch.tensor([episodes, successes, falls]),
                                "loop": {"env": env.get_state(), "obs": array_state(obs), "rng": rng_state(rng)}},
                               ckpt)
             ctx.log(f"{len(buffer):,}/{stage.transitions:,} transitions in {stage.domain}")
+    bar.close()
     atomic_torch_save(buffer.state_dict(), ctx.dir / PRIOR_FILE)
     env.close()
     return {"transitions": len(buffer), "samples": len(buffer), "domain": stage.domain, "episodes": episodes,
