@@ -19,6 +19,8 @@ app.add_typer(bench_app, name="bench")
 
 DEFAULT_ARTIFACTS = Path("artifacts")
 SetOpt = typer.Option(None, "--set", help="Override a field: a.b.c=value (list items by index or name).")
+SweepOpt = typer.Option(None, "--sweep", help="Sweep a field (repeatable; the grid is the product): "
+                        "a.b.c=V1,V2,... or a.b.c=[V1, V2] (a YAML list, for list values: [[256, 256], [512, 512]]).")
 
 
 def _spec_kind(path: Path) -> str:
@@ -45,6 +47,7 @@ def validate(paths: list[Path] = typer.Argument(..., help="Spec files or folders
              overrides: Optional[list[str]] = SetOpt) -> None:
     """Validate spec, suite and runner files."""
     from hilma.spec.catalog import load_experiment, load_runner, load_suite
+    from hilma.spec.sweep import load_sweep
 
     problems: list[str] = []
     files = _yaml_files(paths)
@@ -57,6 +60,7 @@ def validate(paths: list[Path] = typer.Argument(..., help="Spec files or folders
                 load_suite(str(path))
             else:
                 load_experiment(path, overrides or [])
+                load_sweep(path, overrides or [])  # every point of its sweep: section validates as a spec too
             typer.echo(f"ok  {path}")
         except HilmaUserError as exc:
             problems += exc.lines
@@ -64,20 +68,18 @@ def validate(paths: list[Path] = typer.Argument(..., help="Spec files or folders
         raise HilmaUserError(problems)
 
 
-def _compile(spec: Path, overrides: list[str] | None, smoke: bool):
-    from hilma.compile import compile_experiment
-    from hilma.spec.catalog import load_experiment
+def _compile(spec: Path, overrides: list[str] | None, smoke: bool, sweeps: list[str] | None = None):
+    from hilma.compile.sweep import compile_spec
 
-    exp, suites = load_experiment(spec, overrides or [])
-    return compile_experiment(exp, suites, smoke=smoke)
+    return compile_spec(spec, overrides or [], sweeps or [], smoke=smoke)
 
 
 @app.command("compile")
-def compile_cmd(spec: Path, overrides: Optional[list[str]] = SetOpt,
+def compile_cmd(spec: Path, overrides: Optional[list[str]] = SetOpt, sweeps: Optional[list[str]] = SweepOpt,
                 smoke: bool = typer.Option(False, help="Compile with smoke budgets."),
                 as_json: bool = typer.Option(False, "--json", help="Print jobs, graphs and the resolved spec.")) -> None:
     """Show the job graph (and env/learner graphs) a spec compiles to."""
-    graph = _compile(spec, overrides, smoke)
+    graph = _compile(spec, overrides, smoke, sweeps)
     if as_json:
         typer.echo(json.dumps(graph.to_json(), indent=2))
     else:
@@ -85,7 +87,7 @@ def compile_cmd(spec: Path, overrides: Optional[list[str]] = SetOpt,
 
 
 @app.command()
-def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
+def run(spec: Path, overrides: Optional[list[str]] = SetOpt, sweeps: Optional[list[str]] = SweepOpt,
         smoke: bool = typer.Option(False, help="Least budgets that run every code path (minutes)."),
         artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root."),
         runner: Optional[str] = typer.Option(None, help="Runner profile: a name under runners/ or a file."),
@@ -98,7 +100,7 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
     from hilma.run.scheduler import run_graph
     from hilma.spec.catalog import load_runner, locator, runner_path
 
-    graph = _compile(spec, overrides, smoke)
+    graph = _compile(spec, overrides, smoke, sweeps)
     profile = load_runner(runner)
     try:
         results = run_graph(graph, artifacts, profile, tracking_uri, force=force, rerun=tuple(rerun or ()),
@@ -109,6 +111,11 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
     for name, res in results.items():
         if res.summary:
             typer.echo(f"{name}: {res.summary}")
+    if graph.sweep is not None:  # the sweep's table, aggregated over seeds (hilma/run/sweep.py)
+        from hilma.run.sweep import report_path
+
+        if report_path(artifacts, graph.experiment).exists():
+            typer.echo("\n" + report_path(artifacts, graph.experiment).read_text())
 
 
 @app.command()

@@ -165,6 +165,13 @@ def _needs(stage) -> tuple[str, ...]:
     return tuple(out)
 
 
+def inherited_seed(stage, seed: int):
+    """A stage seed equal to the one it would inherit (the experiment's) is the same computation as no seed:
+    the job spec leaves it unset, so both hash alike and share one cache entry (a sweep's point seed=0 is the
+    unswept run). Stages that set no seed, or another one, are unchanged, as are their hashes."""
+    return stage.model_copy(update={"seed": None}) if stage.seed is not None and stage.seed == seed else stage
+
+
 def compile_experiment(exp: Experiment, suites: Mapping[str, Suite], smoke: bool = False) -> JobGraph:
     """Compile a validated experiment. `suites` maps every referenced suite name to its spec."""
     missing = [n for n in referenced_suites(exp) if n not in suites]
@@ -179,7 +186,8 @@ def compile_experiment(exp: Experiment, suites: Mapping[str, Suite], smoke: bool
         needs = _needs(stage)
         used_suites = sorted(n for n in referenced_suites(exp.model_copy(update={"stages": (stage,)})))
         spec = JobSpec(schema_version=CODE_SCHEMA, kind=stage.kind, code_version=CODE_VERSIONS[stage.kind],
-                       stage=stage, robot=exp.robot, sim=exp.sim, gait=exp.gait, residual=exp.residual,
+                       stage=inherited_seed(stage, exp.seed), robot=exp.robot, sim=exp.sim, gait=exp.gait,
+                       residual=exp.residual,
                        seed=exp.seed if stage.seed is None else stage.seed,
                        suites={n: suites[n] for n in used_suites}, inputs={n: hashes[n] for n in needs},
                        smoke=smoke)

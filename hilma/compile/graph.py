@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hilma.spec.job import JobSpec
+from hilma.spec.sweep import format_value
 
 
 @dataclass(frozen=True)
@@ -54,11 +55,45 @@ class Job:
     hash: str
     env: EnvGraph | None = None
     learner: LearnerGraph | None = None
+    # In a sweep: the labels of the points that share this job, and the (axis label, value) pairs that make
+    # it differ from the stage's other jobs (its name's suffix). Both empty outside a sweep.
+    points: tuple[str, ...] = ()
+    variant: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def stage_name(self) -> str:
+        """The stage this job runs: its name without a sweep point's `[...]` (stage names have no `[`)."""
+        return self.name.split("[", 1)[0]
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The needed jobs as the stage names them (its job body's `ctx.inputs` keys), in `needs` order."""
+        return tuple(self.spec.inputs)
 
     @property
     def key(self) -> str:
         """Directory name of this job's artifacts."""
         return f"{self.name}-{self.hash}"
+
+
+@dataclass(frozen=True)
+class SweepInfo:
+    """A sweep's axes (field path, label, values), its points' labels in grid order, the labels of its seed
+    axes (aggregated over) and, where one applies, a one-line note on what the sweep shares."""
+
+    axes: tuple[tuple[str, str, tuple[Any, ...]], ...]
+    points: tuple[str, ...]
+    seed_axes: tuple[str, ...] = ()
+    note: str = ""
+    point_values: tuple[tuple[tuple[str, Any], ...], ...] = ()  # per point: (axis label, value), axis order
+
+    def sharing(self, job: "Job") -> str:
+        n = len(self.points)
+        if len(job.points) == n:
+            return "shared by both points" if n == 2 else f"shared by all {n} points" if n > 1 else "the one point"
+        if len(job.points) == 1:
+            return f"point {job.points[0]}"
+        return f"shared by {len(job.points)} of {n} points: {'; '.join(job.points)}"
 
 
 @dataclass(frozen=True)
@@ -68,6 +103,7 @@ class JobGraph:
     smoke: bool
     jobs: tuple[Job, ...]
     resolved: dict[str, Any] = field(repr=False, default_factory=dict)
+    sweep: SweepInfo | None = None  # set when the graph is a sweep's grid (hilma/compile/sweep.py)
 
     def job(self, name: str) -> Job:
         for j in self.jobs:
@@ -107,13 +143,24 @@ class JobGraph:
                 for j in self.jobs
             },
             "resolved": self.resolved,
+            **({} if self.sweep is None else {"sweep": {
+                "axes": [{"path": p, "label": lab, "values": list(v)} for p, lab, v in self.sweep.axes],
+                "points": list(self.sweep.points), "seed_axes": list(self.sweep.seed_axes), "note": self.sweep.note,
+                "jobs": {j.name: {"stage": j.stage_name, "points": list(j.points), "variant": dict(j.variant)}
+                         for j in self.jobs}}}),
         }
 
     def describe(self) -> str:
         lines = [f"experiment {self.experiment}  hash {self.hash}{'  (smoke)' if self.smoke else ''}"]
+        if self.sweep is not None:
+            axes = " x ".join(f"{p}=[{', '.join(map(format_value, v))}]" for p, _, v in self.sweep.axes)
+            lines.append(f"sweep: {len(self.sweep.points)} points over {axes}; {len(self.jobs)} jobs")
+            if self.sweep.note:
+                lines.append(self.sweep.note)
         for j in self.jobs:
             needs = f"  <- {', '.join(j.needs)}" if j.needs else ""
-            lines.append(f"\n[{j.name}] {j.kind}  hash {j.hash}{needs}")
+            shared = f"  ({self.sweep.sharing(j)})" if self.sweep is not None else ""
+            lines.append(f"\n[{j.name}] {j.kind}  hash {j.hash}{needs}{shared}")
             for part in (j.env, j.learner):
                 if part is not None:
                     lines += [f"    {line}" for line in part.describe()]

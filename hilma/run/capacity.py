@@ -95,10 +95,18 @@ def _row_bytes(obs: int, act: int) -> int:
     return (2 * obs + act + 2) * FLOAT_BYTES  # obs, next_obs, action, reward, terminated
 
 
+def _input(job: Job, stage: str, jobs: Mapping[str, Job]) -> Job | None:
+    """The job `job` reads as its input `stage` (in a sweep, that stage's job for this job's point)."""
+    for name in job.needs:
+        if name.split("[", 1)[0] == stage:
+            return jobs.get(name)
+    return jobs.get(stage)
+
+
 def memory_needs(job: Job, jobs: Mapping[str, Job]) -> list[Need]:
     """The big allocations of a job, each with the field that sets it."""
     stage = job.spec.stage
-    at = ("stages", job.name)
+    at = ("stages", job.stage_name)
     needs: list[Need] = []
     if job.kind == "stand":
         needs.append(Need(at + ("num_envs",), f"{stage.num_envs:,} envs", stage.num_envs * ENV_BYTES))
@@ -123,13 +131,13 @@ def memory_needs(job: Job, jobs: Mapping[str, Job]) -> list[Need]:
             ("algorithm", "online_steps") if alg.kind == "rlpd" else ("budget", "env_steps"))
         needs.append(Need(at + field, f"replay buffer of {rows:,} transitions",
                           rows * _row_bytes(obs, act) * BUFFER_COPIES))
-        collect = jobs.get(stage.prior_data) if stage.prior_data else None
+        collect = _input(job, stage.prior_data, jobs) if stage.prior_data else None
         if collect is not None:
             n = collect.spec.stage.transitions
-            needs.append(Need(("stages", collect.name, "transitions"), f"prior data of {n:,} transitions",
+            needs.append(Need(("stages", collect.stage_name, "transitions"), f"prior data of {n:,} transitions",
                               n * _row_bytes(obs, act) * BUFFER_COPIES))
     if job.kind == "collect":
-        obs, act = _space(jobs.get(stage.policy))
+        obs, act = _space(_input(job, stage.policy, jobs))
         needs.append(Need(at, f"{COLLECT_ENVS} envs", COLLECT_ENVS * ENV_BYTES))
         needs.append(Need(at + ("transitions",), f"{stage.transitions:,} transitions",
                           stage.transitions * _row_bytes(obs, act) * BUFFER_COPIES))

@@ -14,6 +14,7 @@ from hilma.errors import HilmaJobError, HilmaUserError
 from hilma import tracking
 from hilma.run.capacity import Where, check_capacity, local_machine, ray_machine
 from hilma.run.executors import check_buildable, executor_for
+from hilma.run import sweep as sweep_runs
 from hilma.store import RESULT_FILE, ArtifactStore, JobResult
 from hilma.storage import atomic_write_json
 from hilma.spec.runner import RunnerSpec, threads_for
@@ -24,7 +25,8 @@ ERROR_LOG = "error.log"  # a failed attempt's traceback, next to attempts.log
 
 def _job_tags(job: Job, experiment: str, commit: str) -> dict[str, str]:
     return {"hilma.spec_hash": job.hash, "hilma.job_kind": job.kind, "hilma.job": job.name,
-            "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec.smoke)}
+            "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec.smoke),
+            **sweep_runs.job_tags(job)}
 
 
 def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, parent_run_id: str | None,
@@ -47,7 +49,7 @@ def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, p
     run.log_params(tracking.flatten(job.spec.model_dump(mode="json", include={"stage", "robot", "sim", "gait",
                                                                               "residual", "seed"})))
     run.artifact(job_dir / "spec.json")
-    ctx = JobContext(job=job, dir=job_dir, inputs=dict(zip(job.needs, input_results)), run=run,
+    ctx = JobContext(job=job, dir=job_dir, inputs=dict(zip(job.input_names, input_results)), run=run,
                      num_cpus=num_cpus)
     started = time.time()
     try:
@@ -167,10 +169,10 @@ def plan(jobs: list[Job], store: ArtifactStore, force: bool = False,
     `rerun` names jobs to run again even if cached, and with them everything downstream.
     """
     names = [j.name for j in jobs]
-    unknown = [r for r in rerun if r not in names]
+    unknown = [r for r in rerun if r not in names and r not in {j.stage_name for j in jobs}]
     if unknown:
         raise HilmaUserError(f"--rerun: no job named {', '.join(unknown)} (jobs: {', '.join(names)})")
-    again = set(rerun)
+    again = {j.name for j in jobs if j.name in rerun or j.stage_name in rerun}  # a stage: its every sweep point
     for j in jobs:
         if any(n in again for n in j.needs):
             again.add(j.name)
@@ -235,6 +237,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
                                  {"hilma.spec_hash": graph.hash, "hilma.git_commit": commit,
                                   "hilma.smoke": str(graph.smoke), "hilma.job_kind": "experiment"})
     parent.log_params(tracking.flatten(graph.resolved))
+    points = sweep_runs.start_point_runs(graph, tracking_uri, artifacts, parent)  # {} outside a sweep
     exp_dir = store.experiment_dir(graph.experiment)
     record = {"experiment": graph.experiment, "hash": graph.hash, "smoke": graph.smoke,
               "mlflow_parent_run_id": parent.run_id, "tracking_uri": tracking_uri, "started": time.time(),
@@ -256,6 +259,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
     if not to_run:
         parent.set_tags({"hilma.cached_jobs": ",".join(cached)})
         _publish_tables(results, exp_dir, parent)
+        sweep_runs.finish_sweep(graph, results, exp_dir, parent, points, "FINISHED", log)
         parent.end()
         record.update({"finished": time.time(), "status": "FINISHED"})
         atomic_write_json(exp_dir / "last_run.json", record)
@@ -272,7 +276,8 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
         args = [refs[n] if n in refs else results[n] for n in job.needs]
         ref = remote.options(num_cpus=cpus, max_retries=runner.max_retries, retry_exceptions=False,
                              name=f"hilma:{job.name}").remote(
-            job, str(artifacts.resolve()), tracking_uri, graph.experiment, parent.run_id, cpus,
+            job, str(artifacts.resolve()), tracking_uri, graph.experiment,
+            sweep_runs.parent_run_id(job, parent, points), cpus,
             runner.torch_threads, *args)
         refs[job.name] = ref
         pending[ref] = job
@@ -309,6 +314,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
         record["status"] = status
         atomic_write_json(exp_dir / "last_run.json", record)
         _publish_tables(results, exp_dir, parent)
+        sweep_runs.finish_sweep(graph, results, exp_dir, parent, points, status, log)
         parent.set_tags({"hilma.cached_jobs": ",".join(cached)})
         parent.end(status)
     return results

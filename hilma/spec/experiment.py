@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 
-from typing import Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -177,6 +177,20 @@ class Experiment(Spec):
     gait: GaitSpec = GaitSpec()
     residual: ResidualSpec = ResidualSpec()
     stages: tuple[Stage, ...] = Field(min_length=1)
+    sweep: dict[str, Annotated[list[Any], Field(min_length=1)]] = added_field(
+        {},
+        description="A grid of runs: field path (as `--set` writes it, list items by name) -> the values it "
+        "takes. The compiler runs the cartesian product, sharing every job that no swept value changes "
+        "(hilma/spec/sweep.py). Empty = one run.",
+    )
+
+    @model_validator(mode="after")
+    def _sweep_paths(self):
+        for path in self.sweep:
+            problem = sweep_path_problem(path)
+            if problem:
+                raise FieldPathError(("sweep", path), problem)
+        return self
 
     @model_validator(mode="after")
     def _references(self):
@@ -212,6 +226,18 @@ class Experiment(Spec):
                 return s
         raise KeyError(name)
 
+
+
+def sweep_path_problem(path: str) -> str | None:
+    """Why a field path cannot be swept (None: it can)."""
+    parts = [p for p in path.split(".") if p]
+    if not parts:
+        return "an empty field path"
+    if parts[0] in ("name", "sweep", "extends"):
+        return f"{parts[0]} cannot be swept (a sweep is one experiment)"
+    if parts[0] == "stages" and (len(parts) < 3 or parts[2] in ("name", "kind")):
+        return "sweep a field of a stage (stages.NAME.FIELD), not a stage, its name or its kind"
+    return None
 
 
 def referenced_suites(exp: Experiment) -> list[str]:

@@ -172,36 +172,46 @@ def apply_overrides(data: dict, locations: Located, overrides: list[str]) -> dic
             raise HilmaUserError(f"{SET_SOURCE}: {key}: value {raw!r} is not valid YAML") from None
         except YamlLimitError as exc:
             raise HilmaUserError(f"{SET_SOURCE}: {key}: {exc.message}") from None
-        parts = [p for p in key.strip().split(".") if p]
-        if not parts:
+        if not [p for p in key.strip().split(".") if p]:
             raise HilmaUserError(f"{SET_SOURCE}: {text}: empty key")
-        node: Any = data
-        at: tuple = ()
-        for i, part in enumerate(parts):
-            last = i == len(parts) - 1
-            if isinstance(node, list):
-                idx = _list_index(node, part)
-                if idx is None:
-                    raise HilmaUserError(f"{SET_SOURCE}: {key}: no list item {part!r} at {'.'.join(map(str, at))}")
-                at += (idx,)
-                if last:
-                    node[idx] = value
-                else:
-                    node = node[idx]
-            elif isinstance(node, dict):
-                at += (part,)
-                if last:
-                    node[part] = value
-                else:
-                    if part not in node:
-                        locations[at] = (SET_SOURCE, 0)  # a mapping made by this --set: its errors are the --set's
-                    node = node.setdefault(part, {})
-            else:
-                raise HilmaUserError(f"{SET_SOURCE}: {key}: {'.'.join(map(str, at))} is not a mapping")
-        for k in [k for k in locations if k[: len(at)] == at]:
-            del locations[k]
-        locations[at] = (SET_SOURCE, 0)
+        set_path(data, locations, key, value)
     return data
+
+
+def set_path(data: dict, locations: Located, key: str, value: Any, source: tuple[str, int] = (SET_SOURCE, 0),
+             what: str = SET_SOURCE) -> tuple:
+    """Set the field `key` (`a.b.c`, list items by index or `name`) of `data` in place to `value`; its
+    location becomes `source`. Returns the data path set. `what` starts error lines (`--set`, `--sweep`)."""
+    parts = [p for p in key.strip().split(".") if p]
+    if not parts:
+        raise HilmaUserError(f"{what}: {key}: empty key")
+    node: Any = data
+    at: tuple = ()
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            idx = _list_index(node, part)
+            if idx is None:
+                raise HilmaUserError(f"{what}: {key}: no list item {part!r} at {'.'.join(map(str, at))}")
+            at += (idx,)
+            if last:
+                node[idx] = value
+            else:
+                node = node[idx]
+        elif isinstance(node, dict):
+            at += (part,)
+            if last:
+                node[part] = value
+            else:
+                if part not in node:
+                    locations[at] = source  # a mapping made by this override: its errors are the override's
+                node = node.setdefault(part, {})
+        else:
+            raise HilmaUserError(f"{what}: {key}: {'.'.join(map(str, at))} is not a mapping")
+    for k in [k for k in locations if k[: len(at)] == at]:
+        del locations[k]
+    locations[at] = source
+    return at
 
 
 def _list_index(items: list, part: str) -> int | None:
@@ -243,7 +253,7 @@ def location(locations: Located, path: tuple, fallback: str) -> str:
     for n in range(len(path), -1, -1):
         if path[:n] in locations:
             file, line = locations[path[:n]]
-            return file if file == SET_SOURCE else f"{file}:{line}"
+            return file if file.startswith("--") else f"{file}:{line}"  # --set, --sweep: no line
     return f"{fallback}:1"
 
 
