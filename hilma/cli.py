@@ -86,6 +86,10 @@ def _artifacts_root(path: Path, write: bool = True) -> Path:
     return path
 
 
+SweepOpt = typer.Option(None, "--sweep", help="Sweep a field (repeatable; the grid is the product): "
+                        "a.b.c=V1,V2,... or a.b.c=[V1, V2] (a YAML list, for list values: [[256, 256], [512, 512]]).")
+
+
 def _spec_kind(path: Path) -> str:
     parts = {p.name for p in path.resolve().parents}
     if "runners" in parts:
@@ -110,6 +114,7 @@ def validate(paths: list[Path] = typer.Argument(..., help="Spec files or folders
              overrides: Optional[list[str]] = SetOpt) -> None:
     """Validate spec, suite and runner files."""
     from hilma.spec.catalog import load_experiment, load_runner, load_suite
+    from hilma.spec.sweep import load_sweep
 
     problems: list[str] = []
     files = _yaml_files(paths)
@@ -122,6 +127,7 @@ def validate(paths: list[Path] = typer.Argument(..., help="Spec files or folders
                 load_suite(str(path))
             else:
                 load_experiment(path, overrides or [])
+                load_sweep(path, overrides or [])  # every point of its sweep: section validates as a spec too
             typer.echo(f"ok  {path}")
         except HilmaUserError as exc:
             problems += exc.lines
@@ -129,20 +135,18 @@ def validate(paths: list[Path] = typer.Argument(..., help="Spec files or folders
         raise HilmaUserError(problems)
 
 
-def _compile(spec: Path, overrides: list[str] | None, smoke: bool):
-    from hilma.compile import compile_experiment
-    from hilma.spec.catalog import load_experiment
+def _compile(spec: Path, overrides: list[str] | None, smoke: bool, sweeps: list[str] | None = None):
+    from hilma.compile.sweep import compile_spec
 
-    exp, suites = load_experiment(spec, overrides or [])
-    return compile_experiment(exp, suites, smoke=smoke)
+    return compile_spec(spec, overrides or [], sweeps or [], smoke=smoke)
 
 
 @app.command("compile")
-def compile_cmd(spec: Path, overrides: Optional[list[str]] = SetOpt,
+def compile_cmd(spec: Path, overrides: Optional[list[str]] = SetOpt, sweeps: Optional[list[str]] = SweepOpt,
                 smoke: bool = typer.Option(False, help="Compile with smoke budgets."),
                 as_json: bool = typer.Option(False, "--json", help="Print jobs, graphs and the resolved spec.")) -> None:
     """Show the job graph (and env/learner graphs) a spec compiles to."""
-    graph = _compile(spec, overrides, smoke)
+    graph = _compile(spec, overrides, smoke, sweeps)
     if as_json:
         typer.echo(json.dumps(graph.to_json(), indent=2))
     else:
@@ -150,7 +154,7 @@ def compile_cmd(spec: Path, overrides: Optional[list[str]] = SetOpt,
 
 
 @app.command()
-def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
+def run(spec: Path, overrides: Optional[list[str]] = SetOpt, sweeps: Optional[list[str]] = SweepOpt,
         smoke: bool = typer.Option(False, help="Least budgets that run every code path (minutes)."),
         artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root."),
         runner: Optional[str] = typer.Option(None, help="Runner profile: a name under runners/ or a file."),
@@ -163,7 +167,7 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
     from hilma.spec.catalog import load_runner, locator, runner_path
 
     artifacts = _artifacts_root(artifacts)
-    graph = _compile(spec, overrides, smoke)
+    graph = _compile(spec, overrides, smoke, sweeps)
     profile = load_runner(runner)
     jobs = graph.topological()
     typer.echo(f"[run] {graph.experiment}: {len(jobs)} job{'s' if len(jobs) != 1 else ''} "
@@ -179,6 +183,11 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
     for name, res in results.items():
         if res.summary:
             typer.echo(f"{name}: {res.summary}")
+    if graph.sweep is not None:  # the sweep's table, aggregated over seeds (hilma/run/sweep.py)
+        from hilma.run.sweep import report_path
+
+        if report_path(artifacts, graph.experiment).exists():
+            typer.echo("\n" + report_path(artifacts, graph.experiment).read_text())
     if smoke:
         typer.echo(SMOKE_NOTE)
 
