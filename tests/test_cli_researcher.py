@@ -335,7 +335,9 @@ def test_run_smoke_says_ray_is_starting_and_that_numbers_are_not_results(tmp_pat
     assert lines[0].startswith("[run] stand: 1 job (stand), smoke budgets, hash ")
     assert re.fullmatch(r"\[run\] starting Ray \(local, \d+ CPUs\)\.\.\.", lines[1])
     assert re.fullmatch(r"\[run\] Ray started in \d+\.\d s", lines[2])
-    assert lines[-1] == SMOKE_NOTE
+    # after the results (a Ray worker's own log lines may still arrive after it: they travel separately)
+    summary = next(i for i, line in enumerate(lines) if line.startswith("stand: "))
+    assert SMOKE_NOTE in lines[summary + 1:]
 
 
 def test_progress_lines_do_not_repeat_the_last_one(monkeypatch, capsys):

@@ -108,7 +108,7 @@ def test_sweep_values_syntax():
 def test_sweep_errors_are_one_line_each():
     cases = [("stages.rlpd_planner.algorithm.critic_hidden=[256,256]", "value 256 appears twice (a list value is "
               "written as a list of points: [[a, b]])"),
-             ("stages.nope.seed=1,2", "--sweep: stages.nope.seed: no list item 'nope' at stages"),
+             ("stages.nope.seed=1,2", "--sweep: stages.nope.seed: no list item 'nope' in stages"),
              ("stages.rlpd_planner.seed=-1,1", "(sweep point seed=-1)"),
              ("stages.rlpd_planner.name=a,b", "not a stage, its name or its kind"),
              ("name=a,b", "name cannot be swept")]
@@ -141,7 +141,7 @@ def test_a_sweep_section_and_flags_that_replace_its_axes(write):
                  "  stages.rlpd_planner.algorithm.bc_weight: [0.4, -1.0]\n")
     with pytest.raises(HilmaUserError) as err:  # a point's error names the section's line
         load_sweep(spec)
-    assert err.value.lines == [f"{spec}:4: stages[3].algorithm.bc_weight: Input should be greater than or equal "
+    assert err.value.lines == [f"{spec}:4: stages.rlpd_planner.algorithm.bc_weight: Input should be greater than or equal "
                                "to 0 (sweep point seed=0,bc_weight=-1.0)"]
     out = hilma("validate", spec)
     assert out.returncode == 2 and "sweep point seed=0,bc_weight=-1.0" in out.stderr
