@@ -114,10 +114,17 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt,
 @app.command()
 def ls(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root.")) -> None:
     """Experiments and jobs under an artifacts root, with status and cache state."""
+    from hilma.run.lease import Lease
     from hilma.store import ArtifactStore
     from hilma.storage import read_json
 
     store = ArtifactStore(artifacts)
+
+    def status(job_hash: str) -> str:
+        holder = Lease.for_job(store.job_dir(job_hash)).holder()
+        running = f", running ({holder.describe()})" if holder is not None and holder.alive() else ""
+        return store.status(job_hash) + running
+
     exp_root = artifacts / "experiments"
     if not exp_root.is_dir():
         typer.echo(f"no experiments under {artifacts}")
@@ -129,7 +136,7 @@ def ls(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS, help="Output root.")) -
         typer.echo(f"{record['experiment']}  hash {record['hash']}  last run: {record.get('status', 'running?')}"
                    f"{'  (smoke)' if record.get('smoke') else ''}")
         for j in record["jobs"]:
-            typer.echo(f"  {j['name']:<16} {j['kind']:<17} {j['hash']}  {store.status(j['hash'])}")
+            typer.echo(f"  {j['name']:<16} {j['kind']:<17} {j['hash']}  {status(j['hash'])}")
 
 
 @app.command()

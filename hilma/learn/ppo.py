@@ -84,12 +84,16 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
     weights_only. `on_checkpoint(iterations_done)` runs after each save."""
 
     on_checkpoint = None
+    time_offset_s = 0.0  # seconds trained before this process (rsl-rl's time axis restarts at 0 in each)
 
     def save(self, path: str, infos: dict | None = None) -> None:
         state = self.alg.save()
         state["iter"] = self.current_learning_iteration  # rsl-rl's: the iteration just finished (0-based)
         state["iterations_done"] = self.current_learning_iteration + 1
         state["torch_rng"] = torch.get_rng_state()
+        state["logged_time_s"] = self.time_offset_s + float(self.logger.tot_time)  # where `*/time` keys are
+        if isinstance(self.logger.writer, MlflowLogWriter):
+            self.logger.writer.flush()  # what the checkpoint holds is logged before it exists
         path = Path(path)
         atomic_torch_save(state, path)
         for old in sorted(path.parent.glob("model_*.pt"), key=checkpoint_iteration)[:-KEEP_CHECKPOINTS]:
@@ -108,4 +112,7 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
         self.current_learning_iteration = int(state.get("iterations_done", state["iter"]))
         if "torch_rng" in state:
             torch.set_rng_state(state["torch_rng"])
+        self.time_offset_s = float(state.get("logged_time_s", 0.0))
+        if isinstance(self.cfg.get("logger"), dict):  # the writer rsl-rl builds in learn() goes on from there
+            self.cfg["logger"]["time_offset_s"] = self.time_offset_s
         return {}

@@ -53,3 +53,14 @@ class JobContext:
     def metrics(self, values: dict[str, float], step: int) -> None:
         if self.run is not None:
             self.run.metrics(values, step)
+
+    def flush_metrics(self) -> None:
+        """Send the buffered metrics now: before a checkpoint, so that what it holds is logged too."""
+        if self.run is not None:
+            self.run.flush()
+
+    def resumed_at(self, step: int | None, time_s: float | None = None) -> None:
+        """Say where the job resumes (the step its checkpoint's metrics reach; None: from scratch), before it logs
+        anything: a resumed job's MLflow run then drops what a killed attempt logged past it (Run.resumed_at)."""
+        if self.run is not None:
+            self.run.resumed_at(step, time_s)

@@ -13,36 +13,100 @@ from hilma.errors import HilmaJobError, HilmaUserError
 from hilma import tracking
 from hilma.run.capacity import Where, check_capacity, local_machine, ray_machine
 from hilma.run.executors import check_buildable, executor_for
-from hilma.store import RESULT_FILE, ArtifactStore, JobResult
-from hilma.storage import atomic_write_json
+from hilma.run.lease import EXPIRY_S, LEASE_FILE, FileLeaseStore, Heartbeat, Lease, acquire_waiting
+from hilma.store import CHECKPOINT_DIR, RESULT_FILE, ArtifactStore, JobResult, read_result
+from hilma.storage import atomic_write_json, read_json
 from hilma.spec.runner import RunnerSpec, threads_for
 
 
 ERROR_LOG = "error.log"  # a failed attempt's traceback, next to attempts.log
+MLFLOW_RUN_FILE = "mlflow_run.json"  # the job's one MLflow run: a resumed job goes on logging into it
 
 
-def _job_tags(job: Job, experiment: str, commit: str) -> dict[str, str]:
+def _job_tags(job: Job, experiment: str, commit: str, job_dir: Path) -> dict[str, str]:
     return {"hilma.spec_hash": job.hash, "hilma.job_kind": job.kind, "hilma.job": job.name,
-            "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec.smoke)}
+            "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec.smoke),
+            "hilma.job_dir": str(job_dir)}
+
+
+class LeaseLost(RuntimeError):
+    """This job's lease was taken over while it ran (it stalled past the lease's expiry): its result is not
+    written, the process that took it over writes its own."""
+
+
+def _checkpoint_progress(job_dir: Path) -> str:
+    """What a waiter can say of the job it waits for: its latest checkpoint and how old it is."""
+    ckpt = job_dir / CHECKPOINT_DIR
+    files = [p for p in ckpt.iterdir() if p.is_file() and not p.name.startswith(".")] if ckpt.is_dir() else []
+    if not files:
+        return "; no checkpoint yet"
+    latest = max(files, key=lambda p: p.stat().st_mtime)
+    return f"; its latest checkpoint: {latest.name}, {time.time() - latest.stat().st_mtime:.0f} s old"
+
+
+def _open_run(job: Job, job_dir: Path, store_root: str, tracking_uri: str, experiment: str,
+              parent_run_id: str | None, commit: str, say) -> "tracking.Run":
+    """The job's one MLflow run: the one recorded in its folder (a resumed job), RUNNING again, or a new one,
+    recorded there before the job computes anything."""
+    record = read_json(job_dir / MLFLOW_RUN_FILE)
+    tags = _job_tags(job, experiment, commit, job_dir)
+    if isinstance(record, dict) and record.get("tracking_uri") == tracking_uri and record.get("run_id"):
+        run = tracking.Run.reopen(tracking_uri, str(record["run_id"]), parent_run_id)
+        if run is not None:
+            run.set_tags(tags)  # this attempt's commit and experiment
+            say(f"continuing its MLflow run {run.run_id}")
+            return run
+    run = tracking.Run.create(tracking_uri, experiment, Path(store_root), job.name, tags, parent_run_id)
+    atomic_write_json(job_dir / MLFLOW_RUN_FILE, {"run_id": run.run_id, "tracking_uri": tracking_uri,
+                                                  "experiment": experiment, "created": time.time()})
+    return run
 
 
 def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, parent_run_id: str | None,
                 num_cpus: float, torch_threads: int, *input_results: JobResult) -> JobResult:
-    """Body of one job (runs inside a Ray worker, or inline)."""
+    """Body of one job (runs inside a Ray worker, or inline). One writer per job: it first takes the job's lease
+    (hilma/run/lease.py), waiting while another live process holds it; if that process completed the job
+    meanwhile, its result is this one's."""
+    store = ArtifactStore(store_root)
+    job_dir = store.job_dir(job.hash)
+    job_dir.mkdir(parents=True, exist_ok=True)
+
+    def say(message: str) -> None:
+        print(f"[{job.name}] {message}", flush=True)
+
+    lease = Lease.for_job(job_dir, what=f"job {job.name} {job.hash} of experiment {experiment}")
+    got = acquire_waiting(lease, say, progress=lambda: _checkpoint_progress(job_dir))
+    try:
+        done = read_result(job_dir)
+        if done is not None:
+            if got.waited_on is not None:
+                say(f"completed by {got.waited_on.describe()} while this run waited ({got.waited_s:.0f} s): using "
+                    "its result")
+            else:  # e.g. a Ray retry of an attempt that died after writing it
+                say("already completed by an earlier attempt: using its result")
+            return done
+        if got.holder is not None:
+            say(f"took over from {got.holder.describe()} ({got.dead_because}); resuming from its checkpoints")
+        with Heartbeat(lease, say) as beat:
+            return _run_job(job, store, job_dir, tracking_uri, experiment, parent_run_id, num_cpus,
+                            torch_threads, input_results, beat, say)
+    finally:
+        lease.release()
+
+
+def _run_job(job: Job, store: ArtifactStore, job_dir: Path, tracking_uri: str, experiment: str,
+             parent_run_id: str | None, num_cpus: float, torch_threads: int, input_results, beat: Heartbeat,
+             say) -> JobResult:
     import torch
 
     from hilma.run.context import JobContext
 
     torch.set_num_threads(threads_for(torch_threads, num_cpus))
-    store = ArtifactStore(store_root)
-    job_dir = store.job_dir(job.hash)
-    job_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(job_dir / "spec.json", job.spec.dump())
     with open(job_dir / "attempts.log", "a") as f:  # one line per attempt: Ray retries show up here
         f.write(f"{time.time():.3f} pid={os.getpid()}\n")
     commit = tracking.git_commit()
-    run = tracking.Run.create(tracking_uri, experiment, Path(store_root), job.name,
-                              _job_tags(job, experiment, commit), parent_run_id)
+    run = _open_run(job, job_dir, str(store.root), tracking_uri, experiment, parent_run_id, commit, say)
     run.log_params(tracking.flatten(job.spec.model_dump(mode="json", include={"stage", "robot", "sim", "gait",
                                                                               "residual", "seed"})))
     run.artifact(job_dir / "spec.json")
@@ -51,6 +115,11 @@ def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, p
     started = time.time()
     try:
         result = executor_for(job)(ctx)
+        if not beat.renew():
+            raise LeaseLost(f"job {job.name} ({job.hash}): its lease was taken over while it ran; its result is "
+                            "left to the process that took it over")
+    except LeaseLost:
+        raise  # the run is the new holder's now: leave it alone
     except BaseException as exc:
         if not isinstance(exc, HilmaUserError):
             with open(job_dir / ERROR_LOG, "a") as f:
@@ -176,8 +245,6 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
               runner_where: Where | None = None) -> dict[str, JobResult]:
     """Run every job of `graph` not already completed (by hash), in dependency order, on Ray.
     spec_where / runner_where: field path -> "FILE:LINE" of the experiment / runner profile, for error lines."""
-    import ray
-
     store = ArtifactStore(artifacts)
     tracking_uri = tracking_uri or runner.tracking_uri or tracking.default_tracking_uri(artifacts)
     artifacts.mkdir(parents=True, exist_ok=True)
@@ -189,55 +256,124 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
         _check_fits(to_run, jobs, runner, graph.experiment, spec_where, runner_where)
 
     commit = tracking.git_commit()
+    root = str(artifacts.resolve())
     parent = tracking.Run.create(tracking_uri, graph.experiment, artifacts, f"{graph.experiment}",
                                  {"hilma.spec_hash": graph.hash, "hilma.git_commit": commit,
-                                  "hilma.smoke": str(graph.smoke), "hilma.job_kind": "experiment"})
-    parent.log_params(tracking.flatten(graph.resolved))
+                                  "hilma.smoke": str(graph.smoke), "hilma.job_kind": "experiment",
+                                  "hilma.artifacts": root})
     exp_dir = store.experiment_dir(graph.experiment)
+    # The parent run's lease: another `hilma run` marks a RUNNING parent KILLED only once this lease is dead.
+    driver = Lease(FileLeaseStore(_driver_lease_path(exp_dir, parent.run_id)),
+                   what=f"hilma run of experiment {graph.experiment}")
+    driver.acquire()
+    try:
+        with Heartbeat(driver, lambda m: log(f"[run] {m}")):
+            _mark_stale_runs(tracking_uri, jobs, ArtifactStore(root), exp_dir, root, parent.run_id, log)
+            return _run_jobs(graph, jobs, store, root, exp_dir, runner, tracking_uri, parent, commit, cached,
+                             to_run, skipped, log)
+    finally:
+        driver.release()
+
+
+DRIVER_LEASES = "runs"  # <artifacts>/experiments/<name>/runs/<parent run id>.lease.json
+
+
+def _driver_lease_path(exp_dir: Path, run_id: str) -> Path:
+    return exp_dir / DRIVER_LEASES / f"{run_id}.lease.json"
+
+
+def _mark_stale_runs(tracking_uri: str, jobs: list[Job], store: ArtifactStore, exp_dir: Path, root: str,
+                     own_parent: str, log) -> None:
+    """Mark KILLED the runs a killed `hilma run` left RUNNING: its jobs' runs whose job lease no live process
+    holds, and this experiment's parent runs whose driver lease is dead."""
+    by_hash = {j.hash: j for j in jobs}
+    try:
+        running = tracking.running_runs(tracking_uri)
+        own_experiment = tracking.client(tracking_uri).get_run(own_parent).info.experiment_id
+    except Exception as exc:  # the store answers but not this: say so, go on
+        log(f"[run] could not look for stale MLflow runs: {type(exc).__name__}: {exc}")
+        return
+    for r in running:
+        run_id, tags = r.info.run_id, r.data.tags
+        if run_id == own_parent:
+            continue
+        if tags.get("hilma.job_kind") == "experiment":
+            if r.info.experiment_id != own_experiment or tags.get("hilma.artifacts", root) != root:
+                continue
+            lease_path = _driver_lease_path(exp_dir, run_id)
+            holder = Lease(FileLeaseStore(lease_path)).holder()
+            if holder is None and time.time() - r.info.start_time / 1000 < EXPIRY_S:
+                continue  # just created by a run that is writing its lease now
+            what = f"parent run {run_id} of experiment {r.info.run_name}"
+        elif tags.get("hilma.spec_hash") in by_hash:
+            job = by_hash[tags["hilma.spec_hash"]]
+            job_dir = store.job_dir(job.hash)
+            if tags.get("hilma.job_dir", str(job_dir)) != str(job_dir):
+                continue  # a job folder of another artifacts root sharing this tracking store
+            lease_path = job_dir / LEASE_FILE
+            holder = Lease(FileLeaseStore(lease_path)).holder()
+            what = f"run {run_id} of job {job.name} ({job.hash})"
+        else:
+            continue
+        why = "no lease" if holder is None else holder.dead_because()
+        if why is None:
+            continue  # a live process runs it
+        tracking.mark_killed(tracking_uri, run_id, f"stale: {why}")
+        if tags.get("hilma.job_kind") == "experiment" and holder is not None:
+            lease_path.unlink(missing_ok=True)
+        by = "" if holder is None else f" by {holder.describe()}"
+        log(f"[run] MLflow {what} was left RUNNING{by} ({why}): marked KILLED")
+
+
+def _run_jobs(graph: JobGraph, jobs: list[Job], store: ArtifactStore, root: str, exp_dir: Path, runner: RunnerSpec,
+              tracking_uri: str, parent: "tracking.Run", commit: str, cached: dict[str, JobResult],
+              to_run: list[Job], skipped: list[Job], log) -> dict[str, JobResult]:
+    import ray
+
+    results: dict[str, JobResult] = dict(cached)
+    status = "FAILED"
     record = {"experiment": graph.experiment, "hash": graph.hash, "smoke": graph.smoke,
               "mlflow_parent_run_id": parent.run_id, "tracking_uri": tracking_uri, "started": time.time(),
               "jobs": [{"name": j.name, "kind": j.kind, "hash": j.hash, "needs": list(j.needs)} for j in jobs]}
-    atomic_write_json(exp_dir / "last_run.json", record)
-    atomic_write_json(exp_dir / "graph.json", graph.to_json())
-    parent.artifact(exp_dir / "graph.json")
-
-    for name, res in cached.items():
-        where = f"pretrained:{res.pretrained}" if res.pretrained else res.dir
-        log(f"[cache] {name}: hash {res.hash} already completed ({where}); not run again")
-    for job in skipped:
-        log(f"[skip] {job.name}: only needed by cached jobs")
-    for job in to_run:  # --rerun / --force of a completed job: keep its old folder, start afresh
-        moved = store.set_aside(job.hash)
-        if moved is not None:
-            log(f"[rerun] {job.name}: its previous result is kept in {moved}")
-    results: dict[str, JobResult] = dict(cached)
-    if not to_run:
-        parent.set_tags({"hilma.cached_jobs": ",".join(cached)})
-        _publish_tables(results, exp_dir, parent)
-        parent.end()
-        record.update({"finished": time.time(), "status": "FINISHED"})
-        atomic_write_json(exp_dir / "last_run.json", record)
-        log("[run] every job was cached")
-        return results
-
-    total_cpus = ray.cluster_resources().get("CPU", 1.0)
-    remote = ray.remote(execute_job)
-    refs: dict[str, Any] = {}
-    pending: dict[Any, Job] = {}
-    for job in to_run:
-        res = runner.resources.get(job.kind)
-        cpus = min(res.num_cpus if res else 1.0, total_cpus)  # never ask for more than the cluster has
-        args = [refs[n] if n in refs else results[n] for n in job.needs]
-        ref = remote.options(num_cpus=cpus, max_retries=runner.max_retries, retry_exceptions=False,
-                             name=f"hilma:{job.name}").remote(
-            job, str(artifacts.resolve()), tracking_uri, graph.experiment, parent.run_id, cpus,
-            runner.torch_threads, *args)
-        refs[job.name] = ref
-        pending[ref] = job
-        log(f"[run] {job.name} ({job.kind}) scheduled, hash {job.hash}, {cpus:g} CPU")
-    started = time.time()
-    status = "FINISHED"
     try:
+        parent.log_params(tracking.flatten(graph.resolved))
+        atomic_write_json(exp_dir / "last_run.json", record)
+        atomic_write_json(exp_dir / "graph.json", graph.to_json())
+        parent.artifact(exp_dir / "graph.json")
+
+        for name, res in cached.items():
+            where = f"pretrained:{res.pretrained}" if res.pretrained else res.dir
+            log(f"[cache] {name}: hash {res.hash} already completed ({where}); not run again")
+        for job in skipped:
+            log(f"[skip] {job.name}: only needed by cached jobs")
+        for job in to_run:  # --rerun / --force of a completed job: keep its old folder, start afresh
+            holder = Lease.for_job(store.job_dir(job.hash)).holder()
+            if holder is not None and holder.alive() and store.result(job.hash) is not None:
+                raise HilmaUserError(f"--rerun/--force {job.name}: its job {job.hash} is being written by another "
+                                     f"process ({holder.describe()}); run again once that one ends")
+            moved = store.set_aside(job.hash)
+            if moved is not None:
+                log(f"[rerun] {job.name}: its previous result is kept in {moved}")
+        if not to_run:
+            status = "FINISHED"
+            log("[run] every job was cached")
+            return results
+
+        total_cpus = ray.cluster_resources().get("CPU", 1.0)
+        remote = ray.remote(execute_job)
+        refs: dict[str, Any] = {}
+        pending: dict[Any, Job] = {}
+        for job in to_run:
+            res = runner.resources.get(job.kind)
+            cpus = min(res.num_cpus if res else 1.0, total_cpus)  # never ask for more than the cluster has
+            args = [refs[n] if n in refs else results[n] for n in job.needs]
+            ref = remote.options(num_cpus=cpus, max_retries=runner.max_retries, retry_exceptions=False,
+                                 name=f"hilma:{job.name}").remote(
+                job, root, tracking_uri, graph.experiment, parent.run_id, cpus, runner.torch_threads, *args)
+            refs[job.name] = ref
+            pending[ref] = job
+            log(f"[run] {job.name} ({job.kind}) scheduled, hash {job.hash}, {cpus:g} CPU")
+        started = time.time()
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1, timeout=30.0)
             if not done:
@@ -248,7 +384,6 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
             try:
                 results[job.name] = ray.get(done[0])
             except Exception as exc:
-                status = "FAILED"
                 cause = _cause(exc)
                 if isinstance(cause, HilmaUserError):
                     raise cause from None
@@ -258,6 +393,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
                 raise HilmaJobError(f"[failed] {job.name}: {type(cause).__name__}: {what}{where}; completed "
                                     "jobs and checkpoints are kept, run again to resume") from None
             log(f"[done] {job.name} in {results[job.name].wall_s:.1f} s -> {results[job.name].dir}")
+        status = "FINISHED"
     except KeyboardInterrupt:
         status = "KILLED"
         log("[run] interrupted: completed jobs and checkpoints are kept; run again to resume")

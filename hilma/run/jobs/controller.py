@@ -105,6 +105,10 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     if found is not None:
         runner.load_state(found[1])
         ctx.log(f"resuming from {found[0].name} at iteration {runner.current_learning_iteration}")
+        # iterations 0..done-1 are logged (at steps 0..done-1) in the run; a killed attempt's later ones go
+        ctx.resumed_at(runner.current_learning_iteration - 1, found[1].get("logged_time_s"))
+    else:
+        ctx.resumed_at(None)
     samples_per_it = alg.num_steps_per_env * env.num_envs
     clock = {"t": time.time(), "it": runner.current_learning_iteration}
     stopped_by = "iterations"
@@ -149,7 +153,7 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     }
     env.sim.close()
     if stage.eval_suite:
-        report = evaluate_controller_job(ctx, ctx.spec.suite(stage.eval_suite))
+        report = evaluate_controller_job(ctx, ctx.spec.suite(stage.eval_suite), step=it)
         result["eval"] = report
         result["artifacts"].append("eval")
     result["summary"] = (f"{it} iterations, {result['samples']:,} samples, {result['train_wall_s']:.0f} s"
@@ -157,8 +161,10 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     return result
 
 
-def evaluate_controller_job(ctx: JobContext, suite: TrackingSuite) -> dict[str, Any]:
-    """End of a train_controller job: evaluate the exported actor, write eval/report.{json,md} and a plot."""
+def evaluate_controller_job(ctx: JobContext, suite: TrackingSuite, step: int = 0) -> dict[str, Any]:
+    """End of a train_controller job: evaluate the exported actor, write eval/report.{json,md} and a plot; its
+    metrics go to the job's run at `step` (the iterations trained: past every training step, so a resumed
+    job's run drops a killed attempt's evaluation with its other metrics past the checkpoint)."""
     actor = load_actor(ctx.spec, ctx.dir / ACTOR_FILE, ref=ctx.job.name)
     policy = ControllerPolicy(actor, name=f"{ctx.job.name}@{ctx.job.hash}", job_dir=ctx.dir)
     eval_dir = ctx.dir / "eval"
@@ -166,6 +172,6 @@ def evaluate_controller_job(ctx: JobContext, suite: TrackingSuite) -> dict[str, 
     out["plots"] = [str(Path(p).relative_to(ctx.dir)) for p in out.get("plots", [])]
     out["report"] = "eval/report.json"
     write_report(out, eval_dir)
-    ctx.metrics({f"eval/{k}": float(out[k]) for k in (*METRIC_KEYS, "falls") if out[k] is not None}, 0)
+    ctx.metrics({f"eval/{k}": float(out[k]) for k in (*METRIC_KEYS, "falls") if out[k] is not None}, step)
     ctx.log(f"eval: {out['summary']}")
     return out

@@ -104,8 +104,10 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
             gen.set_state(ck["sample_rng"])
         stats.update(episodes=int(ck["episodes"]), successes=int(ck["successes"]), wall_s=float(ck["wall_s"]))
         ctx.log(f"resuming from checkpoint at step {step} ({len(online):,} transitions kept)")
+    ctx.resumed_at(step if ck is not None else None)
 
     def save_checkpoint() -> None:  # everything a resumed job needs, prior updates counted as done
+        ctx.flush_metrics()  # what the checkpoint holds is logged before it exists
         atomic_torch_save({"agent": agent.state_dict(), "online": online.state_dict(), "step": step,
                            "episodes": stats["episodes"], "successes": stats["successes"],
                            "wall_s": stats["wall_s"], "prior_updates_done": True,
@@ -143,13 +145,13 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
         if step % stage.budget.checkpoint_every == 0 or step == total:
             stats["wall_s"] += time.time() - t0
             t0 = time.time()
-            save_checkpoint()
             recent = stats["returns"][-20:]
             metrics = {"planner/episode_return": float(np.mean(recent)) if recent else 0.0,
                        "planner/episodes": stats["episodes"],
                        "planner/success_rate": stats["successes"] / max(stats["episodes"], 1),
                        **{f"planner/{k}": v for k, v in losses.items()}}
             ctx.metrics(metrics, step)
+            save_checkpoint()
         if time.time() - last_log > 30 or step == total:
             last_log = time.time()
             rate = step / max(stats["wall_s"] + time.time() - t0, 1e-9)

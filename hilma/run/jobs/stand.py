@@ -33,7 +33,9 @@ def run_stand_job(ctx: JobContext) -> dict[str, Any]:
         for d, qp, qv in zip(datas, ck["qpos"].numpy(), ck["qvel"].numpy()):
             d.qpos[:], d.qvel[:] = qp, qv
         ctx.log(f"resuming from checkpoint at t = {step * sim.timestep_s:.2f} s")
+        ctx.resumed_at(step)
     else:
+        ctx.resumed_at(None)
         for d in datas:
             d.qpos[:] = qpos0
             d.qpos[2] += rng.uniform(-0.005, 0.005)  # envs differ slightly, from the seed
@@ -50,6 +52,7 @@ def run_stand_job(ctx: JobContext) -> dict[str, Any]:
         h = float(np.mean([d.qpos[2] for d in datas]))
         heights.append(h)
         ctx.metrics({"stand/trunk_height_m": h}, step)
+        ctx.flush_metrics()  # logged before the checkpoint that holds it
         atomic_torch_save({"step": step, "heights": torch.tensor(heights),
                            "qpos": torch.tensor(np.stack([d.qpos for d in datas])),
                            "qvel": torch.tensor(np.stack([d.qvel for d in datas]))}, ckpt_path)
