@@ -91,6 +91,7 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
     so it holds nothing across iterations."""
 
     on_checkpoint = None
+    time_offset_s = 0.0  # seconds trained before this process (rsl-rl's time axis restarts at 0 in each)
 
     def _logger_state(self) -> dict:
         lg = self.logger
@@ -116,6 +117,9 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
         if hasattr(self.env, "state_dict"):
             state["env_state"] = self.env.state_dict()
         state["logger_state"] = self._logger_state()
+        state["logged_time_s"] = self.time_offset_s + float(self.logger.tot_time)  # where `*/time` keys are
+        if isinstance(self.logger.writer, MlflowLogWriter):
+            self.logger.writer.flush()  # what the checkpoint holds is logged before it exists
         path = Path(path)
         atomic_torch_save(state, path)
         for old in sorted(path.parent.glob("model_*.pt"), key=checkpoint_iteration)[:-KEEP_CHECKPOINTS]:
@@ -152,4 +156,8 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
         self.current_learning_iteration = int(state.get("iterations_done", state["iter"]))
         if "torch_rng" in state:
             torch.set_rng_state(state["torch_rng"])
+        # The `*/time` axis logged so far: what the restored logger's own clock (tot_time) does not cover.
+        self.time_offset_s = max(0.0, float(state.get("logged_time_s", 0.0)) - float(self.logger.tot_time))
+        if isinstance(self.cfg.get("logger"), dict):  # the writer rsl-rl builds in learn() goes on from there
+            self.cfg["logger"]["time_offset_s"] = self.time_offset_s
         return {}
