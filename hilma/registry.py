@@ -84,6 +84,51 @@ TASKS: dict[str, TaskEntry] = {
 PlannerTask = tagged_union(*(e.spec for e in TASKS.values() if e.role == "planner"))
 
 
+@dataclass(frozen=True)
+class BaselineEntry:
+    """One end-to-end baseline (a `train_baseline` stage's algorithm kind): not a planner task, so it stays out
+    of the planner-task union. It trains one policy on joint targets for the planner tasks it names."""
+
+    kind: str  # the algorithm kind (hilma.spec.algorithm.BaselineAlgorithm)
+    env: str  # "module:factory" of its training env
+    terms_module: str  # module with REWARD_TERMS (its own terms; the task's come from the task's entry)
+    evaluation: str  # "module:function" running a task's evaluation protocol on its policy
+    tasks: tuple[str, ...]  # planner task kinds it is built for
+    needs_motion_data: bool = False  # its stage names a motion_dataset stage
+
+    def env_factory(self):
+        return _resolve(self.env)
+
+    def terms(self):
+        return _resolve(self.terms_module)
+
+    def evaluate(self):
+        return _resolve(self.evaluation)
+
+    def unsupported(self, task: str) -> str | None:
+        if task not in self.tasks:
+            return f"the {self.kind} baseline on {task} (built for: {', '.join(self.tasks)})"
+        return None
+
+
+BASELINES: dict[str, BaselineEntry] = {
+    e.kind: e
+    for e in (
+        BaselineEntry(kind, env="hilma.envs.baseline_navload:make_baseline_env",
+                      terms_module="hilma.envs.baseline_terms", evaluation="hilma.eval.baseline:evaluate_baseline",
+                      tasks=("navload",), needs_motion_data=kind == "amp")
+        for kind in ("reward_shaping", "amp", "motion_tracking")
+    )
+}
+
+
+def baseline_entry(kind: str) -> BaselineEntry:
+    try:
+        return BASELINES[kind]
+    except KeyError:
+        raise HilmaUserError(f"unknown baseline kind {kind!r} (known: {', '.join(BASELINES)})") from None
+
+
 def task_entry(kind: str) -> TaskEntry:
     try:
         return TASKS[kind]

@@ -10,5 +10,6 @@ resources:
   train_controller: {num_cpus: 2}
   train_planner: {num_cpus: 2}
   collect: {num_cpus: 1}
+  motion_dataset: {num_cpus: 1}
   train_baseline: {num_cpus: 2}
   evaluate: {num_cpus: 1}

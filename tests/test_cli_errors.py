@@ -43,10 +43,12 @@ def test_missing_extends_base(write):
 
 def test_unbuilt_job_kind_fails_before_running(tmp_path, write):
     spec = write("b.yaml", "name: base\nstages:\n  - {name: c, kind: train_controller, eval_suite: null}\n"
-                           "  - {name: b, kind: train_baseline, algorithm: {kind: amp}}\n")
+                           "  - {name: b, kind: train_baseline, task: {kind: dribble},"
+                           " algorithm: {kind: reward_shaping}}\n")
     out = hilma("run", spec, "--artifacts", tmp_path / "art")
     assert out.returncode == 2
-    assert "job 'b' (kind train_baseline): not implemented yet" in out.stderr
+    assert ("job 'b' (kind train_baseline): not implemented yet: the reward_shaping baseline on dribble (built for: "
+            "navload)") in out.stderr
     assert not (tmp_path / "art" / "jobs").exists()  # nothing started
 
 

@@ -40,6 +40,8 @@ def smoke_experiment(exp: Experiment) -> Experiment:
             s = s.model_copy(update={"budget": b, "algorithm": s.algorithm.model_copy(update=upd)})
         elif s.kind == "collect":
             s = s.model_copy(update={"transitions": min(s.transitions, 32)})
+        elif s.kind == "motion_dataset":
+            s = s.model_copy(update={"clips": min(s.clips, 4), "clip_s": min(s.clip_s, 0.5)})
         elif s.kind == "evaluate":
             s = s.model_copy(update={"episodes": 1})
         stages.append(s)
@@ -147,6 +149,38 @@ def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tupl
     return env, learner
 
 
+def _baseline_graphs(exp: Experiment, stage) -> tuple[EnvGraph, LearnerGraph]:
+    """An end-to-end baseline (hilma.envs.baseline_navload): joint targets at the policy rate, NavLoad's world."""
+    alg, task = stage.algorithm, stage.task
+    actor = spaces.baseline_obs_layout(task, exp.robot, stage.observation, alg.kind == "motion_tracking")
+    obs = {"actor": _space(actor)}
+    critic_in = actor.size
+    if stage.observation.privileged_critic:
+        priv = spaces.baseline_privileged_layout(exp.robot)
+        obs["privileged"] = _space(priv)
+        critic_in += priv.size
+    action = spaces.controller_action_layout(exp.robot)
+    command = ("nominal_cpg_reference(fixed_command)" if getattr(alg, "command_source", "") == "fixed_trot"
+               else "heuristic_command(toward_load)")
+    if alg.kind == "motion_tracking":
+        command = command.replace("heuristic_command", "nominal_cpg_reference")
+    wrappers = ["joint_targets(default pose + action_scale)", f"history({stage.observation.history_steps})",
+                "obs_noise", "navload_episodes", command, *_randomization_wrappers(stage.randomization)]
+    nets = {"actor": _mlp(actor.size, alg.actor_hidden, action.size, alg.activation),
+            "critic": _mlp(critic_in, alg.critic_hidden, 1, alg.activation)}
+    if alg.kind == "amp":
+        amp = spaces.amp_state_layout(exp.robot)
+        obs["amp_state"] = _space(amp)
+        wrappers.append("amp_style_reward(discriminator)")
+        nets["discriminator"] = _mlp(2 * amp.size, alg.discriminator_hidden, 1, "relu")
+    env = EnvGraph(world=(f"robot:{exp.robot.name}", "floor", task.world()), wrappers=tuple(wrappers),
+                   observation=obs, action={**_space(action), "scale_rad": exp.robot.action_scale_rad},
+                   physics=_physics(exp.sim))
+    learner = LearnerGraph(algorithm=alg.kind, networks=nets,
+                           hyperparameters=alg.model_dump(mode="json", exclude={"kind", "actor_hidden", "critic_hidden"}))
+    return env, learner
+
+
 def _stand_graph(exp: Experiment) -> EnvGraph:
     return EnvGraph(world=(f"robot:{exp.robot.name}", "floor"), wrappers=("joint_pd(default pose)",),
                     observation={}, action={"size": 0, "blocks": []}, physics=_physics(exp.sim))
@@ -190,6 +224,8 @@ def compile_experiment(exp: Experiment, suites: Mapping[str, Suite], smoke: bool
             env, learner = _controller_graphs(exp, stage)
         elif stage.kind == "train_planner":
             env, learner = _planner_graphs(exp, stage, suites)
+        elif stage.kind == "train_baseline":
+            env, learner = _baseline_graphs(exp, stage)
         h = job_hash(spec)
         hashes[stage.name] = h
         jobs.append(Job(stage.name, stage.kind, needs, spec, h, env, learner))

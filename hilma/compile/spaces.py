@@ -91,3 +91,32 @@ def planner_obs_layout(task, obs: ObservationSpec) -> Layout:
     blocks = planner_common_blocks(obs)
     blocks += task.observation_blocks()
     return Layout(tuple(blocks))
+
+
+def baseline_obs_layout(task, robot: RobotSpec, obs: ObservationSpec, reference: bool) -> Layout:
+    """An end-to-end baseline's actor observation: what the task's planner observes of the task (its
+    observation_blocks: robot pose, load, goal, ...), then the controller's proprioceptive and action history
+    (attitude and angular velocity are in it); with `reference` (Motion Tracking) also what defines the nominal
+    CPG reference: the phase (if observed) and the CPG command. No Bezier block: a baseline has no residual."""
+    ctrl = dict(controller_actor_layout(robot, obs).blocks)
+    blocks = list(task.observation_blocks()) + [("proprio_history", ctrl["proprio_history"])]
+    if obs.history_steps:
+        blocks.append(("action_history", ctrl["action_history"]))
+    if reference:
+        if obs.phase:
+            blocks.append(("phase_sin_cos", 2))
+        blocks.append(("command", len(COMMAND_NAMES)))
+    return Layout(tuple(blocks))
+
+
+def baseline_privileged_layout(robot: RobotSpec) -> Layout:
+    """A baseline critic's extra inputs: the controller's privileged state, and the load's planar velocity."""
+    return Layout(controller_privileged_layout(robot).blocks + (("load_vel", 2),))
+
+
+def amp_state_layout(robot: RobotSpec) -> Layout:
+    """One AMP discriminator state s (docs/facts.md#amp, AMP_for_hardware's get_amp_observations); the
+    discriminator sees the transition (s_t, s_t+1)."""
+    nj, nlegs = len(robot.joint_names), len(robot.legs)
+    return Layout((("joint_pos", nj), ("foot_pos_base", 3 * nlegs), ("base_lin_vel_base", 3),
+                   ("base_ang_vel_base", 3), ("joint_vel", nj), ("base_height", 1)))

@@ -63,6 +63,7 @@ class ControllerEnvConfig:
     resample_goals: bool = True  # False: the goal comes from set_goals() (a planner)
     shared_clock: bool = False  # reset envs join the others' gait clock (planners step all envs in sync)
     place_objects: Callable | None = field(default=None, compare=False)  # (env ids, qpos (k, nq), rng) -> None
+    leg_floor_contacts: bool = False  # contact sensors thigh/calf-floor (hilma.sim.scene; the baselines' collision)
 
     @classmethod
     def for_job(cls, spec: JobSpec, num_envs: int, **overrides) -> "ControllerEnvConfig":
@@ -91,7 +92,8 @@ class ControllerEnv(VecEnv):
         self._episode_length_view = torch.from_numpy(self._episode_length)
         self.rng = np.random.default_rng(cfg.seed)
 
-        self.model = build_scene(robot, sim, cfg.objects, actuation="motor" if cfg.explicit_pd else "position")
+        self.model = build_scene(robot, sim, cfg.objects, actuation="motor" if cfg.explicit_pd else "position",
+                                 leg_floor_contacts=cfg.leg_floor_contacts)
         self.index = robot_index(self.model, robot)
         per_env = cfg.randomization.dynamics.enabled
         if cfg.explicit_pd:

@@ -66,16 +66,18 @@ def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | No
     return {"suite": spec.name, "smoke": smoke, "results": results, "table": markdown_table(results)}
 
 
-def _planner_refs_of_latest_run(store: ArtifactStore) -> list[tuple[str, JobResult]]:
-    """(job name, result) of every completed planner of the most recent `hilma run` under this root."""
+def _planner_refs_of_latest_run(store: ArtifactStore,
+                                kinds: tuple[str, ...] = ("train_planner",)) -> list[tuple[str, JobResult]]:
+    """(job name, result) of every completed planner (or job of `kinds`) of the most recent `hilma run` with one
+    under this root."""
     records = [r for r in (read_json(p) for p in store.root.glob("experiments/*/last_run.json")) if r]
-    records = [r for r in records if any(j["kind"] == "train_planner" for j in r["jobs"])]
+    records = [r for r in records if any(j["kind"] in kinds for j in r["jobs"])]
     if not records:
         raise HilmaUserError(f"no hilma run with planners under {store.root}; pass --policy")
     latest = max(records, key=lambda r: r.get("started", 0))
     out = []
     for j in latest["jobs"]:
-        if j["kind"] == "train_planner":
+        if j["kind"] in kinds:
             res = store.result(j["hash"])
             if res is not None:
                 out.append((j["name"], res))
@@ -87,11 +89,19 @@ def _planner_refs_of_latest_run(store: ArtifactStore) -> list[tuple[str, JobResu
 def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots, smoke: bool) -> dict[str, Any]:
     from hilma.eval.navload import plot_paths, precision_table, results_table
     from hilma.eval.policy_ref import resolve_planner_ref
-    from hilma.registry import planner_task_for_suite
+    from hilma.registry import BASELINES, planner_task_for_suite
 
-    evaluate = planner_task_for_suite(suite.kind).evaluate()
     store = ArtifactStore(artifacts)
-    refs = [(r, resolve_planner_ref(r, store)) for r in policies] if policies else _planner_refs_of_latest_run(store)
+    kinds: tuple[str, ...] = ("train_planner",)
+    task = planner_task_for_suite(suite.kind)
+    if any(task.kind in b.tasks for b in BASELINES.values()):  # the suite's protocol also runs the baselines
+        from hilma.eval.baseline import NAVLOAD_POLICY_KINDS, evaluate_navload_policy
+
+        evaluate, kinds = evaluate_navload_policy, NAVLOAD_POLICY_KINDS
+    else:
+        evaluate = task.evaluate()
+    refs = ([(r, resolve_planner_ref(r, store, kinds)) for r in policies] if policies
+            else _planner_refs_of_latest_run(store, kinds))
     suite = suite.smoke() if smoke else suite
     results = []
     for name, res in refs:

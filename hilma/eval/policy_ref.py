@@ -55,15 +55,17 @@ def load_controller(job_dir: Path, name: str | None = None) -> tuple[ControllerP
     return policy, resolved.spec
 
 
-def resolve_planner_ref(ref: str, store: ArtifactStore) -> JobResult:
-    """A --policy REF to a completed planner job (pretrained:NAME, a job folder, or a job hash)."""
+def resolve_planner_ref(ref: str, store: ArtifactStore,
+                        kinds: tuple[str, ...] = ("train_planner",)) -> JobResult:
+    """A --policy REF to a completed planner job (pretrained:NAME, a job folder, or a job hash); `kinds`: the job
+    kinds accepted (a NavLoad suite also takes end-to-end baselines, train_baseline)."""
     job_dir, checkpoint = store.resolve(ref)
     res = read_result(job_dir)
-    if checkpoint is not None or res is None or res.kind != "train_planner":
+    if checkpoint is not None or res is None or res.kind not in kinds:
         what = "a checkpoint file" if checkpoint is not None else (
             f"a {res.kind} job" if res is not None else f"no completed job ({RESULT_FILE} missing or unfinished)")
-        raise HilmaUserError(f"{ref}: not a trained planner ({what}; expected pretrained:NAME, a planner job "
-                             "folder, or its hash)")
+        noun = "a trained planner" if kinds == ("train_planner",) else "a trained planner or baseline"
+        raise HilmaUserError(f"{ref}: not {noun} ({what}; expected pretrained:NAME, a job folder, or its hash)")
     return res
 
 

@@ -114,6 +114,12 @@ def memory_needs(job: Job, jobs: Mapping[str, Job]) -> list[Need]:
         # rsl-rl's rollout storage: observations, actions, mean and std, log-probs, values, returns, rewards
         rollout = steps * stage.budget.num_envs * (obs + 3 * act + 5) * FLOAT_BYTES
         needs.append(Need(at + ("algorithm", "num_steps_per_env"), f"rollout of {steps:,} steps", rollout))
+    if job.kind == "train_baseline" and alg.kind == "amp":
+        samples = alg.num_steps_per_env * stage.budget.num_envs * (stage.budget.iterations or 1)
+        rows = min(alg.replay_size, samples)  # hilma.run.jobs.baseline.baseline_train_config
+        state = int(job.env.observation.get("amp_state", {}).get("size", 0)) if job.env else 0
+        needs.append(Need(at + ("algorithm", "replay_size"), f"AMP replay of {rows:,} transitions",
+                          rows * 2 * state * FLOAT_BYTES))
     if job.kind == "train_planner" and alg.kind != "ppo":
         obs, act = _space(job)
         total = alg.online_steps if alg.kind == "rlpd" else (stage.budget.env_steps or 1)

@@ -6,7 +6,7 @@ from typing import Any, Callable
 
 from hilma.compile.graph import Job
 from hilma.errors import NotImplementedInHilma
-from hilma.registry import task_entry
+from hilma.registry import baseline_entry, task_entry
 from hilma.run.context import JobContext
 
 Executor = Callable[[JobContext], dict[str, Any]]
@@ -33,18 +33,35 @@ def _navload(name: str) -> Executor:
     return run
 
 
+def _baseline(name: str) -> Executor:
+    def run(ctx: JobContext) -> dict[str, Any]:
+        from hilma.run.jobs import baseline
+
+        return getattr(baseline, name)(ctx)
+
+    return run
+
+
+def _evaluate(ctx: JobContext) -> dict[str, Any]:
+    """Planner-only evaluate stages run NavLoad's own job body; one that names a baseline runs the same body
+    with each policy dispatched by kind (hilma.eval.baseline.evaluate_navload_policy)."""
+    if any(inp.kind == "train_baseline" for inp in ctx.inputs.values()):
+        return _baseline("run_evaluate_job")(ctx)
+    return _navload("run_evaluate_job")(ctx)
+
+
 EXECUTORS: dict[str, Executor] = {
     "stand": _stand,
     "train_controller": _train_controller,
     "train_planner": _navload("run_planner_job"),
     "collect": _navload("run_collect_job"),
-    "evaluate": _navload("run_evaluate_job"),
+    "motion_dataset": _baseline("run_motion_dataset_job"),
+    "train_baseline": _baseline("run_baseline_job"),
+    "evaluate": _evaluate,
 }
 
 # What is not built yet, and which issue builds it.
-NOT_IMPLEMENTED = {
-    "train_baseline": "the Reward Shaping / AMP / Motion Tracking baselines",
-}
+NOT_IMPLEMENTED: dict[str, str] = {}
 
 
 def unsupported(job: Job) -> str | None:
@@ -52,6 +69,8 @@ def unsupported(job: Job) -> str | None:
     stage = job.spec.stage
     if job.kind == "train_planner":
         return task_entry(stage.task.kind).unsupported(stage.algorithm.kind)
+    if job.kind == "train_baseline":
+        return baseline_entry(stage.algorithm.kind).unsupported(stage.task.kind)
     return None
 
 

@@ -24,6 +24,7 @@ FLOOR_GEOM = "floor"
 HOME_KEY = "home"
 TRUNK_TOUCH_SITE = "trunk_touch"
 TRUNK_TOUCH_MARGIN_M = 0.01  # the trunk touch site is this much larger than the trunk geoms on every side
+LEG_CONTACT_SUFFIX = "_floor_contact"  # build_scene(leg_floor_contacts=True): one contact sensor per leg geom
 
 _INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -227,8 +228,26 @@ def _model_actuator_problems(probe: mujoco.MjModel, robot: RobotSpec, actuation:
     return problems
 
 
+def _add_leg_floor_contacts(spec: mujoco.MjSpec, probe: mujoco.MjModel, robot: RobotSpec) -> None:
+    """A contact sensor (data 'found': the number of contacts, at most 1) between the floor and each named
+    collision geom of every leg's thigh and calf, i.e. the foot geom's body and its parent, the foot geom left out:
+    legged_gym's `collision` term (thigh/calf on the ground). Named `<geom>_floor_contact`."""
+    feet = {probe.geom(g).id for g in robot.foot_geom_names}
+    for g in sorted(feet):
+        calf = int(probe.geom_bodyid[g])
+        for body in (int(probe.body_parentid[calf]), calf):
+            for geom in np.flatnonzero(probe.geom_bodyid == body):
+                name = probe.geom(int(geom)).name
+                if int(geom) in feet or not name or not (probe.geom_contype[geom] or probe.geom_conaffinity[geom]):
+                    continue
+                spec.add_sensor(name=f"{name}{LEG_CONTACT_SUFFIX}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                                objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=name, reftype=mujoco.mjtObj.mjOBJ_GEOM,
+                                refname=FLOOR_GEOM, intprm=[1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND), 0, 1])
+
+
 def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObject] = (),
-                     actuation: Literal["position", "motor"] = "position") -> mujoco.MjSpec:
+                     actuation: Literal["position", "motor"] = "position",
+                     leg_floor_contacts: bool = False) -> mujoco.MjSpec:
     """The scene as an editable MjSpec (later tasks may add terrain before compiling); no home key yet.
 
     The robot MJCF is used as it is; its parts are found through the names in `robot`. The model's own sensors
@@ -356,15 +375,19 @@ def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObje
         act.forcerange = [-tau, tau]
 
     _add_sensors(spec, robot)
+    if leg_floor_contacts:  # after the others: sensordata columns of every other sensor stay where they are
+        _add_leg_floor_contacts(spec, probe, robot)
     for obj in objects:
         _add_object(spec, obj)
     return spec
 
 
 def build_scene(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObject] = (),
-                actuation: Literal["position", "motor"] = "position") -> mujoco.MjModel:
-    """Compile robot + floor + actuators + sensors + objects; keyframe 'home' = robot.home pose."""
-    spec = build_scene_spec(robot, sim, objects, actuation)
+                actuation: Literal["position", "motor"] = "position",
+                leg_floor_contacts: bool = False) -> mujoco.MjModel:
+    """Compile robot + floor + actuators + sensors + objects; keyframe 'home' = robot.home pose.
+    leg_floor_contacts: also a contact sensor per thigh/calf geom and the floor (the baselines' collision term)."""
+    spec = build_scene_spec(robot, sim, objects, actuation, leg_floor_contacts)
     model = spec.compile()
     spec.add_key(name=HOME_KEY, qpos=home_qpos(model, robot).tolist())
     return spec.compile()

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
-from hilma.spec.base import (NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Probability, Spec, added_field,
-                              tagged_union)
+from hilma.spec.base import (Finite, NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Probability, Spec,
+                              added_field, tagged_union)
 from hilma.spec.limits import (MAX_BATCH, MAX_ENSEMBLE, MAX_ENV_STEPS, MAX_STEPS_PER_ENV, MAX_UPDATES_PER_STEP,
                                EnvSteps, Hidden, Transitions)
+from hilma.spec.reward import RewardTerm, check_terms, merge_terms, term
 
 Activation = Literal["elu", "relu", "tanh", "selu", "gelu"]
 
@@ -110,14 +111,100 @@ class RLPDSpec(DroQSpec):
     )
 
 
-class RewardShapingSpec(PPOSpec):
+class TowardLoadCommand(Spec):
+    """[choice] The heuristic base command of the baselines (docs/facts.md#reward-shaping): NavLoad has no
+    velocity command, so the velocity-tracking terms (and Motion Tracking's CPG reference) are fed one that
+    walks to the point `behind_load_m` behind the load on the line from the goal through the load (round the load
+    if it is in the way), then pushes the load toward the goal, slowing down to zero at it
+    (hilma.envs.baseline_terms.toward_load_command)."""
+
+    behind_load_m: PositiveFloat = Field(
+        default=0.4, description="Base centre to load centre when pushing: 0.19 m half trunk + 0.125 m half load "
+        "+ ~0.09 m for the front feet.")
+    switch_radius_m: PositiveFloat = Field(default=0.25, description="Within this of that point: push.")
+    clearance_m: PositiveFloat = Field(default=0.3, description="A straight way to the point that passes this close "
+                                       "to the load's centre goes round it instead ...")
+    detour_m: PositiveFloat = Field(default=0.6, description="... by a waypoint this far beside the load.")
+    approach_speed_m_s: PositiveFloat = 0.6
+    push_speed_m_s: PositiveFloat = 0.3
+    slow_down_m: PositiveFloat = Field(default=0.3, description="The push slows linearly to 0 within this of "
+                                       "the goal.")
+    stop_m: PositiveFloat = Field(default=0.02, description="The load this close to the goal: stand still (zero "
+                                  "command).")
+    position_gain_per_s: PositiveFloat = 1.5
+    heading_gain_per_s: PositiveFloat = Field(default=0.5, description="legged_gym's heading command: "
+                                              "clip(0.5 wrap(psi_des - psi), yaw-rate range).")
+
+
+class BaselinePPOSpec(PPOSpec):
+    """What the three end-to-end baselines share: PPO at 50 Hz on joint targets, their own reward terms (per
+    policy step, hilma.envs.baseline_terms) added to the task's, and the heuristic command.
+
+    [choice] Networks and PPO settings are the controller's (the paper's MLP [128, 64, 32] ELU, legged_gym's PPO),
+    so that the methods differ in what they are rewarded for; AMP_for_hardware's actor and critic are
+    [512, 256, 128] (set actor_hidden / critic_hidden for those)."""
+
+    command: TowardLoadCommand = TowardLoadCommand()
+
+    @field_validator("rewards", mode="before", check_fields=False)
+    @classmethod
+    def _merge_rewards(cls, v):
+        return merge_terms(cls.model_fields["rewards"].default_factory(), v)
+
+    @field_validator("rewards", check_fields=False)
+    @classmethod
+    def _check_rewards(cls, v):
+        from hilma.registry import baseline_entry  # the registry imports spec models: resolve at call time
+
+        terms = baseline_entry(cls.model_fields["kind"].default).terms()
+        if terms is not None:
+            check_terms(v, terms.REWARD_TERMS)
+        return v
+
+
+# legged_gym's scales are per second (multiplied by dt = 0.02 s); these are per policy step (LG scale x 0.02).
+LG_DT = 0.02
+
+
+def _legged_gym_terms() -> dict[str, RewardTerm]:
+    """legged_gym's reward set with its scales (LeggedRobotCfg, A1 overrides: torques, dof_pos_limits,
+    base_height target), docs/facts.md#reward-shaping; weight 0 = off in legged_gym (kept so a spec can
+    switch it on by its name)."""
+    return {
+        "tracking_lin_vel": term(1.0 * LG_DT, sigma_m2_s2=0.25),
+        "tracking_ang_vel": term(0.5 * LG_DT, sigma_rad2_s2=0.25),
+        "lin_vel_z": term(-2.0 * LG_DT),
+        "ang_vel_xy": term(-0.05 * LG_DT),
+        "orientation": term(0.0),
+        "torques": term(-2e-4 * LG_DT),  # A1; LeggedRobotCfg -1e-5
+        "dof_vel": term(0.0),
+        "dof_acc": term(-2.5e-7 * LG_DT),
+        "base_height": term(0.0, target_m=0.25),
+        "feet_air_time": term(1.0 * LG_DT, target_s=0.5, min_command_m_s=0.1),
+        "collision": term(-1.0 * LG_DT),
+        "action_rate": term(-0.01 * LG_DT),
+        "stand_still": term(0.0, min_command_m_s=0.1),
+        "dof_pos_limits": term(-10.0 * LG_DT, soft_ratio=0.9),  # A1
+    }
+
+
+class RewardShapingSpec(BaselinePPOSpec):
     """Baseline: end-to-end PPO with legged_gym's reward set plus the task reward (docs/facts.md#reward-shaping)."""
 
     kind: Literal["reward_shaping"] = "reward_shaping"  # type: ignore[assignment]
-    only_positive_rewards: bool = False
+    only_positive_rewards: bool = Field(
+        default=False,
+        description="legged_gym's clip of the sum at >= 0, applied to its own terms; the task terms are added after "
+        "it (move_load is often negative).")
+    rewards: dict[str, RewardTerm] = Field(
+        default_factory=_legged_gym_terms,
+        description="[choice] The velocity-tracking terms are kept and fed the heuristic `command` (toward the "
+        "load, then pushing it): legged_gym's set is built around a command (tracking is its only positive "
+        "locomotion term; feet_air_time and stand_still are gated by it), and without one its cheapest optimum "
+        "is standing still while the task reward is still rare. Weight 0 switches a term off.")
 
 
-class AMPSpec(PPOSpec):
+class AMPSpec(BaselinePPOSpec):
     """Baseline: adversarial motion prior (AMP_for_hardware settings, docs/facts.md#amp)."""
 
     kind: Literal["amp"] = "amp"  # type: ignore[assignment]
@@ -127,13 +214,44 @@ class AMPSpec(PPOSpec):
     amp_reward_coef: PositiveFloat = 2.0
     task_reward_lerp: Probability = 0.3
     replay_size: Transitions = 1_000_000
+    disc_weight_decay: tuple[NonNegFloat, NonNegFloat] = Field(
+        default=(1e-3, 1e-1), description="Adam weight decay of the discriminator's trunk and head (Tworpitz/"
+        "AMP_for_hardware amp_ppo.py).")
+    rewards: dict[str, RewardTerm] = Field(
+        default_factory=lambda: {
+            "tracking_lin_vel": term(1.5, sigma_m2_s2=0.25),
+            "tracking_ang_vel": term(0.5, sigma_rad2_s2=0.25),
+        },
+        description="AMP_for_hardware's task reward: the two tracking terms only (1.5 and 0.5 per step), here of "
+        "the heuristic `command`; the NavLoad terms are added to them. Every regulariser is 0 (the style reward "
+        "regularises).")
 
 
-class MotionTrackingSpec(PPOSpec):
+def _motion_tracking_terms() -> dict[str, RewardTerm]:
+    """The controller's reward (LocomotionTask) without its command-tracking terms: nominal-CPG toe tracking
+    and the base penalties (docs/facts.md#motion-tracking)."""
+    return {
+        "foot_tracking": term(2.0, sigma_per_m=15.0),
+        "ang_vel_xy": term(-0.05),
+        "lin_vel_z": term(-1.0),
+        "orientation": term(-1.0),  # legged_gym's |g_xy|^2 (= roll^2 + pitch^2 for small angles)
+        "base_height": term(-20.0, target_m=0.285),
+        "action_rate": term(-0.005),
+        "torques": term(-1e-5),
+    }
+
+
+class MotionTrackingSpec(BaselinePPOSpec):
     """Baseline: the controller without Bezier/CPG commands, trained end to end with the task reward."""
 
     kind: Literal["motion_tracking"] = "motion_tracking"  # type: ignore[assignment]
-    command_source: Literal["fixed_trot", "toward_load"] = "toward_load"
+    command_source: Literal["fixed_trot", "toward_load"] = Field(
+        default="toward_load",
+        description="[choice] What drives the nominal CPG reference xi_n (the paper does not say): the heuristic "
+        "`command`, or `fixed_command`.")
+    fixed_command: tuple[Finite, Finite, Finite] = Field(
+        default=(0.3, 0.0, 0.0), description="command_source fixed_trot: (vx, vy, yaw rate) of the reference.")
+    rewards: dict[str, RewardTerm] = Field(default_factory=_motion_tracking_terms)
 
 
 ControllerAlgorithm = tagged_union(PPOSpec, default="ppo")

@@ -7,11 +7,12 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from hilma.spec.algorithm import BaselineAlgorithm, ControllerAlgorithm, PlannerAlgorithm, PPOSpec, RLPDSpec
+from hilma.spec.algorithm import (AMPSpec, BaselineAlgorithm, ControllerAlgorithm, PlannerAlgorithm, PPOSpec,
+                                  RLPDSpec)
 from hilma.spec.base import FieldPathError, NonNegFloat, NonNegInt, PositiveFloat, Spec, added_field, tagged_union
 from hilma.spec.budget import Budget
 from hilma.spec.gait import GaitSpec
-from hilma.spec.limits import MAX_EPISODES, EnvCount, Transitions
+from hilma.spec.limits import MAX_EPISODES, EnvCount, Episodes, Transitions
 from hilma.spec.observation import ObservationSpec
 from hilma.spec.randomization import DynamicsRandomization, RandomizationSpec
 from hilma.spec.residual import ResidualSpec
@@ -134,8 +135,30 @@ class CollectStage(StageBase):
     )
 
 
+class MotionDatasetStage(StageBase):
+    """Reference trot clips for AMP's discriminator (docs/facts.md#amp), written as a job artifact.
+
+    [choice] From the CPG + IK reference (hilma.gait), not recorded from pretrained:go1_trot walking: the expert
+    must not be the HiLMa controller the baselines are compared with (AMP would then imitate HiLMa's own low
+    level); the nominal CPG trot is the motion prior HiLMa itself starts from and the reference Motion Tracking
+    tracks; AMP was built for kinematic references (retargeted motion capture); and it needs no trained policy or
+    simulation, so the clips are exact and cheap. What it lacks: body sway and contact dynamics (the base moves
+    exactly at the command, level, at the nominal height)."""
+
+    kind: Literal["motion_dataset"] = "motion_dataset"
+    name: str = Field(pattern=NAME_PATTERN)
+    source: Literal["cpg_ik"] = "cpg_ik"
+    clips: Episodes = Field(default=400, description="Clips, each one command (vx, vy, yaw rate) drawn uniformly "
+                            "from the gait's command ranges (the paper's).")
+    clip_s: PositiveFloat = Field(default=2.0, le=60.0, description="Length of a clip (4 gait periods at 0.5 s).")
+    zero_command_prob: float = Field(default=0.1, ge=0, le=1, description="[choice] Clips trotting in place, as "
+                                     "the controller's training goals (TaskRandomization).")
+
+
 class BaselineStage(StageBase):
-    """An end-to-end baseline (Reward Shaping, AMP, Motion Tracking; paper Sec. VI-A1)."""
+    """An end-to-end baseline (Reward Shaping, AMP, Motion Tracking; paper Sec. VI-A1): one PPO policy on joint
+    targets at the policy rate, in the controller's training sim (same physics and dynamics randomization) with
+    the task's objects, observations and reward (hilma.envs.baseline_navload)."""
 
     kind: Literal["train_baseline"] = "train_baseline"
     name: str = Field(pattern=NAME_PATTERN)
@@ -144,6 +167,16 @@ class BaselineStage(StageBase):
     algorithm: BaselineAlgorithm
     randomization: RandomizationSpec = RandomizationSpec()
     budget: Budget = Budget(num_envs=256, iterations=1500)
+    motion_dataset: str | None = added_field(
+        None, description="AMP: the motion_dataset stage whose clips are the discriminator's expert data.")
+
+    @model_validator(mode="after")
+    def _amp_needs_motions(self):
+        if isinstance(self.algorithm, AMPSpec) and self.motion_dataset is None:
+            raise ValueError("an amp baseline needs motion_dataset: the name of a motion_dataset stage")
+        if not isinstance(self.algorithm, AMPSpec) and self.motion_dataset is not None:
+            raise ValueError("motion_dataset is only used by the amp baseline")
+        return self
 
 
 class EvaluateStage(StageBase):
@@ -156,12 +189,14 @@ class EvaluateStage(StageBase):
     episodes: NonNegInt | None = Field(default=None, le=MAX_EPISODES, description="None = the suite's protocol.")
 
 
-Stage = tagged_union(StandStage, ControllerStage, PlannerStage, CollectStage, BaselineStage, EvaluateStage)
+Stage = tagged_union(StandStage, ControllerStage, PlannerStage, CollectStage, MotionDatasetStage, BaselineStage,
+                     EvaluateStage)
 
 # Which fields of a stage name other stages, and which stage kinds they may name.
 STAGE_REFERENCES: dict[str, dict[str, tuple[str, ...]]] = {
     "train_planner": {"controller": ("train_controller",), "prior_data": ("collect",)},
     "collect": {"policy": ("train_planner",)},
+    "train_baseline": {"motion_dataset": ("motion_dataset",)},
     "evaluate": {"policies": ("train_controller", "train_planner", "train_baseline")},
 }
 

@@ -22,6 +22,7 @@ CODE_VERSIONS: dict[str, int] = {
     "train_controller": 1,
     "train_planner": 1,
     "collect": 1,
+    "motion_dataset": 1,
     "train_baseline": 1,
     "evaluate": 2,  # 2: NavLoad attempts run until the load rests (or the timeout); success at every radius
 }

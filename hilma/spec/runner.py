@@ -27,6 +27,7 @@ class RunnerSpec(Spec):
             "train_controller": JobResources(num_cpus=2),
             "train_planner": JobResources(num_cpus=2),
             "collect": JobResources(num_cpus=1),
+            "motion_dataset": JobResources(num_cpus=1),
             "train_baseline": JobResources(num_cpus=2),
             "evaluate": JobResources(num_cpus=1),
         }

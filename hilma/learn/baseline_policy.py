@@ -1,0 +1,70 @@
+"""A trained end-to-end baseline's actor: rebuilt from its job spec, weights loaded with weights_only, deterministic."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from hilma.compile import spaces
+from hilma.errors import HilmaUserError
+from hilma.spec.experiment import BaselineStage
+from hilma.spec.job import JobSpec
+from hilma.storage import load_checkpoint
+
+ACTOR_FILE = "policy/actor.pt"
+
+
+def baseline_stage(spec: JobSpec, ref: str = "policy") -> BaselineStage:
+    if not isinstance(spec.stage, BaselineStage):
+        raise HilmaUserError(f"{ref}: job kind {spec.kind!r} is not a baseline (train_baseline) job")
+    return spec.stage
+
+
+def baseline_obs_dim(spec: JobSpec) -> int:
+    stage = baseline_stage(spec)
+    return spaces.baseline_obs_layout(stage.task, spec.robot, stage.observation,
+                                      stage.algorithm.kind == "motion_tracking").size
+
+
+def build_baseline_actor(spec: JobSpec, ref: str = "policy"):
+    """An untrained rsl-rl MLPModel with exactly the architecture training built (hilma.learn.ppo.train_config)."""
+    from rsl_rl.utils import resolve_class
+
+    from hilma.learn.ppo import train_config
+
+    stage = baseline_stage(spec, ref)
+    cfg = train_config(stage.algorithm, 1, stage.observation.privileged_critic)
+    actor_class, actor_cfg = resolve_class(cfg["actor"])
+    dummy = TensorDict({"policy": torch.zeros(1, baseline_obs_dim(spec))}, batch_size=[1])
+    return actor_class(dummy, {"actor": ["policy"]}, "actor", len(spec.robot.joint_names), **actor_cfg)
+
+
+def load_baseline(job_dir: Path, spec: JobSpec, ref: str | None = None) -> Callable[[np.ndarray], np.ndarray]:
+    """The deterministic act function (obs (N, obs_dim) -> joint-target actions (N, 12)) of the baseline job in
+    `job_dir` (whose typed spec is `spec`)."""
+    ref = ref or str(job_dir)
+    actor = build_baseline_actor(spec, ref)
+    weights = Path(job_dir) / ACTOR_FILE
+    try:
+        state = load_checkpoint(weights)
+    except HilmaUserError as exc:
+        raise HilmaUserError(f"{ref}: {exc.lines[0]}") from None
+    if not isinstance(state, dict) or "actor_state_dict" not in state:
+        raise HilmaUserError(f"{ref}: {weights} holds no actor_state_dict")
+    try:
+        actor.load_state_dict(state["actor_state_dict"], strict=True)
+    except RuntimeError as exc:
+        raise HilmaUserError(f"{ref}: weights in {weights.name} do not fit the network in spec.json "
+                             f"({(str(exc).splitlines() or [type(exc).__name__])[0]})") from None
+    actor.eval()
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        x = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+        with torch.inference_mode():
+            return actor(TensorDict({"policy": x}, batch_size=[x.shape[0]])).numpy()
+
+    return act

@@ -1,0 +1,201 @@
+"""Baseline jobs: the motion_dataset (AMP's reference trot clips), train_baseline (one rsl-rl PPO policy on joint
+targets: Reward Shaping, AMP, Motion Tracking), and an evaluate job that takes baselines beside planners."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hilma.compile import spaces
+from hilma.envs.baseline_navload import make_baseline_env
+from hilma.errors import HilmaUserError
+from hilma.eval.baseline import evaluate_navload_policy
+from hilma.eval.navload import plot_paths, precision_table, radius_key, results_table
+from hilma.learn.amp import MOTIONS_FILE, amp_algorithm_cfg, cpg_reference_clips, load_motions, write_motions
+from hilma.learn.baseline_policy import ACTOR_FILE
+from hilma.learn.export import export_actor
+from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, load_latest_checkpoint, train_config
+from hilma.run.context import JobContext
+from hilma.storage import atomic_write_bytes, atomic_write_json, read_json
+
+
+def sha256_file(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+# ---------------------------------------------------------------- motion_dataset
+
+
+def run_motion_dataset_job(ctx: JobContext) -> dict[str, Any]:
+    """Trot clips from the nominal CPG + IK (MotionDatasetStage's [choice]), one frame per policy step."""
+    stage, spec = ctx.stage, ctx.spec
+    rng = np.random.default_rng(ctx.seed + 4242)
+    g = spec.gait
+    low = np.array([g.vx_m_s.low, g.vy_m_s.low, g.yaw_rate_rad_s.low])
+    high = np.array([g.vx_m_s.high, g.vy_m_s.high, g.yaw_rate_rad_s.high])
+    commands = rng.uniform(low, high, size=(stage.clips, 3))
+    commands[rng.random(stage.clips) < stage.zero_command_prob] = 0.0
+    phase0 = rng.uniform(0.0, g.period_s, size=stage.clips)
+    dt = spec.sim.policy_dt_s
+    frames = max(2, int(round(stage.clip_s / dt)) + 1)
+    clips = cpg_reference_clips(commands, phase0, frames=frames, frame_dt_s=dt, period_s=g.period_s,
+                                step_height_m=g.step_height_m, stance_z_m=spec.robot.foot_radius_m,
+                                base_height_m=spec.robot.nominal_base_height_m)
+    path = ctx.dir / MOTIONS_FILE
+    write_motions(path, clips, dt, spaces.amp_state_layout(spec.robot).names())
+    digest = sha256_file(path)
+    n = stage.clips * (frames - 1)
+    ctx.log(f"{stage.clips} CPG+IK trot clips of {frames} frames ({dt:g} s apart): {n:,} transitions, "
+            f"sha256 {digest[:12]}")
+    return {"clips": stage.clips, "frames_per_clip": frames, "frame_dt_s": dt, "transitions": n,
+            "motions": MOTIONS_FILE, "motions_sha256": digest, "artifacts": [MOTIONS_FILE],
+            "summary": f"{stage.clips} trot clips x {frames} frames from the CPG + IK ({n:,} expert transitions)"}
+
+
+# ---------------------------------------------------------------- train_baseline
+
+
+def baseline_train_config(ctx: JobContext, env) -> dict[str, Any]:
+    stage = ctx.stage
+    alg, budget = stage.algorithm, stage.budget
+    cfg = train_config(alg, budget.checkpoint_every, stage.observation.privileged_critic,
+                       tracking_uri=ctx.run.tracking_uri if ctx.run else "",
+                       run_id=ctx.run.run_id if ctx.run else "", seed=ctx.seed)
+    if alg.kind == "amp":
+        motions = ctx.inputs[stage.motion_dataset]
+        path = motions.path / MOTIONS_FILE
+        want = motions.extra("motions_sha256")
+        if not path.exists() or (want and sha256_file(path) != want):
+            raise HilmaUserError(f"{path}: the motion clips of stage {stage.motion_dataset!r} are missing or "
+                                 f"changed since that job wrote them; run again with --rerun {stage.motion_dataset}")
+        dt = float(load_motions(path)["frame_dt_s"])
+        if abs(dt - env.dt) > 1e-9:
+            raise HilmaUserError(f"{path}: clips are {dt:g} s per frame, the baseline steps every {env.dt:g} s")
+        samples = alg.num_steps_per_env * env.num_envs * (budget.iterations or 1)
+        cfg["algorithm"].update(amp_algorithm_cfg(alg, path, env.amp_layout.size, samples))
+    return cfg
+
+
+def policy_contract(env, stage) -> dict[str, Any]:
+    robot = env.cfg.robot
+    return {
+        "inputs": {"obs": env.obs_layout.names(), "blocks": [list(b) for b in env.obs_layout.blocks]},
+        "outputs": {"actions": list(robot.joint_names)},
+        "action_to_joint_target": "q_target = clip(default_joint_pos_rad + gravity_offset + action_scale_rad * "
+                                  "clip(action, -action_clip, action_clip), joint range)",
+        "action_scale_rad": robot.action_scale_rad, "action_clip": env.cfg.task.action_clip,
+        "default_joint_pos_rad": list(robot.default_joint_pos_rad), "gravity_offset_rad": env.q_gravity_offset.tolist(),
+        "policy_hz": 1.0 / env.dt, "history_steps": stage.observation.history_steps, "baseline": stage.algorithm.kind,
+        "observation_normalization": "inside the exported model (empirical mean/std)",
+        "units": "m, rad, m/s, rad/s; positions in the world frame as NavLoad's planner observes them",
+    }
+
+
+def run_baseline_job(ctx: JobContext) -> dict[str, Any]:
+    torch.manual_seed(ctx.seed)
+    env = make_baseline_env(ctx.spec)
+    try:
+        return _train(ctx, env)
+    finally:
+        env.close()
+
+
+def _train(ctx: JobContext, env) -> dict[str, Any]:
+    stage = ctx.stage
+    budget, alg = stage.budget, stage.algorithm
+    cfg = baseline_train_config(ctx, env)
+    rsl_log = ctx.dir / "rsl_rl.log"
+    with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
+        runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.checkpoint_dir), device="cpu")
+    total = budget.iterations or 1
+    found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
+    progress_path = ctx.dir / "progress.json"
+    progress = (read_json(progress_path) if found is not None else None) or {"wall_s": 0.0}
+    if found is not None:
+        runner.load_state(found[1])
+        ctx.log(f"resuming from {found[0].name} at iteration {runner.current_learning_iteration}")
+    samples_per_it = alg.num_steps_per_env * env.num_envs
+    clock = {"t": time.time(), "it": runner.current_learning_iteration}
+    stopped_by = "iterations"
+
+    def on_checkpoint(done: int) -> None:
+        now = time.time()
+        progress["wall_s"] += now - clock["t"]
+        atomic_write_json(progress_path, progress)
+        last = runner.logger.writer.last if runner.logger.writer is not None else {}
+        rate = max(done - clock["it"], 0) * samples_per_it / max(now - clock["t"], 1e-9)
+        clock.update(t=now, it=done)
+        ctx.log(f"it {done}/{total}  reward {last.get('Train/mean_reward', float('nan')):.2f}  "
+                f"ep_len {last.get('Train/mean_episode_length', float('nan')):.0f}  "
+                f"load-goal {last.get('Episode_NavLoad/final_load_goal_dist', float('nan')):.2f} m  "
+                f"success {last.get('Episode_NavLoad/success', float('nan')):.2f}  "
+                f"{rate:,.0f} samples/s  ETA {(total - done) * samples_per_it / max(rate, 1e-9) / 60:.1f} min")
+        if budget.max_wall_s and progress["wall_s"] >= budget.max_wall_s and done < total:
+            raise StopTraining
+
+    runner.on_checkpoint = on_checkpoint
+    start = runner.current_learning_iteration
+    if start < total:
+        with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
+            try:
+                runner.learn(total - start, init_at_random_ep_len=start == 0)
+            except StopTraining:
+                stopped_by = "max_wall_s"
+                runner.current_learning_iteration += 1
+                runner.logger.stop_logging_writer()
+            else:
+                runner.current_learning_iteration += 1
+    it = runner.current_learning_iteration
+    actor = runner.alg.get_policy()
+    exported = export_actor(actor, ctx.dir / "policy", policy_contract(env, stage))
+    torch.save({"actor_state_dict": actor.state_dict()}, ctx.dir / ACTOR_FILE)
+    last = dict(runner.logger.writer.last) if runner.logger.writer is not None else {}
+    success = last.get("Episode_NavLoad/success")
+    return {
+        "iterations": it, "samples": it * samples_per_it, "train_wall_s": round(progress["wall_s"], 1),
+        "stopped_by": stopped_by, "method": alg.kind, "policy": {k: f"policy/{v}" for k, v in exported.items()},
+        "train_metrics": {k: v for k, v in last.items()
+                          if k.startswith(("Train/", "Episode_Reward/", "Episode_NavLoad/", "Loss/amp"))},
+        "artifacts": ["policy"], "nan_resets": env.nan_resets,
+        "summary": f"{it} iterations, {it * samples_per_it:,} samples, {progress['wall_s']:.0f} s"
+                   + (f"; {100 * success:.0f}% of the last training episodes ended with the load in the goal disc"
+                      if success is not None else "; no training episode ended"),
+    }
+
+
+# ---------------------------------------------------------------- evaluate (planners and baselines)
+
+
+def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
+    """hilma.run.jobs.navload.run_evaluate_job with each policy dispatched by kind (evaluate_navload_policy):
+    the same table, plots, metrics and result. Used for evaluate stages that name a baseline."""
+    from hilma.run.jobs.navload import _protocol_suite
+
+    stage = ctx.stage
+    results = []
+    for name in stage.policies:
+        inp = ctx.inputs[name]
+        for domain in stage.domains:
+            suite = _protocol_suite(ctx, domain)
+            res = evaluate_navload_policy(inp, ctx.store, suite, domain, name)
+            avg = "n/a (no success)" if res["avg_time_s"] is None else f"{res['avg_time_s']:.1f} s"
+            ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% entered the goal disc, "
+                    f"{100 * res[radius_key(max(suite.precision_radii_m))]:.1f}% at rest within "
+                    f"{max(suite.precision_radii_m):g} m, avg time {avg}")
+            ctx.metrics({f"eval/{name}/{domain}/{k}": float(v) for k, v in res.items()
+                         if isinstance(v, (int, float)) and not isinstance(v, bool)}, 0)
+            plot_paths(res, ctx.dir / "plots" / f"{name}_{domain}.png", suite.success_radius_m)
+            results.append(res)
+    md, csv = results_table(results)
+    md += "\n" + precision_table(results)
+    atomic_write_bytes(ctx.dir / "table.md", md.encode())
+    atomic_write_bytes(ctx.dir / "table.csv", csv.encode())
+    atomic_write_json(ctx.dir / "results.json", {"results": results})
+    return {"results": [{k: v for k, v in r.items() if k != "episodes"} for r in results],
+            "table": md, "artifacts": ["table.md", "table.csv", "results.json", "plots"], "summary": "\n" + md}

@@ -1,0 +1,50 @@
+# Table I (paper Sec. VI-A1): HiLMa-Res against the three end-to-end baselines on NavLoad, every method trained
+# in the training sim and evaluated zero-shot on the gazebo-like suite. The HiLMa-Res jobs are navload_rlpd's
+# (same specs, so the same hashes: cached, or pretrained); this file adds the baselines and their table.
+#
+# Each baseline is ONE rsl-rl PPO policy on the Go1's 12 joint targets at 50 Hz (no controller, no planner), in
+# the controller's training sim with the controller stage's dynamics randomization (the BaselineStage default
+# equals go1_trot's), NavLoad's load, goal, episodes and observations (hilma.envs.baseline_navload):
+#   reward_shaping  legged_gym's reward set (A1 scales) + NavLoad's task reward
+#   amp             AMP_for_hardware's discriminator and style reward over CPG + IK trot clips (motion_dataset),
+#                   mixed with the task reward (lerp 0.3)
+#   motion_tracking the controller's toe tracking of the nominal CPG (no Bezier residual; CPG command from the
+#                   heuristic toward the load) + base penalties + NavLoad's task reward
+# The heuristic command, the task-reward rate scaling and the other choices are the [choice] descriptions in
+# hilma/spec/algorithm.py and hilma/envs/baseline_terms.py.
+extends: navload_rlpd.yaml
+name: table1
+description: Table I - HiLMa-Res vs Reward Shaping, AMP and Motion Tracking on NavLoad (sim-to-sim)
+stages:
+  - name: motion_dataset
+    kind: motion_dataset
+    # 400 clips x 2 s at 50 Hz: 40,000 expert transitions, commands uniform over the gait's ranges.
+    clips: 400
+    clip_s: 2.0
+  # Budgets: at least the samples HiLMa-Res spent (controller 256 x 24 x 5,000 = 30.7M + base planner 448k
+  # transitions = 31.2M): 256 envs x 24 steps x 5,100 iterations = 31.3M samples each.
+  # The task is the base planner's (20 s episodes, near_goal), so every method is rewarded for the same thing.
+  - name: reward_shaping
+    kind: train_baseline
+    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
+           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
+    algorithm: {kind: reward_shaping}
+    budget: {num_envs: 256, iterations: 5100, checkpoint_every: 50}
+  - name: amp
+    kind: train_baseline
+    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
+           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
+    algorithm: {kind: amp}
+    motion_dataset: motion_dataset
+    budget: {num_envs: 256, iterations: 5100, checkpoint_every: 50}
+  - name: motion_tracking
+    kind: train_baseline
+    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
+           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
+    algorithm: {kind: motion_tracking, command_source: toward_load}
+    budget: {num_envs: 256, iterations: 5100, checkpoint_every: 50}
+  - name: table1
+    kind: evaluate
+    policies: [base_planner, reward_shaping, amp, motion_tracking]
+    # Table I's 8 attempts (gazebo-like), the same physics with 24 attempts, and the training sim.
+    domains: [train, gazebo-like, gazebo-like-24]
