@@ -42,14 +42,6 @@ def _baseline(name: str) -> Executor:
     return run
 
 
-def _evaluate(ctx: JobContext) -> dict[str, Any]:
-    """Planner-only evaluate stages run NavLoad's own job body; one that names a baseline runs the same body
-    with each policy dispatched by kind (hilma.eval.baseline.evaluate_navload_policy)."""
-    if any(inp.kind == "train_baseline" for inp in ctx.inputs.values()):
-        return _baseline("run_evaluate_job")(ctx)
-    return _navload("run_evaluate_job")(ctx)
-
-
 EXECUTORS: dict[str, Executor] = {
     "stand": _stand,
     "train_controller": _train_controller,
@@ -57,7 +49,7 @@ EXECUTORS: dict[str, Executor] = {
     "collect": _navload("run_collect_job"),
     "motion_dataset": _baseline("run_motion_dataset_job"),
     "train_baseline": _baseline("run_baseline_job"),
-    "evaluate": _evaluate,
+    "evaluate": _navload("run_evaluate_job"),
 }
 
 # What is not built yet, and which issue builds it.

@@ -15,14 +15,12 @@ import torch
 from hilma.compile import spaces
 from hilma.envs.baseline_navload import make_baseline_env
 from hilma.errors import HilmaUserError
-from hilma.eval.baseline import evaluate_navload_policy
-from hilma.eval.navload import plot_paths, precision_table, radius_key, results_table
 from hilma.learn.amp import MOTIONS_FILE, amp_algorithm_cfg, cpg_reference_clips, load_motions, write_motions
 from hilma.learn.baseline_policy import ACTOR_FILE
 from hilma.learn.export import export_actor
 from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
-from hilma.storage import atomic_write_bytes, atomic_write_json, read_json
+from hilma.storage import atomic_write_json, read_json
 
 
 def sha256_file(path: Path) -> str:
@@ -170,32 +168,3 @@ def _train(ctx: JobContext, env) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------- evaluate (planners and baselines)
-
-
-def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
-    """hilma.run.jobs.navload.run_evaluate_job with each policy dispatched by kind (evaluate_navload_policy):
-    the same table, plots, metrics and result. Used for evaluate stages that name a baseline."""
-    from hilma.run.jobs.navload import _protocol_suite
-
-    stage = ctx.stage
-    results = []
-    for name in stage.policies:
-        inp = ctx.inputs[name]
-        for domain in stage.domains:
-            suite = _protocol_suite(ctx, domain)
-            res = evaluate_navload_policy(inp, ctx.store, suite, domain, name)
-            avg = "n/a (no success)" if res["avg_time_s"] is None else f"{res['avg_time_s']:.1f} s"
-            ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% entered the goal disc, "
-                    f"{100 * res[radius_key(max(suite.precision_radii_m))]:.1f}% at rest within "
-                    f"{max(suite.precision_radii_m):g} m, avg time {avg}")
-            ctx.metrics({f"eval/{name}/{domain}/{k}": float(v) for k, v in res.items()
-                         if isinstance(v, (int, float)) and not isinstance(v, bool)}, 0)
-            plot_paths(res, ctx.dir / "plots" / f"{name}_{domain}.png", suite.success_radius_m)
-            results.append(res)
-    md, csv = results_table(results)
-    md += "\n" + precision_table(results)
-    atomic_write_bytes(ctx.dir / "table.md", md.encode())
-    atomic_write_bytes(ctx.dir / "table.csv", csv.encode())
-    atomic_write_json(ctx.dir / "results.json", {"results": results})
-    return {"results": [{k: v for k, v in r.items() if k != "episodes"} for r in results],
-            "table": md, "artifacts": ["table.md", "table.csv", "results.json", "plots"], "summary": "\n" + md}

@@ -13,8 +13,9 @@ import torch
 from hilma.compile.symmetry import planner_action_mirror, planner_obs_mirror
 from hilma.envs.navload import NavLoadDomain, make_navload_env
 from hilma.envs.subproc import SubprocEnv
-from hilma.errors import HilmaUserError, NotImplementedInHilma
-from hilma.eval.navload import evaluate_planner, plot_paths, precision_table, radius_key, results_table
+from hilma.errors import HilmaUserError
+from hilma.eval.baseline import evaluate_navload_policy
+from hilma.eval.navload import plot_paths, precision_table, radius_key, results_table
 from hilma.eval.policy_ref import controller_of, load_controller
 from hilma.learn.augment import mirrored_sampler
 from hilma.learn.droq import DroQ
@@ -310,12 +311,9 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
     results = []
     for name in stage.policies:
         inp = ctx.inputs[name]
-        if inp.kind != "train_planner":
-            raise NotImplementedInHilma(f"job {stage.name!r}: evaluating {inp.kind} jobs on NavLoad "
-                                        "is not implemented (planners only)")
         for domain in stage.domains:
             suite = _protocol_suite(ctx, domain)
-            res = evaluate_planner(inp, ctx.store, suite, domain, name)
+            res = evaluate_navload_policy(inp, ctx.store, suite, domain, name)  # a planner or a baseline
             avg = "n/a (no success)" if res["avg_time_s"] is None else f"{res['avg_time_s']:.1f} s"
             ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% entered the goal disc, "
                     f"{100 * res[radius_key(max(suite.precision_radii_m))]:.1f}% at rest within "
