@@ -14,11 +14,7 @@ stages:
     # [choice] episode_length_s 20 (task default 30): a push takes 2-25 s, and shorter episodes give the
     # same budget more starts (5,704 episodes instead of 3,904). Measured at this budget: 100% vs 75% in the
     # training sim, 58% vs 43% of training episodes ending in the goal (BENCHMARKS.md, "NavLoad trials").
-    # [choice] near_goal (weight 1, sigma 0.2 m): exp(-(d / sigma)^2) every planner step, so the load is
-    # brought to the goal's centre and left there; the paper's move_load and close_load alone pay for the way
-    # to the goal, and a policy that pushes the load through the goal loses nothing until it has passed it.
-    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
-           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
+    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0}
     # [choice] Action latency of 0-10 ms per episode in the training sim, nothing else randomised (gazebo-like
     # has 20 ms): some of the target's latency while the base keeps its training-sim success (100%; 0-20 ms:
     # 37.5%; BENCHMARKS.md, "Training-sim randomization for the base planner"). On the gazebo-like suite this
@@ -44,10 +40,9 @@ stages:
   - name: rlpd_planner
     kind: train_planner
     controller: controller
-    # The base's task, so its reward is the prior data's (episodes that end at the goal disc's rim would
-    # teach the rim).
-    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
-           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
+    # The base's task, so its reward is the prior data's; its episodes run their length (episodes that end
+    # at the goal disc's rim would teach the rim).
+    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0}
     # RLPD starts from prior data, so it learns from its first online step (no random warm-up).
     # [choice] bc_weight 1.0 (TD3+BC's form; its alpha 2.5 is 0.4): a behaviour-cloning term keeps the new
     # policy near the actions its critic has seen (without it they ended 0.3-0.9 of the [-1, 1] range from

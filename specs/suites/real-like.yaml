@@ -2,16 +2,12 @@
 # is not a cube, high localization noise near the load, other friction and stiffness). The gazebo-like
 # physics and protocol with 24 attempts (6 per goal), and on top of it:
 # [choice] a long, narrow load (36 x 20 x 16 cm, 2.5 kg) on a slippery floor, so it slides on after a push
-# and turns where a cube would not; UWB-like noise three times the gazebo-like suite's near the load; a
-# softer load contact. Sized so the zero-shot base is well short of the goal at 0.3 m (BENCHMARKS.md,
+# and turns where a cube would not; UWB-like noise about twice the gazebo-like suite's near the load. Sized so the zero-shot base is well short of the goal at 0.3 m (BENCHMARKS.md,
 # "The real-like target domain").
 extends: gazebo-like-24.yaml
 name: real-like
 load_size_m: [0.36, 0.2, 0.16]
 load_mass_kg: 2.5
 load_friction: 0.35
-load_solref: [0.04, 1.0]
 position_noise: {far_std_m: 0.03, near_std_m: 0.15, near_radius_m: 0.8}
-sim:
-  floor_friction: 0.6
 seed: 4242
