@@ -101,3 +101,17 @@ def test_carried_warmstart_steps_as_plain_mj_step():
                 mujoco.mj_step(m_i, d)
         drift[warmstart] = max(np.abs(sim.qpos[i] - plain[i].qpos).max() for i in range(3))
     assert drift["carried"] == 0.0 and drift["cold"] > 0.0, drift
+
+
+def test_near_goal_term_on_hand_built_distances():
+    from hilma.envs import navload_terms as terms
+
+    s = terms.NavLoadState(load_goal_dist=np.array([0.0, 0.2, 0.4]), prev_load_goal_dist=np.zeros(3),
+                           robot_load_dist=np.zeros(3))
+    np.testing.assert_allclose(terms.near_goal(s, sigma_m=0.2), [1.0, np.exp(-1.0), np.exp(-4.0)])
+    from hilma.spec.tasks.navload import NavLoadTask
+
+    task = NavLoadTask(rewards={"near_goal": {"weight": 1.0, "params": {"sigma_m": 0.2}}})
+    assert set(task.rewards) == {"move_load", "close_load", "near_goal"}  # added to the paper's, not replacing
+    with pytest.raises(ValueError, match="sigma_m"):
+        NavLoadTask(rewards={"near_goal": {"weight": 1.0, "params": {"sigma": 0.2}}})

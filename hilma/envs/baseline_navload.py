@@ -23,7 +23,7 @@ from hilma.envs import baseline_terms as bterms
 from hilma.envs import locomotion_terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig, columns
 from hilma.envs.frames import rotate_yaw, wrap_angle
-from hilma.envs.navload import LOAD, Episode, NavLoadDomain, NavLoadEnv
+from hilma.envs.navload import LOAD, Episode, NavLoadDomain, NavLoadEnv, place_episode
 from hilma.gait.bezier import pair_params_to_legs
 from hilma.gait.kinematics import foot_positions_base
 from hilma.sim.scene import LEG_CONTACT_SUFFIX
@@ -115,13 +115,7 @@ class BaselineNavLoadEnv(ControllerEnv):
             ep = self._episodes.sample()
             if self._episodes.episodes is not None:
                 self.episode_ids[i] = (self._episodes.next_episode - 1) % len(self._episodes.episodes)
-            x, y, yaw = ep.robot_xy_yaw
-            qpos[j, 0:2] = (x, y)
-            qpos[j, 3:7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
-            a = self.load_qpos
-            qpos[j, a:a + 2] = ep.load_xy
-            qpos[j, a + 2] = self.domain.load_size_m[2] / 2 + 0.001
-            qpos[j, a + 3:a + 7] = (1.0, 0.0, 0.0, 0.0)
+            place_episode(qpos[j], ep, self.load_qpos, self.domain.load_size_m[2])
             self.goal[i] = ep.goal_xy
 
     def heuristic_command(self) -> np.ndarray:
@@ -327,6 +321,7 @@ class BaselineProtocolEnv:
         self.obs_dim, self.act_dim = env.obs_dim, env.num_actions
         self.dt_ctrl = env.dt
         self.max_steps = int(math.ceil(episode_length_s / env.dt))
+        self.max_planner_steps = self.max_steps  # the protocol's step budget (one policy step per step here)
         self.success_radius, self.end_at_rest = success_radius_m, end_at_rest
         self.rest_speed, self.rest_s = rest_speed_m_s, rest_s
         self.steps = np.zeros(n, dtype=np.int64)

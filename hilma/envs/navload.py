@@ -89,6 +89,16 @@ class Episode:
     goal_xy: tuple[float, float]
 
 
+def place_episode(qpos: np.ndarray, ep: Episode, load_qpos: int, load_height_m: float) -> None:
+    """Write an episode's start into one env's qpos row: the robot's planar pose, the load upright on the floor."""
+    x, y, yaw = ep.robot_xy_yaw
+    qpos[0:2] = (x, y)
+    qpos[3:7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+    qpos[load_qpos:load_qpos + 2] = ep.load_xy
+    qpos[load_qpos + 2] = load_height_m / 2 + 0.001
+    qpos[load_qpos + 3:load_qpos + 7] = (1.0, 0.0, 0.0, 0.0)
+
+
 class NavLoadEnv:
     """Batched planner env. Actions in [-1, 1]^17 map linearly onto the residual and command ranges."""
 
@@ -173,13 +183,7 @@ class NavLoadEnv:
             ep = self._sample_episode()
             if self.episodes is not None:
                 self.episode_ids[i] = (self.next_episode - 1) % len(self.episodes)
-            x, y, yaw = ep.robot_xy_yaw
-            qpos[j, 0:2] = (x, y)
-            qpos[j, 3:7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
-            a = self.load_qpos
-            qpos[j, a:a + 2] = ep.load_xy
-            qpos[j, a + 2] = self.domain.load_size_m[2] / 2 + 0.001
-            qpos[j, a + 3:a + 7] = (1.0, 0.0, 0.0, 0.0)
+            place_episode(qpos[j], ep, self.load_qpos, self.domain.load_size_m[2])
             self.goal[i] = ep.goal_xy
 
     def close(self) -> None:

@@ -11,11 +11,11 @@ from tensordict import TensorDict
 
 from hilma.compile import spaces
 from hilma.errors import HilmaUserError
+from hilma.learn.controller_policy import ACTOR_FILE, load_weights
 from hilma.spec.experiment import BaselineStage
 from hilma.spec.job import JobSpec
-from hilma.storage import load_checkpoint
 
-ACTOR_FILE = "policy/actor.pt"
+
 
 
 def baseline_stage(spec: JobSpec, ref: str = "policy") -> BaselineStage:
@@ -47,20 +47,7 @@ def load_baseline(job_dir: Path, spec: JobSpec, ref: str | None = None) -> Calla
     """The deterministic act function (obs (N, obs_dim) -> joint-target actions (N, 12)) of the baseline job in
     `job_dir` (whose typed spec is `spec`)."""
     ref = ref or str(job_dir)
-    actor = build_baseline_actor(spec, ref)
-    weights = Path(job_dir) / ACTOR_FILE
-    try:
-        state = load_checkpoint(weights)
-    except HilmaUserError as exc:
-        raise HilmaUserError(f"{ref}: {exc.lines[0]}") from None
-    if not isinstance(state, dict) or "actor_state_dict" not in state:
-        raise HilmaUserError(f"{ref}: {weights} holds no actor_state_dict")
-    try:
-        actor.load_state_dict(state["actor_state_dict"], strict=True)
-    except RuntimeError as exc:
-        raise HilmaUserError(f"{ref}: weights in {weights.name} do not fit the network in spec.json "
-                             f"({(str(exc).splitlines() or [type(exc).__name__])[0]})") from None
-    actor.eval()
+    actor = load_weights(build_baseline_actor(spec, ref), Path(job_dir) / ACTOR_FILE, ref)
 
     def act(obs: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs), dtype=torch.float32)

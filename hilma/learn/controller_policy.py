@@ -54,7 +54,12 @@ class ControllerPolicy:
 
 def load_actor(spec: JobSpec, weights: Path, ref: str = "policy"):
     """Rebuild the actor and load its state dict with torch.load(weights_only=True); never TorchScript."""
-    actor = build_actor(spec, ref)
+    return load_weights(build_actor(spec, ref), weights, ref)
+
+
+def load_weights(actor, weights: Path, ref: str = "policy"):
+    """`actor` with the "actor_state_dict" of `weights` (torch.load(weights_only=True)), in eval mode; every
+    failure is one line naming `ref`."""
     try:
         state = load_checkpoint(weights)
     except HilmaUserError as exc:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import time
 from pathlib import Path
 from typing import Any
 
@@ -16,11 +15,12 @@ from hilma.compile import spaces
 from hilma.envs.baseline_navload import make_baseline_env
 from hilma.errors import HilmaUserError
 from hilma.learn.amp import MOTIONS_FILE, amp_algorithm_cfg, cpg_reference_clips, load_motions, write_motions
-from hilma.learn.baseline_policy import ACTOR_FILE
+from hilma.learn.controller_policy import ACTOR_FILE
 from hilma.learn.export import export_actor
-from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, load_latest_checkpoint, train_config
+from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
-from hilma.storage import atomic_write_json, read_json
+from hilma.run.jobs.ppo_loop import learn_to_budget
+from hilma.storage import read_json
 
 
 def sha256_file(path: Path) -> str:
@@ -95,6 +95,13 @@ def policy_contract(env, stage) -> dict[str, Any]:
     }
 
 
+def _train_stats(last: dict, iterations: int) -> str:
+    return (f"reward {last.get('Train/mean_reward', float('nan')):.2f}  "
+            f"ep_len {last.get('Train/mean_episode_length', float('nan')):.0f}  "
+            f"load-goal {last.get('Episode_NavLoad/final_load_goal_dist', float('nan')):.2f} m  "
+            f"success {last.get('Episode_NavLoad/success', float('nan')):.2f}")
+
+
 def run_baseline_job(ctx: JobContext) -> dict[str, Any]:
     torch.manual_seed(ctx.seed)
     env = make_baseline_env(ctx.spec)
@@ -118,37 +125,12 @@ def _train(ctx: JobContext, env) -> dict[str, Any]:
     if found is not None:
         runner.load_state(found[1])
         ctx.log(f"resuming from {found[0].name} at iteration {runner.current_learning_iteration}")
+        ctx.resumed_at(runner.current_learning_iteration - 1, found[1].get("logged_time_s"))
+    else:
+        ctx.resumed_at(None)
     samples_per_it = alg.num_steps_per_env * env.num_envs
-    clock = {"t": time.time(), "it": runner.current_learning_iteration}
-    stopped_by = "iterations"
-
-    def on_checkpoint(done: int) -> None:
-        now = time.time()
-        progress["wall_s"] += now - clock["t"]
-        atomic_write_json(progress_path, progress)
-        last = runner.logger.writer.last if runner.logger.writer is not None else {}
-        rate = max(done - clock["it"], 0) * samples_per_it / max(now - clock["t"], 1e-9)
-        clock.update(t=now, it=done)
-        ctx.log(f"it {done}/{total}  reward {last.get('Train/mean_reward', float('nan')):.2f}  "
-                f"ep_len {last.get('Train/mean_episode_length', float('nan')):.0f}  "
-                f"load-goal {last.get('Episode_NavLoad/final_load_goal_dist', float('nan')):.2f} m  "
-                f"success {last.get('Episode_NavLoad/success', float('nan')):.2f}  "
-                f"{rate:,.0f} samples/s  ETA {(total - done) * samples_per_it / max(rate, 1e-9) / 60:.1f} min")
-        if budget.max_wall_s and progress["wall_s"] >= budget.max_wall_s and done < total:
-            raise StopTraining
-
-    runner.on_checkpoint = on_checkpoint
-    start = runner.current_learning_iteration
-    if start < total:
-        with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
-            try:
-                runner.learn(total - start, init_at_random_ep_len=start == 0)
-            except StopTraining:
-                stopped_by = "max_wall_s"
-                runner.current_learning_iteration += 1
-                runner.logger.stop_logging_writer()
-            else:
-                runner.current_learning_iteration += 1
+    stopped_by = learn_to_budget(ctx, runner, total, samples_per_it, progress, progress_path, budget.max_wall_s,
+                                 _train_stats, rsl_log)
     it = runner.current_learning_iteration
     actor = runner.alg.get_policy()
     exported = export_actor(actor, ctx.dir / "policy", policy_contract(env, stage))

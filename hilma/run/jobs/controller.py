@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import time
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +14,9 @@ from hilma.eval.controller import METRIC_KEYS, evaluate_controller, write_report
 from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
 from hilma.learn.export import export_actor
 from hilma.errors import HilmaUserError
-from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, latest_checkpoint, load_latest_checkpoint, train_config
+from hilma.learn.ppo import HilmaOnPolicyRunner, latest_checkpoint, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
+from hilma.run.jobs.ppo_loop import learn_to_budget
 from hilma.spec.hashing import lineage_hash
 from hilma.spec.suite import TrackingSuite
 from hilma.store import CHECKPOINT_DIR, pretrained_dirs, read_job_spec
@@ -111,42 +111,8 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     else:
         ctx.resumed_at(None)
     samples_per_it = alg.num_steps_per_env * env.num_envs
-    clock = {"t": time.time(), "it": runner.current_learning_iteration}
-    stopped_by = "iterations"
-
-    def on_checkpoint(done: int) -> None:  # every save_interval iterations (rsl-rl's own cadence) and at the end
-        now = time.time()
-        progress["wall_s"] += now - clock["t"]
-        atomic_write_json(progress_path, progress)
-        last = runner.logger.writer.last if runner.logger.writer is not None else {}
-        rate = max(done - clock["it"], 0) * samples_per_it / max(now - clock["t"], 1e-9)
-        clock.update(t=now, it=done)
-        ctx.log(f"it {done}/{total}  {_train_stats(last, done)}  "
-                f"{rate:,.0f} samples/s  ETA {(total - done) * samples_per_it / max(rate, 1e-9) / 60:.1f} min")
-        if budget.max_wall_s and progress["wall_s"] >= budget.max_wall_s and done < total:
-            raise StopTraining
-
-    runner.on_checkpoint = on_checkpoint
-    start = runner.current_learning_iteration
-    bar = ctx.progress(total, "iterations", start=min(start, total), what="PPO")
-    log_iteration = runner.logger.log
-
-    def log_and_count(*args, **kwargs):  # rsl-rl logs once per iteration: the bar counts them
-        log_iteration(*args, **kwargs)
-        bar.set(min(int(kwargs.get("it", runner.current_learning_iteration)) + 1, total))
-
-    runner.logger.log = log_and_count
-    if start < total:
-        with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
-            try:
-                runner.learn(total - start, init_at_random_ep_len=start == 0)
-            except StopTraining:
-                stopped_by = "max_wall_s"
-                runner.current_learning_iteration += 1  # the checkpoint just written holds this many
-                runner.logger.stop_logging_writer()
-            else:
-                runner.current_learning_iteration += 1  # learn() leaves it at the last (0-based) iteration
-    bar.close()
+    stopped_by = learn_to_budget(ctx, runner, total, samples_per_it, progress, progress_path, budget.max_wall_s,
+                                 _train_stats, rsl_log)
     it = runner.current_learning_iteration
     actor = runner.alg.get_policy()
     exported = export_actor(actor, ctx.dir / "policy", policy_contract(env, stage))

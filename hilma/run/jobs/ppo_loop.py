@@ -1,0 +1,57 @@
+"""rsl-rl's learn() over a job's iteration budget: a progress bar, a line and progress.json at every checkpoint,
+and a wall-time budget that stops from the checkpoint hook. Shared by the PPO job kinds (controller, baselines)."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from pathlib import Path
+from typing import Callable
+
+from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining
+from hilma.run.context import JobContext
+from hilma.storage import atomic_write_json
+
+
+def learn_to_budget(ctx: JobContext, runner: HilmaOnPolicyRunner, total: int, samples_per_it: int,
+                    progress: dict, progress_path: Path, max_wall_s: float | None,
+                    stats_line: Callable[[dict, int], str], rsl_log: Path) -> str:
+    """Train from the runner's current iteration to `total`; returns what stopped it ("iterations" or
+    "max_wall_s"). `stats_line(last metrics, iterations done)` is the job's own figures for its log line."""
+    clock = {"t": time.time(), "it": runner.current_learning_iteration}
+
+    def on_checkpoint(done: int) -> None:  # every save_interval iterations (rsl-rl's own cadence) and at the end
+        now = time.time()
+        progress["wall_s"] += now - clock["t"]
+        atomic_write_json(progress_path, progress)
+        last = runner.logger.writer.last if runner.logger.writer is not None else {}
+        rate = max(done - clock["it"], 0) * samples_per_it / max(now - clock["t"], 1e-9)
+        clock.update(t=now, it=done)
+        ctx.log(f"it {done}/{total}  {stats_line(last, done)}  "
+                f"{rate:,.0f} samples/s  ETA {(total - done) * samples_per_it / max(rate, 1e-9) / 60:.1f} min")
+        if max_wall_s and progress["wall_s"] >= max_wall_s and done < total:
+            raise StopTraining
+
+    runner.on_checkpoint = on_checkpoint
+    start = runner.current_learning_iteration
+    bar = ctx.progress(total, "iterations", start=min(start, total), what="PPO")
+    log_iteration = runner.logger.log
+
+    def log_and_count(*args, **kwargs):  # rsl-rl logs once per iteration: the bar counts them
+        log_iteration(*args, **kwargs)
+        bar.set(min(int(kwargs.get("it", runner.current_learning_iteration)) + 1, total))
+
+    runner.logger.log = log_and_count
+    stopped_by = "iterations"
+    if start < total:
+        with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
+            try:
+                runner.learn(total - start, init_at_random_ep_len=start == 0)
+            except StopTraining:
+                stopped_by = "max_wall_s"
+                runner.current_learning_iteration += 1  # the checkpoint just written holds this many
+                runner.logger.stop_logging_writer()
+            else:
+                runner.current_learning_iteration += 1  # learn() leaves it at the last (0-based) iteration
+    bar.close()
+    return stopped_by
