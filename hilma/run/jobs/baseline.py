@@ -19,8 +19,7 @@ from hilma.learn.controller_policy import ACTOR_FILE
 from hilma.learn.export import export_actor
 from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import learn_to_budget
-from hilma.storage import read_json
+from hilma.run.jobs.ppo_loop import PROGRESS_FILE, learn_to_budget, resume
 
 
 def sha256_file(path: Path) -> str:
@@ -120,14 +119,8 @@ def _train(ctx: JobContext, env) -> dict[str, Any]:
         runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.checkpoint_dir), device="cpu")
     total = budget.iterations or 1
     found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
-    progress_path = ctx.dir / "progress.json"
-    progress = (read_json(progress_path) if found is not None else None) or {"wall_s": 0.0}
-    if found is not None:
-        runner.load_state(found[1])
-        ctx.log(f"resuming from {found[0].name} at iteration {runner.current_learning_iteration}")
-        ctx.resumed_at(runner.current_learning_iteration - 1, found[1].get("logged_time_s"))
-    else:
-        ctx.resumed_at(None)
+    progress_path = ctx.dir / PROGRESS_FILE
+    progress = resume(ctx, runner, found)
     samples_per_it = alg.num_steps_per_env * env.num_envs
     stopped_by = learn_to_budget(ctx, runner, total, samples_per_it, progress, progress_path, budget.max_wall_s,
                                  _train_stats, rsl_log)

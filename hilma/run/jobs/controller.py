@@ -16,7 +16,7 @@ from hilma.learn.export import export_actor
 from hilma.errors import HilmaUserError
 from hilma.learn.ppo import HilmaOnPolicyRunner, latest_checkpoint, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import learn_to_budget
+from hilma.run.jobs.ppo_loop import PROGRESS_FILE, learn_to_budget, resume
 from hilma.spec.hashing import lineage_hash
 from hilma.spec.suite import TrackingSuite
 from hilma.store import CHECKPOINT_DIR, pretrained_dirs, read_job_spec
@@ -100,16 +100,8 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
     if found is None and continue_from_lineage(ctx, total):
         found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
-    progress_path = ctx.dir / "progress.json"
-    # Training time so far belongs to the checkpoint: none (or none readable) means from scratch.
-    progress = (read_json(progress_path) if found is not None else None) or {"wall_s": 0.0}
-    if found is not None:
-        runner.load_state(found[1], log=lambda line: ctx.log(f"{found[0].name}: {line}"))
-        ctx.log(f"resuming from {found[0].name} at iteration {runner.current_learning_iteration}")
-        # iterations 0..done-1 are logged (at steps 0..done-1) in the run; a killed attempt's later ones go
-        ctx.resumed_at(runner.current_learning_iteration - 1, found[1].get("logged_time_s"))
-    else:
-        ctx.resumed_at(None)
+    progress_path = ctx.dir / PROGRESS_FILE
+    progress = resume(ctx, runner, found)
     samples_per_it = alg.num_steps_per_env * env.num_envs
     stopped_by = learn_to_budget(ctx, runner, total, samples_per_it, progress, progress_path, budget.max_wall_s,
                                  _train_stats, rsl_log)

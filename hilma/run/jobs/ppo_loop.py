@@ -10,7 +10,26 @@ from typing import Callable
 
 from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining
 from hilma.run.context import JobContext
-from hilma.storage import atomic_write_json
+from hilma.storage import atomic_write_json, read_json
+
+PROGRESS_FILE = "progress.json"  # training wall time so far, and where a budget extension continued from
+
+
+def resume(ctx: JobContext, runner: HilmaOnPolicyRunner, found: tuple[Path, dict] | None) -> dict:
+    """Restore the runner from a checkpoint (path, state) found for the job, or start afresh (None); tell the
+    job's MLflow run where its curve goes on. Returns the job's progress record (training wall time so far:
+    it belongs to the checkpoint, so none means from scratch)."""
+    progress_path = ctx.dir / PROGRESS_FILE
+    progress = (read_json(progress_path) if found is not None else None) or {"wall_s": 0.0}
+    if found is None:
+        ctx.resumed_at(None)
+        return progress
+    path, state = found
+    runner.load_state(state, log=lambda line: ctx.log(f"{path.name}: {line}"))
+    ctx.log(f"resuming from {path.name} at iteration {runner.current_learning_iteration}")
+    # iterations 0..done-1 are logged (at steps 0..done-1) in the run; a killed attempt's later ones go
+    ctx.resumed_at(runner.current_learning_iteration - 1, state.get("logged_time_s"))
+    return progress
 
 
 def learn_to_budget(ctx: JobContext, runner: HilmaOnPolicyRunner, total: int, samples_per_it: int,
