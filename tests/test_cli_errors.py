@@ -15,7 +15,7 @@ CASES = {
     "out_of_range": ("name: x\nstages:\n  - name: s\n    kind: stand\n    num_envs: -4\n",
                      ":5: stages.s.num_envs: Input should be greater than 0"),
     "unknown_kind": ("name: x\nstages:\n  - name: s\n    kind: walk\n", ":4: stages.s.kind: unknown kind 'walk' "
-                     "(kinds: stand, train_controller, train_planner, collect, train_baseline, evaluate)"),
+                     "(kinds: stand, train_controller, train_planner, collect, motion_dataset, train_baseline, evaluate)"),
     "duplicate_key": ("name: x\nname: y\nstages: [{name: s, kind: stand}]\n", ":2: name: duplicate key"),
 }
 

@@ -78,6 +78,7 @@ def weights(path: Path) -> dict:
     state = load_checkpoint(path)
     if isinstance(state, dict):
         state.pop("wall_s", None)
+        state.pop("logged_time_s", None)  # the `*/time` axis: wall-clock seconds
         if isinstance(state.get("logger_state"), dict):
             state["logger_state"].pop("tot_time", None)
     return state

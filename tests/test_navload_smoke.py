@@ -20,7 +20,8 @@ def test_navload_rlpd_smoke_run(tmp_path):
     evaluate = art / "jobs" / jobs["evaluate"]
     table = (evaluate / "table.csv").read_text().splitlines()
     assert table[0] == ("method,train_success,train_avg_time_s,gazebo-like_success,gazebo-like_avg_time_s,"
-                        "gazebo-like-24_success,gazebo-like-24_avg_time_s")
+                        "gazebo-like-24_success,gazebo-like-24_avg_time_s,gazebo-like-wide_success,"
+                        "gazebo-like-wide_avg_time_s,real-like_success,real-like_avg_time_s")
     assert [row.split(",")[0] for row in table[1:]] == ["base_planner", "rlpd_planner"]
     assert (evaluate / "plots" / "rlpd_planner_gazebo-like.png").stat().st_size > 1000
     assert (art / "experiments" / "navload_rlpd" / "table.md").read_text().startswith("| method |")
