@@ -233,7 +233,9 @@ def ui(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS), port: int = 5000,
 
     artifacts = _artifacts_root(artifacts)  # MLflow creates its database there
     uri = tracking_uri or default_tracking_uri(artifacts)
-    typer.echo(f"MLflow UI on http://{host}:{port} over {uri}")
+    base = f"http://{host}:{port}"
+    typer.echo(f"MLflow UI on {base} over {uri}")
+    _print_links(uri, base)
     cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host,
            "--port", str(port), "--workers", "1"]
     # `mlflow ui` runs its web server and job consumers as children of its own: a signal to `hilma ui` alone left
@@ -255,6 +257,20 @@ def ui(artifacts: Path = typer.Option(DEFAULT_ARTIFACTS), port: int = 5000,
         if proc is not None:
             _stop_group(proc)
     raise typer.Exit(code if code >= 0 else 128 - code)  # killed by signal N: 128+N, as a shell says
+
+
+def _print_links(uri: str, base: str) -> None:
+    """The pages for the common questions (hilma/ui_links.py); the store unreadable: one line, the UI still starts."""
+    from hilma.ui_links import common_links
+
+    try:
+        links = common_links(uri, base)
+    except Exception as exc:  # noqa: BLE001 - the UI itself says more
+        typer.echo(f"(no links: the store did not answer: {type(exc).__name__}: {str(exc)[:200]})")
+        return
+    typer.echo("Open (each link shows MLflow's runs view, not its GenAI pages; README.md, 'Comparing runs'):")
+    for question, url in links:
+        typer.echo(f"  {question}:\n    {url}")
 
 
 def _stop_group(proc, grace_s: float = 10.0) -> None:

@@ -84,26 +84,107 @@ def client(tracking_uri: str):
     return c
 
 
+# The experiment tags hilma sets. MLflow 3's UI shows an experiment as "Machine learning" (runs table first) or
+# "GenAI apps & agents" (traces first) by `mlflow.experimentKind` where its sidebar's workflow switch is off; where
+# it is on (MLflow 3.18's default) the switch decides, from the URL's `workflowType` or the browser's last choice:
+# the URLs hilma prints carry `workflowType=machine_learning` (hilma/ui_links.py).
+EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
+EXPERIMENT_KIND = "custom_model_development"
+NOTE_TAG = "mlflow.note.content"  # the description on the experiment's and a run's page (Markdown)
+EXPERIMENT_NOTE = """Runs of this experiment (tag `hilma.kind`):
+
+- `experiment`: one per `hilma run` (its resolved spec as params `stages.STAGE....`), parent of the rest;
+- `job`: one per training / collect / evaluate job, its curve as metrics (`hilma.cached = true`: a job found
+  completed, its artifacts folder in `hilma.job_dir`);
+- `evaluation`: one per (policy, suite), child of what evaluated it (an evaluate job, a train_controller job,
+  or a `hilma eval` run); the same metric and param names for every method, so they compare side by side.
+
+Compare evaluations: search `tags.hilma.kind = 'evaluation'`, select the runs, Compare. `hilma ui` prints the
+links."""
+
+
+# Saved views of an experiment's runs table, as MLflow's own "Share" button saves one: an experiment tag
+# `mlflow.sharedViewState.KEY` holding the table's search, sort and columns, opened by the URL's
+# `viewStateShareKey=KEY` (hilma/ui_links.py prints those links).
+SHARED_VIEW_TAG = "mlflow.sharedViewState."
+EVALUATIONS_VIEW = "hilma-evaluations"
+JOBS_VIEW = "hilma-jobs"
+EVALUATION_COLUMNS = (
+    [f"params.`{k}`" for k in ("method", "domain")]
+    + [f"metrics.`{k}`" for k in ("success_rate", "success_rate_ci_low", "success_rate_ci_high",
+                                 "success_rate_r30cm", "success_rate_r15cm", "avg_time_s", "final_dist_median_m",
+                                 "falls", "attempts", "ee_rms_m", "ee_rms_stance_m", "vx_rmse", "vy_rmse",
+                                 "yaw_rate_rmse")]
+    + [f"params.`{k}`" for k in ("suite", "algorithm", "policy_hash", "seed")])
+JOB_COLUMNS = [f"tags.`{k}`" for k in ("hilma.job_kind", "hilma.spec_hash", "hilma.cached", "hilma.pretrained")] + [
+    "params.`seed`"]
+
+
+RUN_NAME_COLUMN = "tags.`mlflow.runName`"
+
+
+def _view(search: str, columns: list[str], order_by: str = "") -> str:
+    """A runs-table view as MLflow's "Share" button stores it: search facets and the table's UI state (columns
+    in this order, wide enough for their names)."""
+    import json
+
+    widths = {RUN_NAME_COLUMN: 330, **{c: max(90, 7 * len(c.split("`")[1]) + 24) for c in columns},
+              "params.`method`": 210, "params.`domain`": 130}
+    return json.dumps({"searchFilter": search, "orderByKey": order_by, "orderByAsc": not order_by,
+                       "startTime": "ALL", "lifecycleFilter": "Active", "datasetsFilter": [],
+                       "modelVersionFilter": "All Runs", "selectedColumns": columns,
+                       "columnOrder": [RUN_NAME_COLUMN, *columns], "columnWidths": widths})
+
+
+def shared_views() -> dict[str, str]:
+    """The experiment tags of hilma's saved runs-table views: every evaluation (one row per policy and suite, its
+    params and metrics as columns, best success first), and every job."""
+    return {SHARED_VIEW_TAG + EVALUATIONS_VIEW: _view("tags.`hilma.kind` = 'evaluation'", EVALUATION_COLUMNS,
+                                                      "metrics.`success_rate`"),
+            SHARED_VIEW_TAG + JOBS_VIEW: _view("tags.`hilma.kind` = 'job'", JOB_COLUMNS)}
+
+
+def experiment_tags() -> dict[str, str]:
+    return {EXPERIMENT_KIND_TAG: EXPERIMENT_KIND, NOTE_TAG: EXPERIMENT_NOTE, **shared_views()}
+
+
+def ensure_experiment_tags(c, exp) -> None:
+    """Set hilma's experiment tags where they are missing or older (a store made before hilma set them)."""
+    for key, value in experiment_tags().items():
+        if exp.tags.get(key) != value:
+            c.set_experiment_tag(exp.experiment_id, key, value)
+
+
 def experiment_id(tracking_uri: str, name: str, artifacts: Path) -> str:
     c = client(tracking_uri)
     exp = c.get_experiment_by_name(name)
-    if exp is not None:
-        return exp.experiment_id
-    try:
-        return c.create_experiment(name, artifact_location=artifact_location(artifacts))
-    except Exception:  # created concurrently by another process
-        return c.get_experiment_by_name(name).experiment_id
+    if exp is None:
+        try:
+            return c.create_experiment(name, artifact_location=artifact_location(artifacts), tags=experiment_tags())
+        except Exception:  # created concurrently by another process
+            exp = c.get_experiment_by_name(name)
+    ensure_experiment_tags(c, exp)
+    return exp.experiment_id
+
+
+def _named_items(d: list | tuple) -> list[tuple[str, Any]] | None:
+    """A list of dicts each with a distinct `name` (the stages of a spec): (name, item) pairs, else None."""
+    if not d or not all(isinstance(x, dict) and isinstance(x.get("name"), str) for x in d):
+        return None
+    names = [x["name"] for x in d]
+    return list(zip(names, d)) if len(set(names)) == len(names) else None
 
 
 def flatten(d: Any, prefix: str = "") -> dict[str, str]:
-    """Flatten a nested spec dict into MLflow params: `stages.0.budget.num_envs` -> '256'."""
+    """Flatten a nested spec dict into MLflow params: `stages.base_planner.budget.num_envs` -> '32'. A list of
+    named items (a spec's stages) is keyed by name, as `--set` names them; any other list of dicts by index."""
     out: dict[str, str] = {}
     if isinstance(d, dict):
         for k, v in d.items():
             out.update(flatten(v, f"{prefix}.{k}" if prefix else str(k)))
     elif isinstance(d, (list, tuple)) and d and any(isinstance(x, (dict, list, tuple)) for x in d):
-        for i, v in enumerate(d):
-            out.update(flatten(v, f"{prefix}.{i}"))
+        for key, v in _named_items(d) or [(str(i), v) for i, v in enumerate(d)]:
+            out.update(flatten(v, f"{prefix}.{key}"))
     else:
         out[prefix] = str(d)[:MAX_PARAM_LEN]
     return out
@@ -185,6 +266,13 @@ class Run:
         run = c.create_run(experiment_id(tracking_uri, experiment, artifacts), run_name=name, tags=tags)
         return cls(tracking_uri, run.info.run_id)
 
+    def child(self, name: str, tags: dict[str, str], start_time_ms: int | None = None) -> "Run":
+        """A new run under this one, in its experiment."""
+        exp = self.client.get_run(self.run_id).info.experiment_id
+        run = self.client.create_run(exp, run_name=name, tags={**tags, "mlflow.parentRunId": self.run_id},
+                                     start_time=start_time_ms)
+        return type(self)(self.tracking_uri, run.info.run_id)
+
     def log_params(self, params: dict[str, str]) -> None:
         items = [self._Param(k, v) for k, v in params.items()]
         for i in range(0, len(items), 100):
@@ -218,13 +306,153 @@ class Run:
         elif path.exists():
             self.client.log_artifact(self.run_id, str(path), subdir)
 
-    def end(self, status: str = "FINISHED") -> None:
+    def end(self, status: str = "FINISHED", end_time_ms: int | None = None) -> None:
         self.flush()
         if status == "FINISHED":
             self._truncate()  # a reopened run that completed without logging keeps nothing of its killed attempt
         else:  # failed before it said where it resumed: the next attempt decides
             _PENDING_TRUNCATION.pop(self.run_id, None)
-        self.client.set_terminated(self.run_id, status)
+        self.client.set_terminated(self.run_id, status, end_time=end_time_ms)
+
+
+# ---------------------------------------------------------------- runs and what they are
+
+KIND_TAG = "hilma.kind"  # experiment | job | evaluation | eval (a `hilma eval`) | sweep_point
+EVALUATION = "evaluation"
+CACHED_TAG = "hilma.cached"
+# An evaluation run's params, the same for every method and both paths (an evaluate job, `hilma eval`).
+EVALUATION_PARAMS = ("method", "policy_hash", "policy_kind", "algorithm", "policy_job", "suite", "domain", "seed",
+                     "attempts")
+# Numbers of a result dict that describe the protocol, not the outcome: params `protocol.KEY`, not metrics.
+PROTOCOL_KEYS = ("seed", "num_envs", "episode_length_s", "resample_interval_s", "transient_excluded_s",
+                 "success_radius_m", "precision_radii_m")
+
+
+def evaluation_metrics(result: dict[str, Any]) -> dict[str, float]:
+    """An evaluation's metrics: every number of its result dict (`success_rate`, `success_rate_ci_low`, ...,
+    `avg_time_s`, `falls`; the tracking errors of a controller suite) but the protocol's; a None (no success,
+    so no average time) is NaN, so that every evaluation of a suite has the same keys. Bools, text, lists and
+    the per-attempt rows are not metrics."""
+    import math
+
+    out: dict[str, float] = {}
+    for k, v in result.items():
+        if k in PROTOCOL_KEYS or isinstance(v, bool):
+            continue
+        if v is None:
+            out[k] = math.nan
+        elif isinstance(v, (int, float)):
+            out[k] = float(v)
+    return out
+
+
+def _param_text(v: Any) -> str:
+    """A param's text: a list as `0.3, 0.15` (MLflow's compare page shows a JSON list one item per line)."""
+    return (", ".join(map(str, v)) if isinstance(v, (list, tuple)) else str(v))[:MAX_PARAM_LEN]
+
+
+def _eval_note(identity: dict[str, str], result: dict[str, Any], suite: str, domain: str) -> str:
+    lines = [f"**{identity['method']}** (job `{identity.get('policy_job', '?')}`, hash `{identity['policy_hash']}`, "
+             f"{identity.get('algorithm', '?')}, seed {identity.get('seed', '?')}) on **{domain}** "
+             f"(protocol of suite `{suite}`)."]
+    if isinstance(result.get("summary"), str):
+        lines.append(result["summary"])
+    elif isinstance(result.get("success_rate"), (int, float)):
+        lo, hi = result.get("success_rate_ci_low"), result.get("success_rate_ci_high")
+        ci = f" (95% CI {100 * lo:.0f}-{100 * hi:.0f}%)" if isinstance(lo, float) and isinstance(hi, float) else ""
+        n = result.get("attempts")
+        lines.append(f"Success {100 * result['success_rate']:.1f}%{ci}" + (f" of {n} attempts" if n else "") + ".")
+    return "\n\n".join(lines)
+
+
+def log_evaluation(parent: Run, result: dict[str, Any], identity: dict[str, str], *, suite: str, domain: str,
+                   evaluated_by: str, smoke: bool = False, files: Iterable[tuple[Path | str, str | None]] = (),
+                   extra_tags: dict[str, str] | None = None) -> Run:
+    """One evaluation of one policy on one suite as a child run of `parent` (whatever evaluated it): the one
+    scheme of `hilma run` and `hilma eval` alike.
+
+    Run name `eval METHOD on DOMAIN`; params EVALUATION_PARAMS (+ `protocol.KEY`); metrics
+    `evaluation_metrics(result)` at step 0; tags `hilma.kind = evaluation`, `hilma.method`, `hilma.suite`,
+    `hilma.domain`, `hilma.policy_hash`, `hilma.evaluated_by`; the result dict as `result.json` and `files`
+    ((path, artifact folder) pairs: plots, a video). An evaluation of the same policy on the same suite logged
+    under `parent` before (a killed and resumed job evaluating again) is replaced."""
+    import json
+    import math
+    import tempfile
+
+    method, policy_hash = identity["method"], identity["policy_hash"]
+    key = f"{method}|{policy_hash}|{suite}|{domain}"
+    earlier = parent.client.search_runs(
+        [parent.client.get_run(parent.run_id).info.experiment_id],
+        f"tags.`mlflow.parentRunId` = '{parent.run_id}' and tags.`{KIND_TAG}` = '{EVALUATION}'")
+    for r in earlier:
+        if r.data.tags.get("hilma.eval_key") == key:
+            parent.client.delete_run(r.info.run_id)
+    attempts = result.get("attempts", result.get("episodes"))
+    params = {"method": method, "policy_hash": policy_hash, "policy_kind": identity.get("policy_kind", "?"),
+              "algorithm": identity.get("algorithm", "?"), "policy_job": identity.get("policy_job", "?"),
+              "suite": suite, "domain": domain, "seed": str(identity.get("seed", "?")),
+              "attempts": "?" if attempts is None else str(attempts)}
+    params.update({f"protocol.{k}": _param_text(result[k]) for k in PROTOCOL_KEYS if k in result})
+    tags = {KIND_TAG: EVALUATION, "hilma.method": method, "hilma.suite": suite, "hilma.domain": domain,
+            "hilma.policy_hash": policy_hash, "hilma.evaluated_by": evaluated_by, "hilma.eval_key": key,
+            "hilma.smoke": str(smoke), "hilma.git_commit": git_commit(),
+            NOTE_TAG: _eval_note(identity, result, suite, domain), **(extra_tags or {})}
+    took = result.get("wall_s")
+    started = int((time.time() - took) * 1000) if isinstance(took, (int, float)) and took >= 0 else None
+    run = parent.child(f"eval {method} on {domain}", tags, started)
+    try:
+        run.log_params(params)
+        run.metrics(evaluation_metrics(result), 0)
+        for path, folder in files:
+            run.artifact(path, folder)
+        with tempfile.TemporaryDirectory() as tmp:
+            clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in result.items()}
+            (Path(tmp) / "result.json").write_text(json.dumps(clean, indent=1, default=str))
+            run.artifact(Path(tmp) / "result.json")
+        run.end()
+    except BaseException:
+        run.end("FAILED")
+        raise
+    return run
+
+
+def find_cached_run(tracking_uri: str, job_hash: str):
+    """The run a `hilma run` logged for a job it found completed (`hilma.cached = true`), in any experiment of
+    the store; None if there is none."""
+    from mlflow.entities import ViewType
+
+    c = client(tracking_uri)
+    ids = [e.experiment_id for e in c.search_experiments(view_type=ViewType.ACTIVE_ONLY)]
+    for i in range(0, len(ids), 100):
+        found = c.search_runs(ids[i : i + 100], f"tags.`hilma.spec_hash` = '{job_hash}' and "
+                                                f"tags.`{CACHED_TAG}` = 'true'", max_results=1)
+        if found:
+            return found[0]
+    return None
+
+
+def run_exists(tracking_uri: str, run_id: str | None, job_hash: str) -> bool:
+    """Whether the store holds `run_id` as the live run of the job `job_hash` (the job ran into this store)."""
+    from mlflow.exceptions import MlflowException
+
+    if not run_id:
+        return False
+    try:
+        r = client(tracking_uri).get_run(run_id)
+    except MlflowException:
+        return False
+    return r.info.lifecycle_stage == "active" and r.data.tags.get("hilma.spec_hash") == job_hash
+
+
+def metric_history(tracking_uri: str, run_id: str) -> dict[str, list[list[float]]]:
+    """Every metric of a run as key -> [[step, value], ...] (by step): what `hilma ship` keeps as metrics.json."""
+    c = client(tracking_uri)
+    out: dict[str, list[list[float]]] = {}
+    for key in sorted(c.get_run(run_id).data.metrics):
+        points = sorted(c.get_metric_history(run_id, key), key=lambda m: (m.step, m.timestamp))
+        out[key] = [[int(m.step), float(m.value)] for m in points]
+    return out
 
 
 def delete_metrics_after(tracking_uri: str, run_id: str, step: int | None, time_s: float | None = None) -> int | None:

@@ -145,13 +145,18 @@ def test_cli_eval_json(job, tmp_path):
     c = client(default_tracking_uri(job["root"]))
     run = c.get_run(data["mlflow_run_id"])
     assert run.info.status == "FINISHED" and run.data.tags["hilma.suite"] == "controller-tracking"
-    key = next(k for k in run.data.metrics if k.endswith("/ee_rms_m"))
-    assert run.data.metrics[key] == pytest.approx(r["ee_rms_m"])
     logged = {f.path for f in c.list_artifacts(run.info.run_id)}
     assert {"plots", "eval.json"} <= logged
-    assert [f.path for f in c.list_artifacts(run.info.run_id, "plots")] == ["plots/foot_tracking.png"]
+    # the numbers are on its one child run (policy x suite), hilma.tracking.log_evaluation's scheme
+    child = c.get_run(r["mlflow_run_id"])
+    assert child.data.tags["mlflow.parentRunId"] == run.info.run_id and child.data.tags["hilma.kind"] == "evaluation"
+    assert child.data.metrics["ee_rms_m"] == pytest.approx(r["ee_rms_m"]) and "falls" in child.data.metrics
+    assert child.data.params["suite"] == "controller-tracking"
+    assert child.data.params["policy_kind"] == "train_controller"
+    assert child.data.params["policy_hash"] == job["job"].hash and child.data.params["attempts"] == "1"
+    assert [f.path for f in c.list_artifacts(child.info.run_id, "plots")] == ["plots/foot_tracking.png"]
     if rendered:
-        assert [f.path for f in c.list_artifacts(run.info.run_id, "video")] == [f"video/{Path(r['video']).name}"]
+        assert [f.path for f in c.list_artifacts(child.info.run_id, "video")] == [f"video/{Path(r['video']).name}"]
 
 
 def test_cli_eval_errors(job):

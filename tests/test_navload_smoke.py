@@ -31,12 +31,25 @@ def test_navload_rlpd_smoke_run(tmp_path):
 
     client = MlflowClient(default_tracking_uri(art))
     exp = client.get_experiment_by_name("navload_rlpd")
-    kinds = sorted(r.data.tags.get("hilma.job_kind") for r in client.search_runs([exp.experiment_id]))
+    runs = client.search_runs([exp.experiment_id])
+    kinds = sorted(r.data.tags["hilma.job_kind"] for r in runs if r.data.tags["hilma.kind"] != "evaluation")
     assert kinds == ["collect", "evaluate", "experiment", "train_controller", "train_planner", "train_planner"]
+    # the evaluate job's evaluations: one child run per (policy, domain), the same keys for both planners
+    evaluate = [r for r in runs if r.data.tags.get("hilma.job_kind") == "evaluate"][0]
+    evals = [r for r in runs if r.data.tags["hilma.kind"] == "evaluation"
+             and r.data.tags["mlflow.parentRunId"] == evaluate.info.run_id]
+    assert sorted((r.data.params["method"], r.data.params["domain"]) for r in evals) == sorted(
+        (p, d) for p in ("base_planner", "rlpd_planner")
+        for d in ("train", "gazebo-like", "gazebo-like-24", "gazebo-like-wide", "real-like"))
+    assert len({frozenset(r.data.metrics) for r in evals}) == 1 and "success_rate" in evals[0].data.metrics
 
     ev = hilma("eval", "--suite", "gazebo-like", "--artifacts", art, "--smoke", "--json")
     assert ev.returncode == 0, ev.stderr[-2000:]
     data = json.loads(ev.stdout)
     assert [r["policy"] for r in data["results"]] == ["base_planner", "rlpd_planner"]
-    run = client.get_run(data["mlflow_run_id"])  # the evaluation is logged too
-    assert run.data.tags["hilma.suite"] == "gazebo-like" and "0-base_planner/success_rate" in run.data.metrics
+    run = client.get_run(data["mlflow_run_id"])  # the evaluation is logged too, one child run per planner
+    assert run.data.tags["hilma.suite"] == "gazebo-like"
+    kids = [client.get_run(r["mlflow_run_id"]) for r in data["results"]]
+    assert [k.data.params["method"] for k in kids] == ["base_planner", "rlpd_planner"]
+    assert all(k.data.tags["mlflow.parentRunId"] == run.info.run_id for k in kids)
+    assert set(kids[0].data.metrics) == set(evals[0].data.metrics)  # hilma eval's keys are the evaluate job's

@@ -205,10 +205,25 @@ def test_shipped_job_is_the_cached_result_of_its_hash(tmp_path):
     assert shipped.returncode == 0, shipped.stderr
     report = (zoo / "stand_smoke" / "REPORT.md").read_text()
     assert f"spec hash `{h}`" in report and "hilma run specs/stand.yaml" in report and "seed: 0" in report
+    # the curve ships with it (metrics.json, read from the job's MLflow run) ...
+    from mlflow.tracking import MlflowClient
+
+    curve = json.loads((zoo / "stand_smoke" / "metrics.json").read_text())
+    heights = MlflowClient(default_tracking_uri(art)).get_metric_history(
+        json.loads((art / "jobs" / h / "result.json").read_text())["mlflow_run_id"], "stand/trunk_height_m")
+    assert curve["stand/trunk_height_m"] == [[m.step, m.value] for m in sorted(heights, key=lambda m: m.step)]
+    assert "## Training curve" in report and "`metrics.json`" in report
     fresh = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", tmp_path / "fresh",
                   env={"HILMA_PRETRAINED_ROOT": str(zoo)})
     assert fresh.returncode == 0, fresh.stderr[-2000:]
     assert f"[cache] stand: hash {h} already completed (pretrained:stand_smoke)" in fresh.stdout
+    # ... and a run that finds the job cached logs it as a run with that curve, tagged hilma.cached
+    c = MlflowClient(default_tracking_uri(tmp_path / "fresh"))
+    (cached,) = c.search_runs([c.get_experiment_by_name("stand").experiment_id], "tags.`hilma.cached` = 'true'")
+    assert cached.data.tags["hilma.pretrained"] == "stand_smoke" and cached.data.tags["hilma.spec_hash"] == h
+    assert cached.data.tags["hilma.curve"].startswith("metrics.json: ")
+    assert [[m.step, m.value] for m in sorted(c.get_metric_history(cached.info.run_id, "stand/trunk_height_m"),
+                                              key=lambda m: m.step)] == curve["stand/trunk_height_m"]
     missing = hilma("ship", "0123456789ab", "--name", "x", "--spec", "s.yaml", "--artifacts", art, "--to", zoo)
     assert missing.returncode == 2 and "not a completed job" in missing.stderr
 

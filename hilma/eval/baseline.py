@@ -3,6 +3,7 @@ evaluation (planners: hilma.eval.navload.evaluate_planner; baselines: evaluate_b
 
 from __future__ import annotations
 
+import time
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -37,9 +38,15 @@ def evaluate_navload_policy(result: JobResult, store: ArtifactStore, suite: NavL
                             video_path: Path | None = None) -> dict[str, Any]:
     """A NavLoad policy of any kind built (a planner or a baseline) through Table I's protocol in `domain`. What
     hilma.run.jobs.navload.run_evaluate_job and `hilma eval` call for each policy."""
+    t0 = time.time()
     if result.kind == "train_planner":
-        return evaluate_planner(result, store, suite, domain, name, video_path)
-    if result.kind == "train_baseline":
-        return evaluate_baseline(result, store, suite, domain, name, video_path)
+        out = evaluate_planner(result, store, suite, domain, name, video_path)
+    elif result.kind == "train_baseline":
+        out = evaluate_baseline(result, store, suite, domain, name, video_path)
+    else:
+        out = None
+    if out is not None:
+        out["wall_s"] = round(time.time() - t0, 2)  # what the evaluation took (its MLflow run's duration)
+        return out
     raise NotImplementedInHilma(f"evaluating {result.kind} jobs ({name}) on NavLoad is not implemented (planners "
                                 "and baselines only)")

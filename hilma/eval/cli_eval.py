@@ -51,7 +51,7 @@ def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | No
         raise HilmaUserError(f"suite {spec.name}: pass --policy (pretrained:NAME, a job directory, or a checkpoint)")
 
     from hilma.eval.controller import evaluate_controller, markdown_table
-    from hilma.eval.policy_ref import load_policy, resolve_policy_ref
+    from hilma.eval.policy_ref import identity_of_job_dir, load_policy, resolve_policy_ref
 
     resolved = [resolve_policy_ref(ref, Path(artifacts)) for ref in policies]  # fail fast on any bad REF
     many = len(resolved) > 1
@@ -66,6 +66,7 @@ def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | No
                                   plots_dir=_per_policy(plots, i, res, many, True))
         out["job_dir"] = str(res.job_dir)
         out["weights"] = str(res.weights)
+        out["identity"] = identity_of_job_dir(res.ref, res.job_dir)
         results.append(out)
     return {"suite": spec.name, "smoke": smoke, "results": results, "table": markdown_table(results)}
 
@@ -92,7 +93,8 @@ def _planner_refs_of_latest_run(store: ArtifactStore,
 
 def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots, smoke: bool) -> dict[str, Any]:
     from hilma.eval.navload import plot_paths, precision_table, results_table
-    from hilma.eval.policy_ref import resolve_planner_ref
+    from hilma.eval.policy_ref import policy_identity, resolve_planner_ref
+    from hilma.store import read_job_spec
     from hilma.registry import BASELINES, planner_task_for_suite
 
     store = ArtifactStore(artifacts)
@@ -115,9 +117,11 @@ def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots
         vid = None if video is None else (Path(video) if len(refs) == 1 else
                                           Path(video).with_name(f"{Path(video).stem}-{name}{Path(video).suffix}"))
         out = evaluate(res, store, suite, suite.name, name, vid)
+        out["identity"] = policy_identity(name, res.hash, read_job_spec(res.path, name))
         if plots is not None:
-            plot_paths(out, Path(plots) / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}_{suite.name}.png",
-                       suite.success_radius_m)
+            png = Path(plots) / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}_{suite.name}.png"
+            plot_paths(out, png, suite.success_radius_m)
+            out["plots"] = [str(png)]
         results.append(out)
     return {"suite": suite.name, "smoke": smoke, "results": results,
             "table": results_table(results)[0] + "\n" + precision_table(results)}
@@ -125,30 +129,32 @@ def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots
 
 def track_evaluation(out: dict[str, Any], artifacts: Path, tracking_uri: str | None,
                      plots: Path | None = None) -> str:
-    """Log one `hilma eval` as an MLflow run: a scalar metric per result field, videos, plots, the JSON.
-
-    Metric keys are `<index>-<policy>/<field>` so runs of several policies compare in the MLflow UI.
-    Returns the run id.
-    """
-    import math
-    import re
+    """Log one `hilma eval` as an MLflow run of experiment `hilma-eval` (tag `hilma.kind = eval`: the suite, the
+    policies, every plot, eval.json) with one child run per policy (hilma.tracking.log_evaluation: the metric and
+    param names of every evaluation, an evaluate job's included). Returns the parent run's id."""
     import tempfile
 
     from hilma import tracking
 
     uri = tracking_uri or tracking.default_tracking_uri(artifacts)
-    policies = [str(r.get("policy", "?")) for r in out["results"]]
-    run = tracking.Run.create(uri, EVAL_EXPERIMENT, Path(artifacts), f"eval {out['suite']}",
-                              {"hilma.suite": out["suite"], "hilma.policies": ", ".join(policies)[:5000],
-                               "hilma.smoke": str(out.get("smoke", False)),
-                               "hilma.git_commit": tracking.git_commit(), "hilma.job_kind": "eval"})
+    methods = [r["identity"]["method"] for r in out["results"]]
+    suite, smoke = out["suite"], bool(out.get("smoke", False))
+    name = f"eval {', '.join(methods)} on {suite}"
+    run = tracking.Run.create(uri, EVAL_EXPERIMENT, Path(artifacts), name if len(name) <= 250 else name[:247] + "...",
+                              {tracking.KIND_TAG: "eval", "hilma.job_kind": "eval", "hilma.suite": suite,
+                               "hilma.policies": ", ".join(methods)[:5000], "hilma.smoke": str(smoke),
+                               "hilma.git_commit": tracking.git_commit()})
     try:
-        for i, (name, res) in enumerate(zip(policies, out["results"])):
-            tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{i}-{name}")
-            run.metrics({f"{tag}/{k}": v for k, v in res.items() if isinstance(v, (int, float))
-                         and not isinstance(v, bool) and math.isfinite(v)}, 0)
+        run.log_params({"suite": suite, "policies": ", ".join(methods)[:tracking.MAX_PARAM_LEN],
+                        "smoke": str(smoke)})
+        for res in out["results"]:
+            files = [(p, "plots") for p in res.get("plots") or []]
             if res.get("video"):
-                run.artifact(res["video"], "video")
+                files.append((res["video"], "video"))
+            child = tracking.log_evaluation(run, {k: v for k, v in res.items() if k != "identity"}, res["identity"],
+                                            suite=suite, domain=str(res.get("domain") or suite),
+                                            evaluated_by="hilma eval", smoke=smoke, files=files)
+            res["mlflow_run_id"] = child.run_id
         if plots is not None:
             run.artifact(plots, "plots")
         with tempfile.TemporaryDirectory() as tmp:

@@ -76,3 +76,20 @@ def controller_of(planner: JobResult, store: ArtifactStore) -> Path:
         raise HilmaUserError(f"controller {planner.controller_hash} of planner {planner.job} not found under "
                              f"{store.root} or pretrained/")
     return res.path
+
+
+def policy_identity(method: str, job_hash: str, spec: JobSpec) -> dict[str, str]:
+    """What names an evaluated policy in its evaluation run (hilma.tracking.log_evaluation): `method` (the stage
+    or the --policy REF), the hash of the job that trained it, that job's kind, algorithm, stage name and seed."""
+    algorithm = getattr(getattr(spec.stage, "algorithm", None), "kind", None)
+    return {"method": method, "policy_hash": job_hash, "policy_kind": spec.kind, "algorithm": algorithm or "none",
+            "policy_job": spec.stage.name, "seed": str(spec.seed)}
+
+
+def identity_of_job_dir(method: str, job_dir: Path) -> dict[str, str]:
+    """policy_identity of a job folder: its result's hash, else (a job still training) its spec's."""
+    from hilma.spec.hashing import job_hash
+
+    spec = read_job_spec(job_dir)
+    res = read_result(job_dir)
+    return policy_identity(method, res.hash if res is not None else job_hash(spec), spec)

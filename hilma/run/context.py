@@ -65,6 +65,17 @@ class JobContext:
         if self.run is not None:
             self.run.flush()
 
+    def log_evaluation(self, result: dict, identity: dict[str, str], *, suite: str, domain: str,
+                       files=()) -> None:
+        """An evaluation this job made, as a child run of its run (hilma.tracking.log_evaluation: one run per
+        policy and suite, the metric and param names of every evaluation)."""
+        if self.run is not None:
+            from hilma.tracking import log_evaluation
+
+            self.run.flush()
+            log_evaluation(self.run, result, identity, suite=suite, domain=domain, smoke=self.smoke,
+                           evaluated_by=f"{self.job.kind} job {self.job.name} @{self.job.hash}", files=files)
+
     def resumed_at(self, step: int | None, time_s: float | None = None) -> None:
         """Say where the job resumes (the step its checkpoint's metrics reach; None: from scratch), before it logs
         anything: a resumed job's MLflow run then drops what a killed attempt logged past it (Run.resumed_at)."""

@@ -15,6 +15,7 @@ from hilma.errors import HilmaJobError, HilmaUserError, choices
 from hilma import tracking
 from hilma.run.capacity import Where, check_capacity, local_machine, ray_machine
 from hilma.run.executors import check_buildable, executor_for
+from hilma.run import cached_runs
 from hilma.run import sweep as sweep_runs
 from hilma.run.lease import EXPIRY_S, LEASE_FILE, FileLeaseStore, Heartbeat, Lease, acquire_waiting
 from hilma.store import CHECKPOINT_DIR, RESULT_FILE, ArtifactStore, JobResult, read_result
@@ -27,7 +28,7 @@ MLFLOW_RUN_FILE = "mlflow_run.json"  # the job's one MLflow run: a resumed job g
 
 
 def _job_tags(job: Job, experiment: str, commit: str, job_dir: Path) -> dict[str, str]:
-    return {"hilma.spec_hash": job.hash, "hilma.job_kind": job.kind, "hilma.job": job.name,
+    return {tracking.KIND_TAG: "job", "hilma.spec_hash": job.hash, "hilma.job_kind": job.kind, "hilma.job": job.name,
             "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec.smoke),
             "hilma.job_dir": str(job_dir), **sweep_runs.job_tags(job)}
 
@@ -59,7 +60,8 @@ def _open_run(job: Job, job_dir: Path, store_root: str, tracking_uri: str, exper
             run.set_tags(tags)  # this attempt's commit and experiment
             say(f"continuing its MLflow run {run.run_id}")
             return run
-    run = tracking.Run.create(tracking_uri, experiment, Path(store_root), job.name, tags, parent_run_id)
+    run = tracking.Run.create(tracking_uri, experiment, Path(store_root), cached_runs.job_run_name(job), tags,
+                              parent_run_id)
     atomic_write_json(job_dir / MLFLOW_RUN_FILE, {"run_id": run.run_id, "tracking_uri": tracking_uri,
                                                   "experiment": experiment, "created": time.time()})
     return run
@@ -110,8 +112,7 @@ def _run_job(job: Job, store: ArtifactStore, job_dir: Path, tracking_uri: str, e
         f.write(f"{time.time():.3f} pid={os.getpid()}\n")
     commit = tracking.git_commit()
     run = _open_run(job, job_dir, str(store.root), tracking_uri, experiment, parent_run_id, commit, say)
-    run.log_params(tracking.flatten(job.spec.model_dump(mode="json", include={"stage", "robot", "sim", "gait",
-                                                                              "residual", "seed"})))
+    run.log_params(cached_runs.job_params(job))
     run.artifact(job_dir / "spec.json")
     ctx = JobContext(job=job, dir=job_dir, inputs=dict(zip(job.input_names, input_results)), run=run,
                      num_cpus=num_cpus)
@@ -316,8 +317,10 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
     commit = tracking.git_commit()
     root = str(artifacts.resolve())
     log(f"[run] opening the MLflow store ({tracking_uri})")
-    parent = tracking.Run.create(tracking_uri, graph.experiment, artifacts, f"{graph.experiment}",
-                                 {"hilma.spec_hash": graph.hash, "hilma.git_commit": commit,
+    parent = tracking.Run.create(tracking_uri, graph.experiment, artifacts,
+                                 f"{graph.experiment} @{graph.hash[:6]}" + (" smoke" if graph.smoke else ""),
+                                 {tracking.KIND_TAG: "experiment", "hilma.spec_hash": graph.hash,
+                                  "hilma.git_commit": commit,
                                   "hilma.smoke": str(graph.smoke), "hilma.job_kind": "experiment",
                                   "hilma.artifacts": root})
     points = sweep_runs.start_point_runs(graph, tracking_uri, artifacts, parent)  # {} outside a sweep
@@ -373,6 +376,15 @@ def _mark_stale_runs(tracking_uri: str, jobs: list[Job], store: ArtifactStore, e
             lease_path = job_dir / LEASE_FILE
             holder = Lease(FileLeaseStore(lease_path)).holder()
             what = f"run {run_id} of job {job.name} ({job.hash})"
+        elif tags.get(tracking.KIND_TAG) == tracking.EVALUATION:  # logged in one go: left RUNNING by a kill
+            try:
+                if tracking.client(tracking_uri).get_run(tags.get("mlflow.parentRunId", "")).info.status == "RUNNING":
+                    continue  # what evaluates it is still at it
+            except Exception:  # noqa: BLE001 - its parent is gone: it is stale too
+                pass
+            tracking.mark_killed(tracking_uri, run_id, "stale: its evaluating run had ended")
+            log(f"[run] MLflow evaluation run {run_id} ({r.info.run_name}) was left RUNNING: marked KILLED")
+            continue
         else:
             continue
         why = "no lease" if holder is None else holder.dead_because()
@@ -404,6 +416,10 @@ def _run_jobs(graph: JobGraph, jobs: list[Job], store: ArtifactStore, root: str,
         for name, res in cached.items():
             where = f"pretrained:{res.pretrained}" if res.pretrained else res.dir
             log(f"[cache] {name}: hash {res.hash} already completed ({where}); not run again")
+        cached_run_ids = cached_runs.log_cached_jobs(
+            graph, cached, tracking_uri, lambda job: sweep_runs.parent_run_id(job, parent, points), commit, log)
+        if cached_run_ids:
+            parent.set_tags({"hilma.cached_runs": ", ".join(f"{k}={v}" for k, v in cached_run_ids.items())})
         for job in skipped:
             log(f"[skip] {job.name}: only needed by cached jobs")
         for job in to_run:  # --rerun / --force of a completed job: keep its old folder, start afresh

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from hilma.errors import HilmaUserError
 from hilma.store import RESULT_FILE, ArtifactStore, JobResult, pretrained_root, read_job_spec, read_result
-from hilma.storage import PREVIOUS_SUFFIX, atomic_write_bytes, read_json
+from hilma.storage import PREVIOUS_SUFFIX, atomic_write_bytes, atomic_write_json, read_json
 
 SHIPPED = ("result.json", "spec.json", "progress.json", "policy", "eval", "checkpoints", "table.md", "table.csv",
            "results.json", "plots", "prior_data.pt")
@@ -16,7 +16,12 @@ MAX_FILE_MB = 25.0  # a repo carries shipped jobs: a replay buffer of 10^5+ tran
 
 
 def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None = None, note: str = "") -> Path:
-    """Copy the job (a hash under artifacts/jobs or a job directory) to <to or artifacts/pretrained>/NAME."""
+    """Copy the job (a hash under artifacts/jobs or a job directory) to <to or artifacts/pretrained>/NAME, with its
+    training curve as metrics.json (key -> [[step, value], ...], read from the job's MLflow run): a `hilma run`
+    that finds the shipped job cached logs it as a run with that curve (hilma/run/cached_runs.py)."""
+    from hilma.run.cached_runs import METRICS_FILE, shipped_curve
+    from hilma.tracking import default_tracking_uri
+
     store = ArtifactStore(artifacts)
     src = Path(job) if Path(job).is_dir() else store.job_dir(job)
     result = read_result(src)
@@ -39,7 +44,11 @@ def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None =
             shutil.copytree(p, dst / item, ignore=too_big)
         elif p.exists() and not too_big(str(src), [item]):
             shutil.copy2(p, dst / item)
+    curve, no_curve = shipped_curve(src, result, default_tracking_uri(artifacts))
+    if curve is not None:
+        atomic_write_json(dst / METRICS_FILE, curve)
     text = report(result, read_job_spec(src).seed, name, spec_file) + lineage_section(src, store)
+    text += curve_section(curve, no_curve, METRICS_FILE)
     if left:
         text += (f"\n## Not shipped\n\nFiles over {MAX_FILE_MB:.0f} MB stay in the job directory: "
                  + ", ".join(left) + ". The policy does not need them; resuming or extending this job does.\n")
@@ -47,6 +56,14 @@ def ship(job: str, name: str, artifacts: Path, spec_file: str, to: Path | None =
         text += f"\n## Notes\n\n{note}\n"
     atomic_write_bytes(dst / "REPORT.md", text.encode())
     return dst
+
+
+def curve_section(curve: dict | None, why_not: str, file_name: str) -> str:
+    if curve is None:
+        return f"\n## Training curve\n\nNot shipped: {why_not}.\n"
+    keys = ", ".join(f"`{k}`" for k in sorted(curve)[:4]) + (", ..." if len(curve) > 4 else "")
+    return (f"\n## Training curve\n\n`{file_name}`: {len(curve)} metrics of the job's MLflow run "
+            f"({sum(len(v) for v in curve.values()):,} points){': ' + keys if curve else ''}.\n")
 
 
 def _spare(name: str) -> bool:

@@ -47,7 +47,8 @@ def start_point_runs(graph: JobGraph, tracking_uri: str, artifacts: Path,
     runs: dict[str, tracking.Run] = {}
     for label, values in zip(sw.points, sw.point_values):
         run = tracking.Run.create(tracking_uri, graph.experiment, artifacts, f"sweep point {label}",
-                                  {POINT_TAG: label, "hilma.job_kind": "sweep_point",
+                                  {POINT_TAG: label, tracking.KIND_TAG: "sweep_point",
+                                   "hilma.job_kind": "sweep_point",
                                    "hilma.experiment": graph.experiment, "hilma.spec_hash": graph.hash,
                                    "hilma.smoke": str(graph.smoke), "hilma.git_commit": tracking.git_commit()},
                                   parent.run_id)

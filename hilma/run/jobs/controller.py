@@ -11,7 +11,8 @@ from typing import Any
 import torch
 
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
-from hilma.eval.controller import METRIC_KEYS, evaluate_controller, write_report
+from hilma.eval.controller import evaluate_controller, write_report
+from hilma.eval.policy_ref import policy_identity
 from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
 from hilma.learn.export import export_actor
 from hilma.errors import HilmaUserError
@@ -185,9 +186,9 @@ def _train_stats(last: dict, iterations: int) -> str:
 
 
 def evaluate_controller_job(ctx: JobContext, suite: TrackingSuite, step: int = 0) -> dict[str, Any]:
-    """End of a train_controller job: evaluate the exported actor, write eval/report.{json,md} and a plot; its
-    metrics go to the job's run at `step` (the iterations trained: past every training step, so a resumed
-    job's run drops a killed attempt's evaluation with its other metrics past the checkpoint)."""
+    """End of a train_controller job: evaluate the exported actor, write eval/report.{json,md} and a plot; the
+    evaluation is a child run of the job's run (one per policy and suite, as every evaluation; a resumed job that
+    evaluates again replaces it). `step`: the iterations trained (kept for callers; the child run logs at 0)."""
     actor = load_actor(ctx.spec, ctx.dir / ACTOR_FILE, ref=ctx.job.name)
     policy = ControllerPolicy(actor, name=f"{ctx.job.name}@{ctx.job.hash}", job_dir=ctx.dir)
     eval_dir = ctx.dir / "eval"
@@ -195,6 +196,8 @@ def evaluate_controller_job(ctx: JobContext, suite: TrackingSuite, step: int = 0
     out["plots"] = [str(Path(p).relative_to(ctx.dir)) for p in out.get("plots", [])]
     out["report"] = "eval/report.json"
     write_report(out, eval_dir)
-    ctx.metrics({f"eval/{k}": float(out[k]) for k in (*METRIC_KEYS, "falls") if out[k] is not None}, step)
+    # a child run of the job's run, as every evaluation is (hilma.tracking.log_evaluation)
+    ctx.log_evaluation(out, policy_identity(ctx.job.name, ctx.job.hash, ctx.spec), suite=suite.name,
+                       domain=suite.name, files=[(ctx.dir / p, "plots") for p in out["plots"]])
     ctx.log(f"eval: {out['summary']}")
     return out

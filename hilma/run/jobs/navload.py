@@ -16,7 +16,7 @@ from hilma.envs.subproc import SubprocEnv
 from hilma.errors import HilmaUserError
 from hilma.eval.baseline import evaluate_navload_policy
 from hilma.eval.navload import plot_paths, precision_table, radius_key, results_table
-from hilma.eval.policy_ref import controller_of, load_controller
+from hilma.eval.policy_ref import controller_of, load_controller, policy_identity
 from hilma.learn.augment import mirrored_sampler
 from hilma.learn.droq import DroQ
 from hilma.learn.planner_policy import PLANNER_FILE, load_planner, save_planner
@@ -296,14 +296,15 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
 # ---------------------------------------------------------------- evaluate
 
 
-def _protocol_suite(ctx: JobContext, domain: str) -> NavLoadSuite:
-    """A suite domain uses its own protocol; the training sim uses the first navload suite's protocol."""
+def _protocol_suite(ctx: JobContext, domain: str) -> tuple[NavLoadSuite, str]:
+    """(suite, the name of the suite whose protocol it is): a suite domain uses its own protocol; the training sim
+    uses the first navload suite's protocol (or the default one's)."""
     if domain != TRAIN_DOMAIN:
-        return ctx.spec.suite(domain)
+        return ctx.spec.suite(domain), domain
     for suite in ctx.spec.suites.values():
         if suite.kind == "navload":
-            return suite.model_copy(update={"name": TRAIN_DOMAIN})
-    return NavLoadSuite(name=TRAIN_DOMAIN)
+            return suite.model_copy(update={"name": TRAIN_DOMAIN}), suite.name
+    return NavLoadSuite(name=TRAIN_DOMAIN), "default"
 
 
 def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
@@ -311,16 +312,20 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
     results = []
     for name in stage.policies:
         inp = ctx.inputs[name]
+        identity = policy_identity(name, inp.hash, read_job_spec(inp.path, name))
         for domain in stage.domains:
-            suite = _protocol_suite(ctx, domain)
+            suite, protocol = _protocol_suite(ctx, domain)
             res = evaluate_navload_policy(inp, ctx.store, suite, domain, name)  # a planner or a baseline
             avg = "n/a (no success)" if res["avg_time_s"] is None else f"{res['avg_time_s']:.1f} s"
             ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% entered the goal disc, "
                     f"{100 * res[radius_key(max(suite.precision_radii_m))]:.1f}% at rest within "
                     f"{max(suite.precision_radii_m):g} m, avg time {avg}")
-            ctx.metrics({f"eval/{name}/{domain}/{k}": float(v) for k, v in res.items()
-                         if isinstance(v, (int, float)) and not isinstance(v, bool)}, 0)
-            plot_paths(res, ctx.dir / "plots" / f"{name}_{domain}.png", suite.success_radius_m)
+            png = ctx.dir / "plots" / f"{name}_{domain}.png"
+            plot_paths(res, png, suite.success_radius_m)
+            res.update(identity=identity, suite=protocol)
+            # one child run of this job's run per (policy, suite): hilma eval's scheme (hilma.tracking)
+            ctx.log_evaluation({k: v for k, v in res.items() if k != "identity"}, identity, suite=protocol,
+                               domain=domain, files=[(png, "plots")])
             results.append(res)
     md, csv = results_table(results)
     md += "\n" + precision_table(results)
