@@ -131,7 +131,7 @@ def test_unknown_runner_lists_profiles_and_suggests():
     ("sim.timestep=0.01", "--set: sim.timestep: unknown field (fields here: timestep_s, "),
     ("stages.base_planner.kind=train_planer",
      "--set: stages.base_planner.kind: unknown kind 'train_planer' (kinds: stand, train_controller, train_planner, "
-     "collect, train_baseline, evaluate); did you mean train_planner?"),
+     "collect, motion_dataset, train_baseline, evaluate); did you mean train_planner?"),
     ("stages.base_planner.task.kind=navlod",
      "--set: stages.base_planner.task.kind: unknown kind 'navlod' (kinds: navload, dribble, stepostone); "
      "did you mean navload?"),

@@ -28,7 +28,7 @@ def test_navload_rlpd_smoke_run(tmp_path):
     prior = art / "jobs" / jobs["collect"] / "prior_data.pt"
     assert prior.exists()
     rlpd = json.loads((art / "jobs" / jobs["rlpd_planner"] / "result.json").read_text())
-    assert rlpd["domain"] == "gazebo-like" and rlpd["planner_steps"] == 48
+    assert rlpd["domain"] == "real-like" and rlpd["planner_steps"] == 48
 
     client = MlflowClient(default_tracking_uri(art))
     exp = client.get_experiment_by_name("navload_rlpd")

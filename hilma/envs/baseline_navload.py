@@ -20,10 +20,9 @@ from tensordict import TensorDict
 
 from hilma.compile import spaces
 from hilma.envs import baseline_terms as bterms
-from hilma.envs import locomotion_terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig, columns
 from hilma.envs.frames import rotate_yaw, wrap_angle
-from hilma.envs.navload import LOAD, Episode, NavLoadDomain, NavLoadEnv, place_episode
+from hilma.envs.navload import LOAD, AttemptMeasures, Episode, NavLoadDomain, NavLoadEnv, place_episode
 from hilma.gait.bezier import pair_params_to_legs
 from hilma.gait.kinematics import foot_positions_base
 from hilma.sim.scene import LEG_CONTACT_SUFFIX
@@ -252,23 +251,11 @@ class BaselineNavLoadEnv(ControllerEnv):
             step_rows[k] = w * fn(state, **params)
             k += 1
         reward = loco + step_rows[len(self._terms):].sum(axis=0)
-        terminated = np.zeros(n, dtype=bool)
-        term_counts = {}
-        for name, params in self.cfg.task.terminations.items():
-            hit = locomotion_terms.TERMINATION_TERMS[name](state, **params)
-            term_counts[name] = float(hit.sum())
-            terminated |= hit
-        bad = bad | ~np.isfinite(reward)
-        reward[bad] = 0.0
+        terminated, term_counts = self._terminations(state)
+        bad = self._guard_nonfinite(reward, bad)
         step_rows[:, bad] = 0.0
         rows += step_rows
-        self.nan_resets += int(bad.sum())
-        time_out = self._episode_length >= self.max_episode_length
-        done = terminated | time_out | bad
-
-        self._push_history("proprio_history", self._proprio())
-        if self.hist:
-            self._push_history("action_history", a)
+        done, time_out = self._end_step(terminated, bad, a)
         amp_next = self.amp_state() if self.amp else None
         self.prev_dist = dist
         self.last_dq = self.dq.copy()
@@ -276,13 +263,7 @@ class BaselineNavLoadEnv(ControllerEnv):
         ids = np.nonzero(done)[0]
         episode = {}
         if len(ids):
-            dur = np.maximum(self._episode_length[ids] * self.dt, self.dt)
-            for name, row in self.episode_sums.items():
-                episode[f"Episode_Reward/{name}"] = torch.tensor(float(np.mean(row[ids] / dur)))
-                row[ids] = 0.0
-            for name, count in term_counts.items():
-                episode[f"Episode_Termination/{name}"] = torch.tensor(count / len(ids))
-            episode["Episode_Termination/time_out"] = torch.tensor(float(time_out[ids].mean()))
+            episode = self._episode_log(ids, time_out, term_counts)
             episode["Episode_NavLoad/final_load_goal_dist"] = torch.tensor(float(dist[ids].mean()))
             episode["Episode_NavLoad/success"] = torch.tensor(float((dist[ids] <= self.task.success_radius_m).mean()))
             self._reset(ids)
@@ -326,12 +307,7 @@ class BaselineProtocolEnv:
         self.rest_speed, self.rest_s = rest_speed_m_s, rest_s
         self.steps = np.zeros(n, dtype=np.int64)
         self.elapsed_s = np.zeros(n)
-        self.final_dist = np.zeros(n)
-        self.path_len = np.zeros(n)
-        self.rest_time = np.zeros(n)
-        self.entered = np.zeros(n, dtype=bool)
-        self.entry_time = np.full(n, np.nan)
-        self._last_load_xy = np.zeros((n, 2))
+        self.attempt = AttemptMeasures(n, success_radius_m, rest_speed_m_s, self.dt_ctrl)
         self.recorded_qpos: list[np.ndarray] | None = None
 
     def load_xy(self) -> np.ndarray:
@@ -351,26 +327,7 @@ class BaselineProtocolEnv:
     def _start(self, ids: np.ndarray) -> None:
         self.steps[ids] = 0
         self.elapsed_s[ids] = 0.0
-        self.final_dist[ids] = self.ctrl.load_goal_dist()[ids]
-        self.path_len[ids] = 0.0
-        self.rest_time[ids] = 0.0
-        self.entered[ids] = False
-        self.entry_time[ids] = np.nan
-        self._last_load_xy[ids] = self.load_xy()[ids]
-
-    def _track(self, live: np.ndarray) -> None:
-        """NavLoadEnv._track: the attempt's load measures, frozen once it has ended (a fall resets the robot)."""
-        xy = self.load_xy()
-        dist = np.linalg.norm(xy - self.ctrl.goal, axis=1)
-        moved = np.linalg.norm(xy - self._last_load_xy, axis=1)
-        still = self.ctrl.load_speed() < self.rest_speed
-        self.path_len = np.where(live, self.path_len + moved, self.path_len)
-        self.rest_time = np.where(live, np.where(still, self.rest_time + self.dt_ctrl, 0.0), self.rest_time)
-        self.final_dist = np.where(live, dist, self.final_dist)
-        newly = live & ~self.entered & (dist <= self.success_radius)
-        self.entry_time[newly] = self.elapsed_s[newly]
-        self.entered |= newly
-        self._last_load_xy = np.where(live[:, None], xy, self._last_load_xy)
+        self.attempt.start(ids, self.load_xy(), self.ctrl.load_goal_dist())
 
     def step(self, action: np.ndarray):
         obs, reward, done, extras = self.ctrl.step(torch.as_tensor(np.asarray(action), dtype=torch.float32))
@@ -380,15 +337,12 @@ class BaselineProtocolEnv:
         fell = done & ~extras["time_outs"].numpy().astype(bool)
         self.elapsed_s += self.dt_ctrl
         self.steps += 1
-        self._track(~fell)
+        self.attempt.track(~fell, self.load_xy(), self.ctrl.goal, self.ctrl.load_speed(), self.elapsed_s)
         dist = self.ctrl.load_goal_dist()
-        at_rest = self.rest_time >= self.rest_s
-        terminated = fell | (self.end_at_rest & self.entered & at_rest)
+        terminated = fell | (self.end_at_rest & self.attempt.entered & self.attempt.at_rest(self.rest_s))
         truncated = ~terminated & (self.steps >= self.max_steps)
         info = {"success": dist <= self.success_radius, "fell": fell, "elapsed_s": self.elapsed_s.copy(),
-                "load_goal_dist": dist, "final_dist": self.final_dist.copy(), "at_rest": at_rest,
-                "entered": self.entered.copy(), "entry_time_s": self.entry_time.copy(),
-                "path_len_m": self.path_len.copy(), "reward": reward.numpy()}
+                "load_goal_dist": dist, **self.attempt.info(self.rest_s), "reward": reward.numpy()}
         ended = terminated | truncated
         if ended.any():
             ids = np.nonzero(ended)[0]

@@ -400,33 +400,14 @@ class ControllerEnv(VecEnv):
         for row in weighted:  # one by one from zero, in the spec's order (sum() may add pairwise)
             reward += row
         self._episode_sum_rows += weighted
-        terminated = np.zeros(self.num_envs, dtype=bool)
-        term_counts = {}
-        for name, params in self.cfg.task.terminations.items():
-            hit = terms.TERMINATION_TERMS[name](state, **params)
-            term_counts[name] = float(hit.sum())
-            terminated |= hit
-        # Simulator instability: reset that env, count it, never crash training.
-        bad = bad | ~np.isfinite(reward)  # the sim flags non-finite states itself
-        reward[bad] = 0.0
-        self.nan_resets += int(bad.sum())
-        time_out = self._episode_length >= self.max_episode_length
-        done = terminated | time_out | bad
-
-        self._push_history("proprio_history", self._proprio())
-        if self.hist:
-            self._push_history("action_history", a)
+        terminated, term_counts = self._terminations(state)
+        bad = self._guard_nonfinite(reward, bad)
+        done, time_out = self._end_step(terminated, bad, a)
 
         ids = np.nonzero(done)[0]
         episode = {}
         if len(ids):
-            dur = np.maximum(self._episode_length[ids] * self.dt, self.dt)
-            for name in self.episode_sums:
-                episode[f"Episode_Reward/{name}"] = torch.tensor(float(np.mean(self.episode_sums[name][ids] / dur)))
-                self.episode_sums[name][ids] = 0.0
-            for name, count in term_counts.items():
-                episode[f"Episode_Termination/{name}"] = torch.tensor(count / len(ids))
-            episode["Episode_Termination/time_out"] = torch.tensor(float(time_out[ids].mean()))
+            episode = self._episode_log(ids, time_out, term_counts)
             self._reset(ids)
         if self._nan_resets_logged[0] != self.nan_resets:
             self._nan_resets_logged = (self.nan_resets, torch.tensor(float(self.nan_resets)))
@@ -436,6 +417,45 @@ class ControllerEnv(VecEnv):
         self.extras = {"time_outs": torch.from_numpy(time_out & ~terminated & ~bad), "log": episode}
         return (self._observations(), torch.from_numpy(reward.astype(np.float32)),
                 torch.from_numpy(done.astype(np.int64)), self.extras)
+
+    def _guard_nonfinite(self, reward: np.ndarray, bad: np.ndarray) -> np.ndarray:
+        """Simulator instability: such an env gets reward 0 and is reset and counted; training never crashes.
+        The sim flags non-finite states itself; a non-finite reward is flagged here. Returns the envs."""
+        bad = bad | ~np.isfinite(reward)
+        reward[bad] = 0.0
+        self.nan_resets += int(bad.sum())
+        return bad
+
+    def _end_step(self, terminated: np.ndarray, bad: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(done, time_out) of this step, with the observation histories pushed."""
+        time_out = self._episode_length >= self.max_episode_length
+        done = terminated | time_out | bad
+        self._push_history("proprio_history", self._proprio())
+        if self.hist:
+            self._push_history("action_history", a)
+        return done, time_out
+
+    def _terminations(self, state) -> tuple[np.ndarray, dict[str, float]]:
+        """Which envs a termination term ends (any of them), and how many each term ended (for the log)."""
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        counts: dict[str, float] = {}
+        for name, params in self.cfg.task.terminations.items():
+            hit = terms.TERMINATION_TERMS[name](state, **params)
+            counts[name] = float(hit.sum())
+            terminated |= hit
+        return terminated, counts
+
+    def _episode_log(self, ids: np.ndarray, time_out: np.ndarray, term_counts: dict[str, float]) -> dict:
+        """Per-term reward rates and termination shares of the episodes ending now (ids); their sums restart."""
+        episode = {}
+        dur = np.maximum(self._episode_length[ids] * self.dt, self.dt)
+        for name, row in self.episode_sums.items():
+            episode[f"Episode_Reward/{name}"] = torch.tensor(float(np.mean(row[ids] / dur)))
+            row[ids] = 0.0
+        for name, count in term_counts.items():
+            episode[f"Episode_Termination/{name}"] = torch.tensor(count / len(ids))
+        episode["Episode_Termination/time_out"] = torch.tensor(float(time_out[ids].mean()))
+        return episode
 
     # ------------------------------------------------------------------ checkpoints
 

@@ -89,6 +89,54 @@ class Episode:
     goal_xy: tuple[float, float]
 
 
+class AttemptMeasures:
+    """Per env, an attempt's load measures, updated every controller step and frozen once the attempt has ended
+    (a fall resets the robot within the step): the load's distance to the goal, its path length, its time at
+    rest, and whether and when it entered the success disc. Both NavLoad protocol envs (planner, baseline) keep
+    theirs here."""
+
+    def __init__(self, num_envs: int, success_radius_m: float, rest_speed_m_s: float, dt_s: float):
+        n = num_envs
+        self.success_radius, self.rest_speed, self.dt = success_radius_m, rest_speed_m_s, dt_s
+        self.final_dist = np.zeros(n)
+        self.path_len = np.zeros(n)
+        self.rest_time = np.zeros(n)
+        self.entered = np.zeros(n, dtype=bool)
+        self.entry_time = np.full(n, np.nan)
+        self.last_xy = np.zeros((n, 2))
+
+    def start(self, ids: np.ndarray, load_xy: np.ndarray, dist: np.ndarray) -> None:
+        self.final_dist[ids] = dist[ids]
+        self.path_len[ids] = 0.0
+        self.rest_time[ids] = 0.0
+        self.entered[ids] = False
+        self.entry_time[ids] = np.nan
+        self.last_xy[ids] = load_xy[ids]
+
+    def track(self, live: np.ndarray, load_xy: np.ndarray, goal: np.ndarray, speed: np.ndarray,
+              elapsed_s: np.ndarray) -> None:
+        """After a controller step: update the envs still in their attempt (`live`)."""
+        dist = np.linalg.norm(load_xy - goal, axis=1)
+        moved = np.linalg.norm(load_xy - self.last_xy, axis=1)
+        still = speed < self.rest_speed
+        self.path_len = np.where(live, self.path_len + moved, self.path_len)
+        self.rest_time = np.where(live, np.where(still, self.rest_time + self.dt, 0.0), self.rest_time)
+        self.final_dist = np.where(live, dist, self.final_dist)
+        newly = live & ~self.entered & (dist <= self.success_radius)
+        self.entry_time[newly] = elapsed_s[newly]
+        self.entered |= newly
+        self.last_xy = np.where(live[:, None], load_xy, self.last_xy)
+
+    def at_rest(self, rest_s: float) -> np.ndarray:
+        return self.rest_time >= rest_s
+
+    def info(self, rest_s: float) -> dict[str, np.ndarray]:
+        """The step info keys the protocol reads."""
+        return {"final_dist": self.final_dist.copy(), "at_rest": self.at_rest(rest_s),
+                "entered": self.entered.copy(), "entry_time_s": self.entry_time.copy(),
+                "path_len_m": self.path_len.copy()}
+
+
 def place_episode(qpos: np.ndarray, ep: Episode, load_qpos: int, load_height_m: float) -> None:
     """Write an episode's start into one env's qpos row: the robot's planar pose, the load upright on the floor."""
     x, y, yaw = ep.robot_xy_yaw
@@ -150,14 +198,7 @@ class NavLoadEnv:
         self.elapsed_s = np.zeros(n)
         self.prev_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
-        # Per episode, updated every controller step (frozen at a fall, whose step resets the robot): the load's
-        # distance to the goal, path length, time at rest, and whether / when it entered the success disc.
-        self.final_dist = np.zeros(n)
-        self.path_len = np.zeros(n)
-        self.rest_time = np.zeros(n)
-        self.entered = np.zeros(n, dtype=bool)
-        self.entry_time = np.full(n, np.nan)
-        self._last_load_xy = np.zeros((n, 2))
+        self.attempt = AttemptMeasures(n, self.success_radius, self.rest_speed, self.dt_ctrl)
         self.recorded_qpos: list[np.ndarray] | None = None  # set to [] to record env 0 at the controller rate
         self.reset()
 
@@ -205,30 +246,11 @@ class NavLoadEnv:
         self.steps[ids] = 0
         self.elapsed_s[ids] = 0.0
         self.prev_dist[ids] = self.load_goal_dist()[ids]
-        self.final_dist[ids] = self.prev_dist[ids]
-        self.path_len[ids] = 0.0
-        self.rest_time[ids] = 0.0
-        self.entered[ids] = False
-        self.entry_time[ids] = np.nan
-        self._last_load_xy[ids] = self.load_xy()[ids]
+        self.attempt.start(ids, self.load_xy(), self.prev_dist)
 
     def load_speed(self) -> np.ndarray:
         """Linear speed of the load's centre (m/s)."""
         return np.linalg.norm(self.ctrl.sim.qvel[:, self.load_dof:self.load_dof + 3], axis=1)
-
-    def _track(self, live: np.ndarray) -> None:
-        """After a controller step: update the episode's load measures of the envs still in their episode."""
-        xy = self.load_xy()
-        dist = np.linalg.norm(xy - self.goal, axis=1)
-        moved = np.linalg.norm(xy - self._last_load_xy, axis=1)
-        still = self.load_speed() < self.rest_speed
-        self.path_len = np.where(live, self.path_len + moved, self.path_len)
-        self.rest_time = np.where(live, np.where(still, self.rest_time + self.dt_ctrl, 0.0), self.rest_time)
-        self.final_dist = np.where(live, dist, self.final_dist)
-        newly = live & ~self.entered & (dist <= self.success_radius)
-        self.entry_time[newly] = self.elapsed_s[newly]
-        self.entered |= newly
-        self._last_load_xy = np.where(live[:, None], xy, self._last_load_xy)
 
     # ------------------------------------------------------------------ checkpoints
 
@@ -332,7 +354,7 @@ class NavLoadEnv:
             live = ~fell & ~(done & ~extras["time_outs"].numpy().astype(bool))
             fell |= done & ~extras["time_outs"].numpy().astype(bool)
             self.elapsed_s += self.dt_ctrl
-            self._track(live)
+            self.attempt.track(live, self.load_xy(), self.goal, self.load_speed(), self.elapsed_s)
             new_swing = (self.ctrl.is_swing & ~start_swing).any(axis=1)
             if k > 0 and new_swing.all():
                 break
@@ -348,14 +370,11 @@ class NavLoadEnv:
             reward += parts[name]
         reward[fell] = 0.0  # the controller reset these envs mid-step: the distances jumped
         success = terms.success(dist, self.success_radius)
-        at_rest = self.rest_time >= self.rest_s
-        terminated = fell | (self.end_at_rest & self.entered & at_rest)
+        terminated = fell | (self.end_at_rest & self.attempt.entered & self.attempt.at_rest(self.rest_s))
         truncated = ~terminated & ((self.steps >= self.max_planner_steps) | (success & self.task.end_on_success))
         self.prev_dist = dist.copy()  # _start() rewrites prev_dist of reset envs in place
         info = {"success": success, "fell": fell, "elapsed_s": self.elapsed_s.copy(), "reward_terms": parts,
-                "load_goal_dist": dist, "final_dist": self.final_dist.copy(), "at_rest": at_rest,
-                "entered": self.entered.copy(), "entry_time_s": self.entry_time.copy(),
-                "path_len_m": self.path_len.copy()}
+                "load_goal_dist": dist, **self.attempt.info(self.rest_s)}
         done = terminated | truncated
         final_obs = self.observe()
         info["final_obs"] = final_obs

@@ -15,11 +15,9 @@ from hilma.compile import spaces
 from hilma.envs.baseline_navload import make_baseline_env
 from hilma.errors import HilmaUserError
 from hilma.learn.amp import MOTIONS_FILE, amp_algorithm_cfg, cpg_reference_clips, load_motions, write_motions
-from hilma.learn.controller_policy import ACTOR_FILE
-from hilma.learn.export import export_actor
 from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import PROGRESS_FILE, learn_to_budget, resume
+from hilma.run.jobs.ppo_loop import train_and_export
 
 
 def sha256_file(path: Path) -> str:
@@ -119,20 +117,14 @@ def _train(ctx: JobContext, env) -> dict[str, Any]:
         runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.checkpoint_dir), device="cpu")
     total = budget.iterations or 1
     found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
-    progress_path = ctx.dir / PROGRESS_FILE
-    progress = resume(ctx, runner, found)
     samples_per_it = alg.num_steps_per_env * env.num_envs
-    stopped_by = learn_to_budget(ctx, runner, total, samples_per_it, progress, progress_path, budget.max_wall_s,
-                                 _train_stats, rsl_log)
-    it = runner.current_learning_iteration
-    actor = runner.alg.get_policy()
-    exported = export_actor(actor, ctx.dir / "policy", policy_contract(env, stage))
-    torch.save({"actor_state_dict": actor.state_dict()}, ctx.dir / ACTOR_FILE)
-    last = dict(runner.logger.writer.last) if runner.logger.writer is not None else {}
+    done = train_and_export(ctx, runner, found, total, samples_per_it, budget.max_wall_s, _train_stats, rsl_log,
+                            policy_contract(env, stage))
+    it, last, progress = done["iterations"], done["last"], done["progress"]
     success = last.get("Episode_NavLoad/success")
     return {
-        "iterations": it, "samples": it * samples_per_it, "train_wall_s": round(progress["wall_s"], 1),
-        "stopped_by": stopped_by, "method": alg.kind, "policy": {k: f"policy/{v}" for k, v in exported.items()},
+        **{k: done[k] for k in ("iterations", "samples", "train_wall_s", "stopped_by", "policy")},
+        "method": alg.kind,
         "train_metrics": {k: v for k, v in last.items()
                           if k.startswith(("Train/", "Episode_Reward/", "Episode_NavLoad/", "Loss/amp"))},
         "artifacts": ["policy"], "nan_resets": env.nan_resets,

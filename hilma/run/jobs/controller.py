@@ -13,11 +13,10 @@ from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.eval.controller import evaluate_controller, write_report
 from hilma.eval.policy_ref import policy_identity
 from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
-from hilma.learn.export import export_actor
 from hilma.errors import HilmaUserError
 from hilma.learn.ppo import HilmaOnPolicyRunner, latest_checkpoint, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import PROGRESS_FILE, learn_to_budget, resume
+from hilma.run.jobs.ppo_loop import train_and_export
 from hilma.spec.hashing import lineage_hash
 from hilma.spec.suite import TrackingSuite
 from hilma.store import CHECKPOINT_DIR, pretrained_dirs, read_job_spec
@@ -101,22 +100,15 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
     if found is None and continue_from_lineage(ctx, total):
         found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
-    progress_path = ctx.dir / PROGRESS_FILE
-    progress = resume(ctx, runner, found)
     samples_per_it = alg.num_steps_per_env * env.num_envs
-    stopped_by = learn_to_budget(ctx, runner, total, samples_per_it, progress, progress_path, budget.max_wall_s,
-                                 _train_stats, rsl_log)
-    it = runner.current_learning_iteration
-    actor = runner.alg.get_policy()
-    exported = export_actor(actor, ctx.dir / "policy", policy_contract(env, stage))
-    torch.save({"actor_state_dict": actor.state_dict()}, ctx.dir / ACTOR_FILE)
-    last = dict(runner.logger.writer.last) if runner.logger.writer is not None else {}
+    done = train_and_export(ctx, runner, found, total, samples_per_it, budget.max_wall_s, _train_stats, rsl_log,
+                            policy_contract(env, stage))
+    it, last = done["iterations"], done["last"]
     result: dict[str, Any] = {
-        "iterations": it, "samples": it * samples_per_it, "train_wall_s": round(progress["wall_s"], 1),
-        "stopped_by": stopped_by, "policy": {k: f"policy/{v}" for k, v in exported.items()},
+        **{k: done[k] for k in ("iterations", "samples", "train_wall_s", "stopped_by", "policy")},
         "train_metrics": {k: v for k, v in last.items() if k.startswith(("Train/", "Episode_Reward/"))},
         "artifacts": ["policy"], "nan_resets": env.nan_resets,
-        "continued_from": progress.get("continued_from"),
+        "continued_from": done["progress"].get("continued_from"),
     }
     env.sim.close()
     if stage.eval_suite:

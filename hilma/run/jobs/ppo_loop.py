@@ -8,6 +8,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
+import torch
+
 from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining
 from hilma.run.context import JobContext
 from hilma.storage import atomic_write_json, read_json
@@ -74,3 +76,26 @@ def learn_to_budget(ctx: JobContext, runner: HilmaOnPolicyRunner, total: int, sa
                 runner.current_learning_iteration += 1  # learn() leaves it at the last (0-based) iteration
     bar.close()
     return stopped_by
+
+
+def train_and_export(ctx: JobContext, runner: HilmaOnPolicyRunner, found: tuple[Path, dict] | None, total: int,
+                     samples_per_it: int, max_wall_s: float | None, stats_line: Callable[[dict, int], str],
+                     rsl_log: Path, contract: dict) -> dict:
+    """Resume (or start), train to the budget, export the actor (TorchScript, ONNX, `contract`) and its weights.
+    Returns what the job's result reports: iterations, samples, wall time, what stopped it, the exported files,
+    the last logged metrics, and the progress record."""
+    from hilma.learn.controller_policy import ACTOR_FILE
+    from hilma.learn.export import export_actor
+
+    progress_path = ctx.dir / PROGRESS_FILE
+    progress = resume(ctx, runner, found)
+    stopped_by = learn_to_budget(ctx, runner, total, samples_per_it, progress, progress_path, max_wall_s,
+                                 stats_line, rsl_log)
+    it = runner.current_learning_iteration
+    actor = runner.alg.get_policy()
+    exported = export_actor(actor, ctx.dir / "policy", contract)
+    torch.save({"actor_state_dict": actor.state_dict()}, ctx.dir / ACTOR_FILE)
+    last = dict(runner.logger.writer.last) if runner.logger.writer is not None else {}
+    return {"iterations": it, "samples": it * samples_per_it, "train_wall_s": round(progress["wall_s"], 1),
+            "stopped_by": stopped_by, "policy": {k: f"policy/{v}" for k, v in exported.items()},
+            "last": last, "progress": progress}
