@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, model_validator
 
 from hilma.spec.base import (Finite, NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Probability, Spec,
                               added_field, tagged_union)
 from hilma.spec.limits import (MAX_BATCH, MAX_ENSEMBLE, MAX_ENV_STEPS, MAX_STEPS_PER_ENV, MAX_UPDATES_PER_STEP,
                                EnvSteps, Hidden, Transitions)
-from hilma.spec.reward import RewardTerm, check_terms, merge_terms, term
+from hilma.spec.reward import RewardTerm, WithRewardTerms, term
 
 Activation = Literal["elu", "relu", "tanh", "selu", "gelu"]
 
@@ -136,7 +136,7 @@ class TowardLoadCommand(Spec):
                                               "clip(0.5 wrap(psi_des - psi), yaw-rate range).")
 
 
-class BaselinePPOSpec(PPOSpec):
+class BaselinePPOSpec(PPOSpec, WithRewardTerms):
     """What the three end-to-end baselines share: PPO at 50 Hz on joint targets, their own reward terms (per
     policy step, hilma.envs.baseline_terms) added to the task's, and the heuristic command.
 
@@ -146,20 +146,11 @@ class BaselinePPOSpec(PPOSpec):
 
     command: TowardLoadCommand = TowardLoadCommand()
 
-    @field_validator("rewards", mode="before", check_fields=False)
     @classmethod
-    def _merge_rewards(cls, v):
-        return merge_terms(cls.model_fields["rewards"].default_factory(), v)
-
-    @field_validator("rewards", check_fields=False)
-    @classmethod
-    def _check_rewards(cls, v):
+    def terms_module(cls):
         from hilma.registry import baseline_entry  # the registry imports spec models: resolve at call time
 
-        terms = baseline_entry(cls.model_fields["kind"].default).terms()
-        if terms is not None:
-            check_terms(v, terms.REWARD_TERMS)
-        return v
+        return baseline_entry(cls.model_fields["kind"].default).terms()
 
 
 # legged_gym's scales are per second (multiplied by dt = 0.02 s); these are per policy step (LG scale x 0.02).

@@ -5,7 +5,7 @@ from __future__ import annotations
 import inspect
 from typing import Any, Callable
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from hilma.errors import choices, did_you_mean
 from hilma.spec.base import Finite, Spec
@@ -61,3 +61,25 @@ def check_terms(terms: dict[str, Any], registry: dict[str, Callable[..., Any]], 
                             + "".join(did_you_mean(u, [p.name for p in sig]) for u in unknown))
     if problems:
         raise ValueError("; ".join(problems))
+
+
+class WithRewardTerms(Spec):
+    """A spec with `rewards:` that override its default terms one by one and name terms (with exactly their
+    parameters) of the terms module `terms_module()` returns (None: its env is not built yet)."""
+
+    @field_validator("rewards", mode="before", check_fields=False)
+    @classmethod
+    def _merge_rewards(cls, v):
+        return merge_terms(cls.model_fields["rewards"].default_factory(), v)
+
+    @field_validator("rewards", check_fields=False)
+    @classmethod
+    def _check_rewards(cls, v):
+        terms = cls.terms_module()
+        if terms is not None:
+            check_terms(v, terms.REWARD_TERMS)
+        return v
+
+    @classmethod
+    def terms_module(cls):
+        return None

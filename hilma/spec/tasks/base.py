@@ -2,28 +2,12 @@
 
 from __future__ import annotations
 
-from pydantic import field_validator
-
-from hilma.spec.base import Spec
-from hilma.spec.reward import check_terms, merge_terms
+from hilma.spec.reward import WithRewardTerms
 
 
-class TaskWithTerms(Spec):
+class TaskWithTerms(WithRewardTerms):
     """A task's `rewards:` override its default terms one by one, and name terms (with exactly their
     parameters) of the terms module its env computes them with (the task registry's entry for its kind)."""
-
-    @field_validator("rewards", mode="before", check_fields=False)
-    @classmethod
-    def _merge_rewards(cls, v):
-        return merge_terms(cls.model_fields["rewards"].default_factory(), v)
-
-    @field_validator("rewards", check_fields=False)
-    @classmethod
-    def _check_rewards(cls, v):
-        terms = cls.terms_module()
-        if terms is not None:
-            check_terms(v, terms.REWARD_TERMS)
-        return v
 
     @classmethod
     def terms_module(cls):
