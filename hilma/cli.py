@@ -162,7 +162,9 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt, sweeps: Optional[li
         force: bool = typer.Option(False, help="Rerun every job even if its hash has a result (from scratch; "
                                    "a previous result is kept as jobs/HASH.replaced-TIME)."),
         rerun: Optional[list[str]] = typer.Option(None, help="Rerun this job (repeatable) and all downstream, "
-                                                  "from scratch (previous results kept as with --force).")) -> None:
+                                                  "from scratch (previous results kept as with --force)."),
+        only: Optional[list[str]] = typer.Option(None, help="Run only this job or stage (repeatable) and the "
+                                                 "jobs it needs; the others are left for a later run.")) -> None:
     """Run an experiment: every job on Ray, logged to MLflow, cached by spec hash."""
     from hilma.spec.catalog import load_runner, locator, runner_path
 
@@ -176,6 +178,7 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt, sweeps: Optional[li
 
     try:
         results = run_graph(graph, artifacts, profile, tracking_uri, force=force, rerun=tuple(rerun or ()),
+                            only=tuple(only or ()),
                             spec_where=locator(spec, overrides or []),
                             runner_where=locator(runner_path(runner), default=f"runner {profile.name}"))
     except KeyboardInterrupt:

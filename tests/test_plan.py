@@ -57,3 +57,16 @@ def test_set_aside_keeps_every_replaced_folder(tmp_path, jobs):
     assert not store.job_dir(job.hash).exists()
     store.write_result(JobResult(status="running", hash=job.hash, job=job.name, kind=job.kind))
     assert store.set_aside(job.hash) is None  # a killed job keeps its checkpoints to resume from
+
+
+def test_plan_only_runs_the_named_job_and_what_it_needs(tmp_path, jobs, monkeypatch):
+    monkeypatch.setenv("HILMA_PRETRAINED_ROOT", str(tmp_path / "none"))
+    store = ArtifactStore(tmp_path)
+    cached, run, skipped = plan(jobs, store, only=("base_planner",))
+    assert _names(run) == ["controller", "base_planner"]
+    assert _names(skipped) == ["collect", "rlpd_planner", "evaluate"] and not cached
+    _complete(store, {j.name: j for j in jobs}["controller"])
+    cached, run, _ = plan(jobs, store, only=("collect",))
+    assert set(cached) == {"controller"} and _names(run) == ["base_planner", "collect"]
+    with pytest.raises(HilmaUserError, match="--only: no job named nope"):
+        plan(jobs, store, only=("nope",))

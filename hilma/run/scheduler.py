@@ -246,17 +246,24 @@ def _cause(exc: BaseException) -> BaseException:
     return getattr(exc, "cause", None) or exc
 
 
-def plan(jobs: list[Job], store: ArtifactStore, force: bool = False,
-         rerun: tuple[str, ...] = ()) -> tuple[dict[str, JobResult], list[Job], list[Job]]:
-    """(cached results, jobs to run, jobs skipped because only cached jobs need them).
-
-    `rerun` names jobs to run again even if cached, and with them everything downstream.
-    """
+def _named_jobs(option: str, wanted: tuple[str, ...], jobs: list[Job]) -> set[str]:
+    """The jobs `wanted` names (a job, or a stage: its every sweep point); an unknown name is a user error."""
     names = [j.name for j in jobs]
-    unknown = [r for r in rerun if r not in names and r not in {j.stage_name for j in jobs}]
+    unknown = [r for r in wanted if r not in names and r not in {j.stage_name for j in jobs}]
     if unknown:
-        raise HilmaUserError(f"--rerun: no job named {', '.join(unknown)}" + choices(unknown[0], names, "jobs"))
-    again = {j.name for j in jobs if j.name in rerun or j.stage_name in rerun}  # a stage: its every sweep point
+        raise HilmaUserError(f"{option}: no job named {', '.join(unknown)}" + choices(unknown[0], names, "jobs"))
+    return {j.name for j in jobs if j.name in wanted or j.stage_name in wanted}
+
+
+def plan(jobs: list[Job], store: ArtifactStore, force: bool = False, rerun: tuple[str, ...] = (),
+         only: tuple[str, ...] = ()) -> tuple[dict[str, JobResult], list[Job], list[Job]]:
+    """(cached results, jobs to run, jobs skipped: only cached jobs, or jobs `only` leaves out, need them).
+
+    `rerun` names jobs to run again even if cached, and with them everything downstream. `only` names the
+    jobs wanted (with what they need); by default every job that ends the graph is wanted.
+    """
+    again = _named_jobs("--rerun", rerun, jobs)
+    targets = _named_jobs("--only", only, jobs) if only else None
     for j in jobs:
         if any(n in again for n in j.needs):
             again.add(j.name)
@@ -268,7 +275,10 @@ def plan(jobs: list[Job], store: ArtifactStore, force: bool = False,
     must_run: set[str] = set()
     for j in reversed(jobs):
         dependents = [d for d in jobs if j.name in d.needs]
-        wanted = not dependents or any(d.name in must_run for d in dependents)
+        if targets is not None:
+            wanted = j.name in targets or any(d.name in must_run for d in dependents)
+        else:
+            wanted = not dependents or any(d.name in must_run for d in dependents)
         if wanted and j.name not in cached:
             must_run.add(j.name)
     to_run = [j for j in jobs if j.name in must_run]
@@ -301,7 +311,7 @@ def _check_fits(to_run: list[Job], jobs: list[Job], runner: RunnerSpec, experime
 
 def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri: str | None = None,
               force: bool = False, rerun: tuple[str, ...] = (), log=print, spec_where: Where | None = None,
-              runner_where: Where | None = None) -> dict[str, JobResult]:
+              runner_where: Where | None = None, only: tuple[str, ...] = ()) -> dict[str, JobResult]:
     """Run every job of `graph` not already completed (by hash), in dependency order, on Ray.
     spec_where / runner_where: field path -> "FILE:LINE" of the experiment / runner profile, for error lines."""
     store = ArtifactStore(artifacts)
@@ -309,7 +319,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
     artifacts.mkdir(parents=True, exist_ok=True)
     jobs = graph.topological()
     _set_aside_unreadable_results(jobs, store, log)
-    cached, to_run, skipped = plan(jobs, store, force, rerun)
+    cached, to_run, skipped = plan(jobs, store, force, rerun, only)
     check_buildable(to_run)
     if to_run:
         _check_fits(to_run, jobs, runner, graph.experiment, spec_where, runner_where)
@@ -421,7 +431,7 @@ def _run_jobs(graph: JobGraph, jobs: list[Job], store: ArtifactStore, root: str,
         if cached_run_ids:
             parent.set_tags({"hilma.cached_runs": ", ".join(f"{k}={v}" for k, v in cached_run_ids.items())})
         for job in skipped:
-            log(f"[skip] {job.name}: only needed by cached jobs")
+            log(f"[skip] {job.name}: not needed by the jobs asked for")
         for job in to_run:  # --rerun / --force of a completed job: keep its old folder, start afresh
             holder = Lease.for_job(store.job_dir(job.hash)).holder()
             if holder is not None and holder.alive() and store.result(job.hash) is not None:
