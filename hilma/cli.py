@@ -369,6 +369,16 @@ def bench_planner(seconds: float = 10.0, num_envs: int = 16, as_json: bool = typ
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 
+@bench_app.command("depth")
+def bench_depth(seconds: float = typer.Option(3.0, min=0.01), stones: int = typer.Option(20, min=0, max=1000),
+                as_json: bool = typer.Option(False, "--json")) -> None:
+    """StepOStone's depth frame: ray casting (mj_multiRay) against offscreen rendering, ms per frame."""
+    from hilma.eval.bench import bench_depth as run
+
+    out = run(seconds=seconds, num_stones=stones)
+    typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+
+
 def main() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:

@@ -394,3 +394,57 @@ def bench_planner(seconds: float = 10.0, num_envs: int = 16, torch_threads: int 
             "pipelined_over_serial": pipelined / serial,
             "torch_threads": torch_threads, "machine": machine_info(), "peak_rss_mb": peak_rss_mb(), "date": _now(),
             "mujoco": mujoco.__version__, "torch": torch.__version__}
+
+
+def _stone_course(num: int, seed: int = 0):
+    """Stones as StepOStone scatters them (0.03-0.05 m wide, 0.05-0.10 m tall) ahead of a standing Go1."""
+    from hilma.sim.scene import SceneObject
+
+    rng = np.random.default_rng(seed)
+    return [SceneObject(name=f"stone{k}", shape="box", free=False,
+                        size=(rng.uniform(0.015, 0.025), rng.uniform(0.1, 0.25), h / 2),  # across the path
+                        pos=(rng.uniform(0.3, 2.5), rng.uniform(-0.6, 0.6), h / 2))
+            for k, h in enumerate(rng.uniform(0.05, 0.10, num))]
+
+
+def bench_depth(seconds: float = 3.0, num_stones: int = 20) -> dict[str, Any]:
+    """Cost of one depth frame of StepOStone's camera: ray casting (one mj_multiRay) against rendering a depth
+    buffer of the same size offscreen (MuJoCo Renderer; needs MUJOCO_GL=egl or osmesa), same scene and state."""
+    from hilma.sim.depth import DepthCamera
+    from hilma.sim.scene import build_scene
+    from hilma.spec.sensors import DepthCameraSpec
+
+    spec = controller_spec()
+    model = build_scene(spec.robot, spec.sim, _stone_course(num_stones))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_kinematics(model, data)
+    cam_spec = DepthCameraSpec()
+    camera = DepthCamera(model, cam_spec)
+    frames, elapsed = _timed_calls(lambda _: camera.image(data), seconds)
+    out: dict[str, Any] = {"image": f"{cam_spec.width}x{cam_spec.height}", "stones": num_stones,
+                           "raycast_ms_per_frame": round(1e3 * elapsed / frames, 3),
+                           "raycast_frames_per_s": round(frames / elapsed, 1)}
+    try:
+        renderer = mujoco.Renderer(model, cam_spec.height, cam_spec.width)
+    except Exception as exc:
+        out["render"] = f"unavailable ({type(exc).__name__}); set MUJOCO_GL=egl"
+    else:
+        renderer.enable_depth_rendering()
+        scene_cam = mujoco.MjvCamera()
+        scene_cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        origin, rot = camera.pose(data)
+        scene_cam.lookat[:] = origin + rot @ np.array([0.0, 0.0, -1.0])
+        scene_cam.distance = 1.0
+
+        def render(_):
+            renderer.update_scene(data, camera=scene_cam)
+            return renderer.render()
+
+        rendered, r_elapsed = _timed_calls(render, seconds)
+        renderer.close()
+        out.update(render_ms_per_frame=round(1e3 * r_elapsed / rendered, 3),
+                   render_frames_per_s=round(rendered / r_elapsed, 1),
+                   render_over_raycast=round((r_elapsed / rendered) / (elapsed / frames), 1))
+    out.update(machine=machine_info(), date=_now())
+    return out
