@@ -19,13 +19,25 @@ class StepOStoneTask(TaskWithTerms):
     stone_width_m: Range = rng(0.03, 0.05)
     stone_height_m: Range = rng(0.05, 0.10)
     stone_length_m: Range = rng(0.2, 0.5)
-    num_stones: PositiveInt = Field(default=20, le=1_000)  # bodies in one MuJoCo scene
-    course_length_m: PositiveFloat = 5.0
+    num_stones: PositiveInt = Field(default=24, le=1_000, description="Static stone geoms in each env's scene.")
+    first_stone_m: PositiveFloat = Field(default=0.6, description="Course start to the first stone, along the "
+                                         "robot's heading (the robot starts beside no stone).")
+    stone_spacing_m: Range = Field(default=rng(0.22, 0.32), description="[choice] Gap between successive stones "
+                                   "along the course: 24 stones over ~6 m, so a 20 s trial at 0.4 m/s meets >= 20 "
+                                   "(the paper's trials passed 19-22).")
+    lateral_offset_m: Range = Field(default=rng(-0.1, 0.1), description="Stone centre off the course's line: the "
+                                    "shortest stone (0.2 m) still lies under the trunk (0.19 m wide with its legs).")
+    yaw_jitter_deg: NonNegFloat = Field(default=15.0, le=90, description="Stones lie across the course, turned by "
+                                        "up to this much either way.")
+    course_length_m: PositiveFloat = 8.0
     forward_speed_m_s: NonNegFloat = 0.4
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "no_leg_contact": term(0.7),  # 0 if any leg/calf touches a stone, else 1
             "no_stepping": term(0.3),  # 0 if any foot steps on a stone, else 1
+            # [choice] Progress along the course at the commanded speed (1 when walked): the paper's two terms
+            # alone pay a robot that stands still.
+            "progress": term(1.0),
         }
     )
 
