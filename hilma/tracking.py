@@ -491,16 +491,41 @@ def delete_metrics_after(tracking_uri: str, run_id: str, step: int | None, time_
     return deleted
 
 
+# Every NavLoad training job's training-sim success, with the environment samples used so far beside it at the same
+# step: a chart of TRAIN_SUCCESS_CURVE against the metric SAMPLES_KEY lines methods up by sample cost (Table I).
+TRAIN_SUCCESS_CURVE = "train_success_rate"
+SAMPLES_KEY = "samples"
+
+
 class MlflowLogWriter(LogWriter):
     """rsl-rl-lib LogWriter that sends scalars to an MLflow run (no tensorboard)."""
 
     def __init__(self, log_dir: str | None = None, tracking_uri: str = "", run_id: str = "",
-                 time_offset_s: float = 0.0, **_: Any):
+                 time_offset_s: float = 0.0, curves: dict[str, str] | None = None, samples_per_it: int = 0,
+                 **_: Any):
         self.log_dir = log_dir
         self.run = Run(tracking_uri, run_id) if run_id else None
         self.last: dict[str, float] = {}
         # rsl-rl counts its time axis from 0 in each process: a resumed job's goes on from the checkpoint's
         self.time_offset_s = float(time_offset_s)
+        # {rsl-rl tag: key}: the tag again under a name every method shares, with SAMPLES_KEY beside it
+        # (TRAIN_SUCCESS_CURVE); a run that lacks them for points logged before (an older writer) gets them.
+        self.curves, self.samples_per_it = dict(curves or {}), int(samples_per_it)
+        if self.run is not None and self.curves:
+            self._fill_curves()
+
+    def _fill_curves(self) -> None:
+        self.run._truncate()  # a resumed run first drops what its killed attempt logged past the checkpoint
+        for tag, key in self.curves.items():
+            have = {m.step for m in self.run.client.get_metric_history(self.run.run_id, key)}
+            for m in self.run.client.get_metric_history(self.run.run_id, tag):
+                if m.step not in have:
+                    self._curve_point(key, m.value, m.step)
+        self.run.flush()
+
+    def _curve_point(self, key: str, value: float, step: int) -> None:
+        self.run.metric(key, value, step)
+        self.run.metric(SAMPLES_KEY, float(step * self.samples_per_it), step)
 
     def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
         value = float(scalar_value)
@@ -509,6 +534,8 @@ class MlflowLogWriter(LogWriter):
             if tag.endswith(TIME_AXIS_SUFFIX):
                 global_step = int(global_step + self.time_offset_s)
             self.run.metric(tag, value, global_step)
+            if tag in self.curves:
+                self._curve_point(self.curves[tag], value, int(global_step))
 
     def flush(self) -> None:
         if self.run is not None:

@@ -18,6 +18,9 @@ from hilma.learn.amp import MOTIONS_FILE, amp_algorithm_cfg, cpg_reference_clips
 from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
 from hilma.run.jobs.ppo_loop import train_and_export
+from hilma.tracking import TRAIN_SUCCESS_CURVE
+
+SUCCESS_TAG = "Episode_NavLoad/success"  # the share of a PPO iteration's ended episodes with the load in the disc
 
 
 def sha256_file(path: Path) -> str:
@@ -62,6 +65,7 @@ def baseline_train_config(ctx: JobContext, env) -> dict[str, Any]:
     cfg = train_config(alg, budget.checkpoint_every, stage.observation.privileged_critic,
                        tracking_uri=ctx.run.tracking_uri if ctx.run else "",
                        run_id=ctx.run.run_id if ctx.run else "", seed=ctx.seed)
+    cfg["logger"].update(curves={SUCCESS_TAG: TRAIN_SUCCESS_CURVE}, samples_per_it=alg.num_steps_per_env * env.num_envs)
     if alg.kind == "amp":
         motions = ctx.inputs[stage.motion_dataset]
         path = motions.path / MOTIONS_FILE
@@ -96,7 +100,7 @@ def _train_stats(last: dict, iterations: int) -> str:
     return (f"reward {last.get('Train/mean_reward', float('nan')):.2f}  "
             f"ep_len {last.get('Train/mean_episode_length', float('nan')):.0f}  "
             f"load-goal {last.get('Episode_NavLoad/final_load_goal_dist', float('nan')):.2f} m  "
-            f"success {last.get('Episode_NavLoad/success', float('nan')):.2f}")
+            f"success {last.get(SUCCESS_TAG, float('nan')):.2f}")
 
 
 def run_baseline_job(ctx: JobContext) -> dict[str, Any]:
@@ -121,7 +125,7 @@ def _train(ctx: JobContext, env) -> dict[str, Any]:
     done = train_and_export(ctx, runner, found, total, samples_per_it, budget.max_wall_s, _train_stats, rsl_log,
                             policy_contract(env, stage))
     it, last, progress = done["iterations"], done["last"], done["progress"]
-    success = last.get("Episode_NavLoad/success")
+    success = last.get(SUCCESS_TAG)
     return {
         **{k: done[k] for k in ("iterations", "samples", "train_wall_s", "stopped_by", "policy")},
         "method": alg.kind,

@@ -26,6 +26,7 @@ from hilma.run.context import JobContext
 from hilma.spec.experiment import TRAIN_DOMAIN
 from hilma.spec.suite import NavLoadSuite
 from hilma.store import read_job_spec
+from hilma.tracking import SAMPLES_KEY, TRAIN_SUCCESS_CURVE
 from hilma.storage import (NO_ENV_STATE, array_state, atomic_torch_save, atomic_write_bytes, atomic_write_json,
                            load_checkpoint, load_latest_checkpoint, rng_state, set_rng_state, state_array)
 
@@ -143,6 +144,7 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
         rng = np.random.default_rng(ctx.seed + step)
         losses = {}
     t0, last_log = time.time(), time.time()
+    logged = (stats["episodes"], stats["successes"])  # at the last metrics (= the checkpoint resumed from)
     bar = ctx.progress(total, "planner steps", start=step, what="training")
     while step < total:
         if step < alg.warmup_steps:
@@ -174,6 +176,11 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
                        "planner/episodes": stats["episodes"],
                        "planner/success_rate": stats["successes"] / max(stats["episodes"], 1),
                        **{f"planner/{k}": v for k, v in losses.items()}}
+            ended = stats["episodes"] - logged[0]
+            if ended:  # the episodes that ended since the last point, as the baselines' PPO curve counts them
+                metrics.update({TRAIN_SUCCESS_CURVE: (stats["successes"] - logged[1]) / ended,
+                                SAMPLES_KEY: step * env.num_envs})
+            logged = (stats["episodes"], stats["successes"])
             ctx.metrics(metrics, step)
             save_checkpoint()
         if time.time() - last_log > 30 or step == total:
