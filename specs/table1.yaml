@@ -46,5 +46,8 @@ stages:
   - name: table1
     kind: evaluate
     policies: [base_planner, reward_shaping, amp, motion_tracking]
-    # Table I's 8 attempts (gazebo-like), the same physics with 24 attempts, and the training sim.
+    # Table I's 8 attempts (gazebo-like), the same physics with 24 attempts, and the training sim with
+    # gazebo-like-24's protocol (24 attempts, 6 per goal direction): the training-sim success every method must
+    # reach (the paper trains each "until it converges and achieves comparable success rates").
     domains: [train, gazebo-like, gazebo-like-24]
+    train_protocol: gazebo-like-24

@@ -84,3 +84,14 @@ def test_a_code_version_bump_misses_the_cache_of_that_kind_and_downstream(monkey
     after = {j.name: j.hash for j in compile_experiment(exp, suites).jobs}
     assert [n for n in before if before[n] != after[n]] == ["collect", "rlpd_planner", "evaluate"]
     assert compile_experiment(exp, suites).job("collect").spec.dump()["code_version"] == 2
+
+
+def test_train_protocol_brings_its_suite_into_the_evaluate_job_only_when_set():
+    exp, suites = load_experiment(SPECS / "table1.yaml")
+    table1 = compile_experiment(exp, suites).job("table1")
+    assert table1.spec.stage.train_protocol == "gazebo-like-24" and "gazebo-like-24" in table1.spec.suites
+    plain = exp.model_copy(update={"stages": tuple(
+        s.model_copy(update={"train_protocol": None}) if s.name == "table1" else s for s in exp.stages)})
+    unset = compile_experiment(plain, suites).job("table1")
+    assert unset.hash != table1.hash
+    assert "train_protocol" not in json.dumps(unset.spec.stage.model_dump(mode="json"))  # old hashes unchanged

@@ -188,6 +188,9 @@ class EvaluateStage(StageBase):
     policies: tuple[str, ...] = Field(min_length=1, description="Stage names whose policies are evaluated.")
     domains: tuple[str, ...] = Field(default=(TRAIN_DOMAIN,), min_length=1)
     episodes: NonNegInt | None = Field(default=None, le=MAX_EPISODES, description="None = the suite's protocol.")
+    train_protocol: str | None = added_field(
+        None, description="The suite whose protocol (attempts, goals, timeout, radii) the training sim ('train' in "
+        "domains) is evaluated with, in the training sim's own physics; None = the first NavLoad suite used.")
 
 
 Stage = tagged_union(StandStage, ControllerStage, PlannerStage, CollectStage, MotionDatasetStage, BaselineStage,
@@ -285,6 +288,6 @@ def referenced_suites(exp: Experiment) -> list[str]:
         if s.kind in ("train_planner", "collect"):
             candidates.append(s.domain)
         if s.kind == "evaluate":
-            candidates += list(s.domains)
+            candidates += list(s.domains) + ([s.train_protocol] if s.train_protocol else [])
         names += [c for c in candidates if c != TRAIN_DOMAIN and c not in names]
     return names

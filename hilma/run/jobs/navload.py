@@ -305,9 +305,15 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
 
 def _protocol_suite(ctx: JobContext, domain: str) -> tuple[NavLoadSuite, str]:
     """(suite, the name of the suite whose protocol it is): a suite domain uses its own protocol; the training sim
-    uses the first navload suite's protocol (or the default one's)."""
+    uses the stage's train_protocol suite's, else the first navload suite's (or the default one's)."""
     if domain != TRAIN_DOMAIN:
         return ctx.spec.suite(domain), domain
+    if ctx.stage.train_protocol:
+        suite = ctx.spec.suite(ctx.stage.train_protocol)
+        if suite.kind != "navload":
+            raise HilmaUserError(f"stages.{ctx.stage.name}.train_protocol: {suite.name} is a {suite.kind} suite, not "
+                                 "a NavLoad one")
+        return suite.model_copy(update={"name": TRAIN_DOMAIN}), suite.name
     for suite in ctx.spec.suites.values():
         if suite.kind == "navload":
             return suite.model_copy(update={"name": TRAIN_DOMAIN}), suite.name
