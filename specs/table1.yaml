@@ -21,15 +21,18 @@ stages:
     # 400 clips x 2 s at 50 Hz: 40,000 expert transitions, commands uniform over the gait's ranges.
     clips: 400
     clip_s: 2.0
-  # Budgets: at least the samples HiLMa-Res spent (controller 256 x 24 x 5,000 = 30.7M + base planner 448k
-  # transitions = 31.2M): 256 envs x 24 steps x 5,100 iterations = 31.3M samples each.
+  # Budgets: at least what HiLMa-Res spent, in samples (controller 256 x 24 x 5,000 = 30.7M + base planner 448k
+  # transitions = 31.2M) and in wall time on this machine (controller 4,718 s + base planner 1,489 s = 6,207 s).
+  # Reward Shaping and Motion Tracking step ~9,300 samples/s on a quiet 2-core machine, so 6,207 s is ~58M
+  # samples: 256 envs x 24 steps x 10,000 iterations = 61.4M samples (~1.8 h). AMP's discriminator makes it ~5x
+  # slower per sample: 5,100 iterations (31.3M samples) already take ~7.8 h.
   # The task is the base planner's (20 s episodes, near_goal), so every method is rewarded for the same thing.
   - name: reward_shaping
     kind: train_baseline
     task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
            rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
     algorithm: {kind: reward_shaping}
-    budget: {num_envs: 256, iterations: 5100, checkpoint_every: 50}
+    budget: {num_envs: 256, iterations: 10000, checkpoint_every: 50}
   - name: amp
     kind: train_baseline
     task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
@@ -42,7 +45,7 @@ stages:
     task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
            rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
     algorithm: {kind: motion_tracking, command_source: toward_load}
-    budget: {num_envs: 256, iterations: 5100, checkpoint_every: 50}
+    budget: {num_envs: 256, iterations: 10000, checkpoint_every: 50}
   - name: table1
     kind: evaluate
     policies: [base_planner, reward_shaping, amp, motion_tracking]
