@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import mujoco
 import numpy as np
@@ -13,6 +13,9 @@ from hilma.storage import array_state, rng_state, set_rng_state, state_array
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, act, history, plugin state
 CTRL = mujoco.mjtState.mjSTATE_CTRL.value
+XFRC = mujoco.mjtState.mjSTATE_XFRC_APPLIED.value
+# (qvel (N, nv), xfrc (N, nbody, 6)) -> None: writes the xfrc_applied of the next physics step (see set_substep_force)
+SubstepForce = Callable[[np.ndarray, np.ndarray], None]
 FLOOR_GEOM = "floor"
 MAX_QVEL = 1.0e3  # |qvel| above this (rad/s or m/s) = diverged
 # The model fields set_model_params writes (mj_setConst derives the rest from them).
@@ -151,6 +154,9 @@ class BatchedSim:
         self._sensordata = np.zeros((n, self.nsensordata))
         self._ctrl = np.zeros((n, self.nu))
         self._step_controls = np.zeros((n, 1, self.nu))
+        self.nbody = m0.nbody
+        self._substep_force: SubstepForce | None = None
+        self._ctrl_xfrc: np.ndarray | None = None  # (N, 1, nu + 6 nbody): one physics step's ctrl and xfrc_applied
         self.latency_steps = np.zeros(n, dtype=np.int64)  # per env, see set_latency
         self._has_latency = False
         self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -257,20 +263,53 @@ class BatchedSim:
             late = np.arange(nsub)[None, :] < latency[:, None]  # (N, nsub): the previous ctrl still acts
             cbuf[late] = np.broadcast_to(self._ctrl[:, None, :], cbuf.shape)[late]
         self._ctrl[:] = ctrl
-        return self._advance(cbuf, sbuf, dbuf)
+        if self._substep_force is None:
+            return self._advance(cbuf, sbuf, dbuf)
+        # The force depends on the state each physics step starts from: one rollout call per physics step.
+        _, sbuf1, dbuf1 = self._buffers_for(1)
+        for k in range(nsub):
+            self._advance(cbuf[:, k:k + 1], sbuf1, dbuf1)
+        self._step_controls = cbuf
+        return self.bad
+
+    # ------------------------------------------------------------------ external forces
+    def set_substep_force(self, force: SubstepForce | None) -> None:
+        """A force applied at every physics step: before each one, `force(qvel, xfrc)` writes into `xfrc`
+        (N, nbody, 6; zeroed first) the xfrc_applied of every env (world-frame force, then torque, at each body's
+        centre of mass) from the velocities (N, nv) that step starts from. step() then makes one rollout call
+        per physics step instead of one per step(). None: no external force."""
+        self._substep_force = force
+        self._ctrl_xfrc = None if force is None else np.zeros((self.num_envs, 1, self.nu + 6 * self.nbody))
+
+    def substep_forces(self) -> np.ndarray | None:
+        """(N, nbody, 6) the xfrc_applied the next physics step applies (None without a substep force)."""
+        if self._substep_force is None:
+            return None
+        xfrc = self._ctrl_xfrc[:, 0, self.nu:].reshape(self.num_envs, self.nbody, 6)
+        xfrc[...] = 0.0
+        self._substep_force(self.qvel, xfrc)
+        return xfrc
 
     def _advance(self, cbuf: np.ndarray, sbuf: np.ndarray, dbuf: np.ndarray) -> np.ndarray:
-        """Roll every env through the controls cbuf (N, nsub, nu) into sbuf/dbuf; update state and `bad`."""
+        """Roll every env through the controls cbuf (N, nsub, nu) into sbuf/dbuf; update state and `bad`.
+        With a substep force, cbuf is one physics step and the force joins it as xfrc_applied."""
         nsub = cbuf.shape[1]
         self._step_controls = cbuf
+        controls, spec = cbuf, CTRL
+        if self._substep_force is not None:
+            if nsub != 1:
+                raise ValueError("a substep force is applied one physics step at a time")
+            self.substep_forces()
+            self._ctrl_xfrc[:, :, :self.nu] = cbuf
+            controls, spec = self._ctrl_xfrc, CTRL | XFRC
         init = self._state
         was_bad = self._bad_rows(init)
         if was_bad.any():
             init = init.copy()
             init[was_bad] = self._safe_state
         self._rollout.rollout(
-            self.models, self._thread_data, init, cbuf,
-            control_spec=CTRL, skip_checks=True, nstep=nsub,
+            self.models, self._thread_data, init, controls,
+            control_spec=spec, skip_checks=True, nstep=nsub,
             initial_warmstart=None, state=sbuf, sensordata=dbuf, chunk_size=self.chunk_size,
         )
         keep = ~was_bad
@@ -459,8 +498,37 @@ class BatchedSim:
         if self._root_dof is None:
             raise ValueError("the model has no free-floating base body of that name")
         ids = _as_ids(env_ids, self.num_envs)
-        dv = np.broadcast_to(np.asarray(dv, dtype=np.float64), (ids.size, 3))
-        cols = 1 + self.nq + self._root_dof + np.arange(3)
+        self.add_qvel_columns(ids, self._root_dof, np.broadcast_to(np.asarray(dv, dtype=np.float64), (ids.size, 3)))
+
+    def set_body_mass(self, env_ids, body: int, mass_kg) -> None:
+        """Set the mass of `body` in env_ids' models (scalar or (k,)), its inertia scaled with it from the nominal
+        (same shape, uniform density); mj_setConst then refreshes the derived constants. Needs per-env models."""
+        if not self.per_env_models:
+            raise RuntimeError("set_body_mass needs per-env models (BatchedSim(per_env_models=True))")
+        ids = _as_ids(env_ids, self.num_envs)
+        mass = _per_env(mass_kg, ids.size, "mass_kg")[:, 0]
+        if (mass <= 0).any():
+            raise ValueError(f"body masses must be > 0, got {mass[mass <= 0]}")
+        nom = self._nominal
+        for j, i in enumerate(ids):
+            m = self.models[i]
+            m.body_mass[body] = mass[j]
+            m.body_inertia[body] = nom["body_inertia"][i, body] * (mass[j] / nom["body_mass"][i, body])
+            mujoco.mj_setConst(m, self._scratch)
+
+    def set_qpos_columns(self, env_ids, start: int, values: np.ndarray) -> None:
+        """Overwrite qpos[start:start + m] of env_ids with values (k, m) between steps (a body placed anew: the
+        next step starts from it; sensordata keeps its last values until then)."""
+        ids = _as_ids(env_ids, self.num_envs)
+        values = np.asarray(values, dtype=np.float64).reshape(ids.size, -1)
+        cols = 1 + start + np.arange(values.shape[1])
+        self._state[np.ix_(ids, cols)] = values
+
+    def add_qvel_columns(self, env_ids, start: int, dv: np.ndarray) -> None:
+        """Add dv (k, m) to qvel[start:start + m] of env_ids between steps (a kick)."""
+        ids = _as_ids(env_ids, self.num_envs)
+        dv = np.asarray(dv, dtype=np.float64).reshape(ids.size, -1)
+        cols = 1 + self.nq + start + np.arange(dv.shape[1])
         self._state[np.ix_(ids, cols)] += dv
 
     def close(self) -> None:

@@ -74,6 +74,7 @@ class ExplicitPDSim(BatchedSim):
         """One physics step of every env with mj_step on its own MjData: the solver starts from the
         acceleration of that env's previous step, as in plain MuJoCo. Same outputs as `_advance`."""
         was_bad = self._bad_rows(self._state)
+        xfrc = self.substep_forces()  # None without a substep force (each MjData's xfrc_applied stays zero)
         for i, d in enumerate(self._env_data):
             if was_bad[i]:
                 self._sensordata[i] = np.nan  # not simulated until reset, as in `_advance`
@@ -81,6 +82,8 @@ class ExplicitPDSim(BatchedSim):
             m = self.models[i]
             mujoco.mj_setState(m, d, self._state[i], FULL)  # FULLPHYSICS leaves qacc_warmstart as it was
             d.ctrl[:] = torque[i]
+            if xfrc is not None:
+                d.xfrc_applied[:] = xfrc[i]
             mujoco.mj_step(m, d)
             mujoco.mj_getState(m, d, self._state[i], FULL)
             self._sensordata[i] = d.sensordata
