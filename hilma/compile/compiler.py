@@ -28,6 +28,11 @@ def smoke_experiment(exp: Experiment) -> Experiment:
                                             "checkpoint_every": 1, "max_wall_s": None, "eval_episodes": 1})
             alg = s.algorithm.model_copy(update={"num_steps_per_env": 8, "num_mini_batches": 2})
             s = s.model_copy(update={"budget": b, "algorithm": alg})
+        elif s.kind == "train_planner" and s.algorithm.kind == "ppo":  # on-policy: a few iterations, as a controller
+            b = s.budget.model_copy(update={"num_envs": min(s.budget.num_envs, 4), "iterations": 2,
+                                            "checkpoint_every": 1, "max_wall_s": None, "eval_episodes": 1})
+            alg = s.algorithm.model_copy(update={"num_steps_per_env": 8, "num_mini_batches": 2})
+            s = s.model_copy(update={"budget": b, "algorithm": alg})
         elif s.kind == "train_planner":
             steps = 48
             b = s.budget.model_copy(update={"num_envs": 1, "env_steps": steps, "checkpoint_every": 16,
@@ -35,8 +40,6 @@ def smoke_experiment(exp: Experiment) -> Experiment:
             upd: dict[str, Any] = {"warmup_steps": 16, "batch_size": 16, "utd_ratio": 2, "buffer_size": 1000}
             if s.algorithm.kind == "rlpd":
                 upd["online_steps"] = steps
-            if s.algorithm.kind == "ppo":
-                upd = {"num_steps_per_env": 8, "num_mini_batches": 2}
             s = s.model_copy(update={"budget": b, "algorithm": s.algorithm.model_copy(update=upd)})
         elif s.kind == "collect":
             s = s.model_copy(update={"transitions": min(s.transitions, 32)})
@@ -137,8 +140,11 @@ def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tupl
     )
     alg = stage.algorithm
     if alg.kind == "ppo":
+        critic = spaces.planner_critic_layout(task, stage.observation)
+        if critic.size:
+            obs["privileged"] = _space(critic)
         nets = {"actor": _mlp(obs_layout.size, alg.actor_hidden, action.size, alg.activation),
-                "critic": _mlp(obs_layout.size, alg.critic_hidden, 1, alg.activation)}
+                "critic": _mlp(obs_layout.size + critic.size, alg.critic_hidden, 1, alg.activation)}
     else:
         nets = {"actor": _mlp(obs_layout.size, alg.actor_hidden, 2 * action.size, alg.actor_activations)}
         for q in range(alg.num_qs):

@@ -93,6 +93,12 @@ def planner_obs_layout(task, obs: ObservationSpec) -> Layout:
     return Layout(tuple(blocks))
 
 
+def planner_critic_layout(task, obs: ObservationSpec) -> Layout:
+    """What a PPO planner's critic sees besides the actor's observation: the task's privileged blocks where
+    observation.privileged_critic (none otherwise)."""
+    return Layout(tuple(task.critic_blocks()) if obs.privileged_critic else ())
+
+
 def baseline_obs_layout(task, robot: RobotSpec, obs: ObservationSpec, reference: bool) -> Layout:
     """An end-to-end baseline's actor observation: what the task's planner observes of the task (its
     observation_blocks: robot pose, load, goal, ...), then the controller's proprioceptive and action history

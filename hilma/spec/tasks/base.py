@@ -20,6 +20,10 @@ class TaskWithTerms(WithRewardTerms):
         """The task's own planner observation blocks (after the task-independent ones, compile/spaces.py)."""
         raise NotImplementedError(f"task {self.model_fields['kind'].default!r} has no planner observation")
 
+    def critic_blocks(self) -> list[tuple[str, int]]:
+        """The task's privileged critic blocks (a PPO planner's critic with observation.privileged_critic)."""
+        return []
+
     def world(self) -> str:
         """What the task adds to the MuJoCo world (for `hilma compile`)."""
         return ""
