@@ -74,6 +74,7 @@ class ControllerEnvConfig:
     shared_clock: bool = False  # reset envs join the others' gait clock (planners step all envs in sync)
     place_objects: Callable | None = field(default=None, compare=False)  # (env ids, qpos (k, nq), rng) -> None
     leg_floor_contacts: bool = False  # contact sensors thigh/calf-floor (hilma.sim.scene; the baselines' collision)
+    per_env_models: bool = False  # one MjModel per env even without dynamics randomization (a task's per-env masses)
 
     @classmethod
     def for_job(cls, spec: JobSpec, num_envs: int, **overrides) -> "ControllerEnvConfig":
@@ -105,7 +106,7 @@ class ControllerEnv(VecEnv):
         self.model = build_scene(robot, sim, cfg.objects, actuation="motor" if cfg.explicit_pd else "position",
                                  leg_floor_contacts=cfg.leg_floor_contacts)
         self.index = robot_index(self.model, robot)
-        per_env = cfg.randomization.dynamics.enabled
+        per_env = cfg.randomization.dynamics.enabled or cfg.per_env_models
         if cfg.explicit_pd:
             self.sim = ExplicitPDSim(
                 self.model, n, threads=sim.threads, seed=cfg.seed, per_env_models=per_env,

@@ -13,6 +13,7 @@ import torch
 from hilma.compile import spaces
 from hilma.envs import navload_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
+from hilma.envs.planner_step import GoalMap, common_observation, run_swing_phase
 from hilma.learn.controller_policy import ControllerPolicy
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
 from hilma.sim.scene import SceneObject
@@ -64,11 +65,10 @@ class NavLoadDomain:
 
     @classmethod
     def from_suite(cls, suite: NavLoadSuite) -> "NavLoadDomain":
-        m = suite.motor
         return cls(suite.name, suite.sim, suite.load_size_m, suite.load_mass_kg, suite.load_friction,
                    load_chamfer=suite.load_chamfer, explicit_pd=suite.explicit_pd,
-                   zero_torque_speed_rad_s=m.zero_torque_speed_rad_s if m.enabled else None,
-                   stall_torque_scale=m.stall_torque_scale, latency_s=suite.action_latency_s,
+                   zero_torque_speed_rad_s=suite.zero_torque_speed(),
+                   stall_torque_scale=suite.motor.stall_torque_scale, latency_s=suite.action_latency_s,
                    noise_far_std_m=suite.position_noise.far_std_m, noise_near_std_m=suite.position_noise.near_std_m,
                    noise_near_radius_m=suite.position_noise.near_radius_m,
                    trunk_contact_is_fall=suite.trunk_contact_is_fall, load_solref=suite.load_solref)
@@ -184,8 +184,7 @@ class NavLoadEnv:
         jid = m.joint(f"{LOAD}_root").id
         self.load_qpos = int(m.jnt_qposadr[jid])
         self.load_dof = int(m.jnt_dofadr[jid])
-        self.res_low, self.res_high = np.asarray(residual.lows()), np.asarray(residual.highs())
-        self.cmd_low, self.cmd_high = self.ctrl.cmd_low, self.ctrl.cmd_high
+        self.action_to_goal = GoalMap(self.ctrl)
         self.obs_layout = spaces.planner_obs_layout(task, observation)
         self.act_dim = spaces.planner_action_layout().size
         self.obs_dim = self.obs_layout.size
@@ -312,9 +311,7 @@ class NavLoadEnv:
     def observe(self) -> np.ndarray:
         c = self.ctrl
         rpy = quat_to_rpy(c.sim.qpos[:, 3:7])
-        parts = [rpy, c.ang_vel]
-        if self.obs_layout.slices().get("phase_sin_cos"):
-            parts.append(np.stack([np.sin(c.phi), np.cos(c.phi)], axis=1))
+        parts = common_observation(c, rpy, "phase_sin_cos" in self.obs_layout.slices())
         robot_xy, load = c.sim.qpos[:, :2], self._observed_load()
         parts += [np.stack([robot_xy[:, 0], robot_xy[:, 1], np.sin(rpy[:, 2]), np.cos(rpy[:, 2])], axis=1),
                   load, self.goal]
@@ -322,43 +319,18 @@ class NavLoadEnv:
             parts += [rotate_yaw(load - robot_xy, rpy[:, 2]), rotate_yaw(self.goal - load, rpy[:, 2])]
         return np.concatenate(parts, axis=1).astype(np.float32)
 
-    # ------------------------------------------------------------------ action mapping
-
-    def action_to_goal(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """[-1, 1]^17 -> Bezier points (N,2,7) clipped to the residual ranges, command (N,3) to its ranges."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        u = (a + 1.0) / 2.0
-        pairs = self.res_low + u[:, :14].reshape(-1, 2, 7) * (self.res_high - self.res_low)
-        cmd = self.cmd_low + u[:, 14:] * (self.cmd_high - self.cmd_low)
-        return pairs, cmd
-
     # ------------------------------------------------------------------ step
+
+    def _after_ctrl_step(self, live: np.ndarray) -> None:
+        if self.recorded_qpos is not None:
+            self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
+        self.elapsed_s += self.dt_ctrl
+        self.attempt.track(live, self.load_xy(), self.goal, self.load_speed(), self.elapsed_s)
 
     def step(self, action: np.ndarray):
         """One planner step = controller steps until the next swing starts (at most T_sw + one step)."""
         pairs, cmd = self.action_to_goal(action)
-        self.ctrl.set_goals(pairs, cmd)
-        fell = np.zeros(self.num_envs, dtype=bool)
-        start_swing = self.ctrl.is_swing.copy()
-        obs = self.ctrl.get_observations()
-        for k in range(self.max_ctrl_steps):
-            with torch.inference_mode():
-                act = self.policy(obs["policy"])
-            obs, _, done, extras = self.ctrl.step(act)
-            if self.recorded_qpos is not None:
-                self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
-            done = done.numpy().astype(bool)
-            if done.any():
-                self.ctrl.set_goals(pairs, cmd)  # a controller auto-reset resampled goals: keep the planner's
-                obs = self.ctrl.get_observations()  # the step's observation holds the resampled ones
-            live = ~fell & ~(done & ~extras["time_outs"].numpy().astype(bool))
-            fell |= done & ~extras["time_outs"].numpy().astype(bool)
-            self.elapsed_s += self.dt_ctrl
-            self.attempt.track(live, self.load_xy(), self.goal, self.load_speed(), self.elapsed_s)
-            new_swing = (self.ctrl.is_swing & ~start_swing).any(axis=1)
-            if k > 0 and new_swing.all():
-                break
-            start_swing = self.ctrl.is_swing.copy()
+        fell = run_swing_phase(self.ctrl, self.policy, pairs, cmd, self.max_ctrl_steps, self._after_ctrl_step)
         self.steps += 1
         dist = self.load_goal_dist()
         state = terms.NavLoadState(load_goal_dist=dist, prev_load_goal_dist=self.prev_dist,

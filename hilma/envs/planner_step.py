@@ -1,0 +1,68 @@
+"""What every planner env does alike (paper Sec. V-A): map the task-independent action onto the frozen controller's
+goal, run the controller over one swing phase, and build the task-independent observation."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import torch
+
+from hilma.envs.controller import ControllerEnv
+
+
+class GoalMap:
+    """[-1, 1]^17 -> the controller's goal: Bezier points (N, 2, 7) of both diagonal pairs and the CPG command
+    (N, 3), each mapped linearly onto its range (the residual's and the gait's), so clipped to it."""
+
+    def __init__(self, ctrl: ControllerEnv):
+        self.res_low, self.res_high = ctrl.res_low, ctrl.res_high
+        self.cmd_low, self.cmd_high = ctrl.cmd_low, ctrl.cmd_high
+
+    def __call__(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        u = (a + 1.0) / 2.0
+        pairs = self.res_low + u[:, :14].reshape(-1, 2, 7) * (self.res_high - self.res_low)
+        cmd = self.cmd_low + u[:, 14:] * (self.cmd_high - self.cmd_low)
+        return pairs, cmd
+
+
+def run_swing_phase(ctrl: ControllerEnv, policy: Callable[[torch.Tensor], torch.Tensor], pairs: np.ndarray,
+                    cmd: np.ndarray, max_ctrl_steps: int,
+                    after_ctrl_step: Callable[[np.ndarray], None] | None = None) -> np.ndarray:
+    """One planner step: the controller tracks the goal (pairs, cmd) until the next swing starts (at most
+    max_ctrl_steps), the whole batch in one batched call per controller step (the gait clocks are shared, so every
+    env's swing starts together). An env the controller resets (a fall) goes on with the planner's goal.
+    `after_ctrl_step(live)`, after every controller step: live = the envs that have not fallen in this planner
+    step. Returns which envs fell (their new episode has begun)."""
+    ctrl.set_goals(pairs, cmd)
+    fell = np.zeros(ctrl.num_envs, dtype=bool)
+    start_swing = ctrl.is_swing.copy()
+    obs = ctrl.get_observations()
+    for k in range(max_ctrl_steps):
+        with torch.inference_mode():
+            act = policy(obs["policy"])
+        obs, _, done, extras = ctrl.step(act)
+        done = done.numpy().astype(bool)
+        if done.any():
+            ctrl.set_goals(pairs, cmd)  # a controller auto-reset resampled goals: keep the planner's
+            obs = ctrl.get_observations()  # the step's observation holds the resampled ones
+        time_outs = extras["time_outs"].numpy().astype(bool)
+        live = ~fell & ~(done & ~time_outs)
+        fell |= done & ~time_outs
+        if after_ctrl_step is not None:
+            after_ctrl_step(live)
+        new_swing = (ctrl.is_swing & ~start_swing).any(axis=1)
+        if k > 0 and new_swing.all():
+            break
+        start_swing = ctrl.is_swing.copy()
+    return fell
+
+
+def common_observation(ctrl: ControllerEnv, rpy: np.ndarray, phase: bool) -> list[np.ndarray]:
+    """The task-independent planner blocks (hilma.compile.spaces.planner_common_blocks): attitude, angular velocity,
+    and the gait phase as (sin, cos)."""
+    parts = [rpy, ctrl.ang_vel]
+    if phase:
+        parts.append(np.stack([np.sin(ctrl.phi), np.cos(ctrl.phi)], axis=1))
+    return parts
