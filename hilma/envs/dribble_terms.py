@@ -1,0 +1,51 @@
+"""The Dribble reward terms (paper Sec. V-A4, DribbleBot's forms) and the ball-direction measures that the reward
+and the evaluation share: plain functions of one planner step."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hilma.envs.frames import wrap_angle
+
+
+@dataclass
+class DribbleState:
+    ball_vel_xy: np.ndarray  # (N,2) the ball's mean velocity over the planner step (its displacement / the step's time)
+    command_speed: np.ndarray  # (N,) commanded ball speed, m/s
+    command_angle: np.ndarray  # (N,) commanded ball direction, world frame, rad
+    robot_ball_dist: np.ndarray  # (N,) base to ball centre, planar, m
+
+
+def ball_direction(vel_xy: np.ndarray) -> np.ndarray:
+    """(N,) the direction of the ball's planar velocity, world frame, rad."""
+    return np.arctan2(vel_xy[:, 1], vel_xy[:, 0])
+
+
+def direction_error(vel_xy: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(N,) |wrap(angle(v_ball) - theta)| in [0, pi], rad."""
+    return np.abs(wrap_angle(ball_direction(vel_xy) - angle))
+
+
+def moving(vel_xy: np.ndarray, l1_m_s: float) -> np.ndarray:
+    """(N,) whether the ball's direction counts: |v_x| + |v_y| >= l1_m_s (the paper's Fig. 5 filter)."""
+    return np.abs(vel_xy).sum(axis=1) >= l1_m_s
+
+
+def ball_speed(s: DribbleState, sigma_m2_s2: float) -> np.ndarray:
+    """exp(-(s_cmd - |v_ball|)^2 / sigma): DribbleBot's ball_vel_norm (sigma 0.5)."""
+    return np.exp(-np.square(s.command_speed - np.linalg.norm(s.ball_vel_xy, axis=1)) / sigma_m2_s2)
+
+
+def ball_angle(s: DribbleState) -> np.ndarray:
+    """1 - (wrap(theta_cmd - angle(v_ball)) / pi)^2: DribbleBot's ball_vel_angle (1 along the command, 0 against)."""
+    return 1.0 - np.square(direction_error(s.ball_vel_xy, s.command_angle) / np.pi)
+
+
+def close_ball(s: DribbleState, sigma_per_m: float) -> np.ndarray:
+    """r_close = exp(-sigma_ball * d_ball): stay near the ball (paper Sec. V-A4)."""
+    return np.exp(-sigma_per_m * s.robot_ball_dist)
+
+
+REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_angle, close_ball)}
