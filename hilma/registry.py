@@ -38,8 +38,11 @@ class TaskEntry:
     env: str | None = None  # "module:Class" of the env
     terms_module: str | None = None  # module with REWARD_TERMS (and TERMINATION_TERMS)
     evaluation: str | None = None  # "module:function" running the task's evaluation protocol
-    suite_kind: str | None = None  # the kind of suite whose protocol evaluates it
+    suite_kinds: tuple[str, ...] = ()  # the kinds of suite whose protocols evaluate it
     learners: tuple[str, ...] = ()  # algorithm kinds built for this task
+    jobs: str | None = None  # module of its job bodies: run_planner_job (train_planner), run_evaluate_job (evaluate)
+    plot: str | None = None  # "module:function" (result, png path, suite) -> None: an evaluation's figure
+    table: str | None = None  # "module:function" (results) -> markdown: the table of several evaluations
     issue: str = ""
 
     def env_class(self):
@@ -50,6 +53,16 @@ class TaskEntry:
 
     def evaluate(self):
         return _resolve(self.require(self.evaluation, "evaluation"))
+
+    def job(self, name: str):
+        """The job body `name` (run_planner_job, run_evaluate_job) of this task's job module."""
+        return getattr(_resolve(self.require(self.jobs, "jobs")), name)
+
+    def plot_result(self):
+        return _resolve(self.require(self.plot, "evaluation plot"))
+
+    def report_table(self):
+        return _resolve(self.require(self.table, "evaluation table"))
 
     def require(self, path: str | None, what: str) -> str:
         if path is None:
@@ -71,11 +84,15 @@ TASKS: dict[str, TaskEntry] = {
     for e in (
         TaskEntry("locomotion", LocomotionTask, "controller", env="hilma.envs.controller:ControllerEnv",
                   terms_module="hilma.envs.locomotion_terms", evaluation="hilma.eval.controller:evaluate_controller",
-                  suite_kind="tracking", learners=("ppo",)),
+                  suite_kinds=("tracking",), learners=("ppo",)),
         TaskEntry("navload", NavLoadTask, "planner", env="hilma.envs.navload:NavLoadEnv",
                   terms_module="hilma.envs.navload_terms", evaluation="hilma.eval.navload:evaluate_planner",
-                  suite_kind="navload", learners=("droq", "rlpd")),
-        TaskEntry("dribble", DribbleTask, "planner", issue="the Dribble planner is not built yet"),
+                  suite_kinds=("navload",), learners=("droq", "rlpd"), jobs="hilma.run.jobs.navload",
+                  plot="hilma.eval.navload:plot_result", table="hilma.eval.navload:report_table"),
+        TaskEntry("dribble", DribbleTask, "planner", env="hilma.envs.dribble:DribbleEnv",
+                  terms_module="hilma.envs.dribble_terms", evaluation="hilma.eval.dribble:evaluate_dribble",
+                  suite_kinds=("dribble_tracking", "dribble_uturn"), learners=("ppo",), jobs="hilma.run.jobs.dribble",
+                  plot="hilma.eval.dribble:plot_result", table="hilma.eval.dribble:report_table"),
         TaskEntry("stepostone", StepOStoneTask, "planner", issue="the StepOStone planner is not built yet"),
     )
 }
@@ -139,6 +156,6 @@ def task_entry(kind: str) -> TaskEntry:
 def planner_task_for_suite(suite_kind: str) -> TaskEntry | None:
     """The planner task whose evaluation protocol a suite of this kind runs."""
     for e in TASKS.values():
-        if e.role == "planner" and e.suite_kind == suite_kind:
+        if e.role == "planner" and suite_kind in e.suite_kinds:
             return e
     return None

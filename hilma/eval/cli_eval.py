@@ -71,20 +71,32 @@ def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | No
     return {"suite": spec.name, "smoke": smoke, "results": results, "table": markdown_table(results)}
 
 
-def _planner_refs_of_latest_run(store: ArtifactStore,
-                                kinds: tuple[str, ...] = ("train_planner",)) -> list[tuple[str, JobResult]]:
+def _task_of(res: JobResult, name: str) -> str | None:
+    from hilma.store import read_job_spec
+
+    task = getattr(read_job_spec(res.path, name).stage, "task", None)
+    return None if task is None else task.kind
+
+
+def _planner_refs_of_latest_run(store: ArtifactStore, kinds: tuple[str, ...] = ("train_planner",),
+                                task: str | None = None) -> list[tuple[str, JobResult]]:
     """(job name, result) of every completed planner (or job of `kinds`) of the most recent `hilma run` with one
-    under this root."""
+    under this root (of planners of `task`, where given)."""
     records = [r for r in (read_json(p) for p in store.root.glob("experiments/*/last_run.json")) if r]
     records = [r for r in records if any(j["kind"] in kinds for j in r["jobs"])]
+    if task is not None:  # runs with a planner of that task (a job spec names the task)
+        records = [r for r in records if any(
+            j["kind"] in kinds and (res := store.result(j["hash"])) is not None and _task_of(res, j["name"]) == task
+            for j in r["jobs"])]
     if not records:
-        raise HilmaUserError(f"no hilma run with planners under {store.root}; pass --policy")
+        raise HilmaUserError(f"no hilma run with {task + ' ' if task else ''}planners under {store.root}; pass "
+                             "--policy")
     latest = max(records, key=lambda r: r.get("started", 0))
     out = []
     for j in latest["jobs"]:
         if j["kind"] in kinds:
             res = store.result(j["hash"])
-            if res is not None:
+            if res is not None and (task is None or _task_of(res, j["name"]) == task):
                 out.append((j["name"], res))
     if not out:
         raise HilmaUserError(f"the latest run ({latest['experiment']}) has no completed planner yet")
@@ -92,7 +104,6 @@ def _planner_refs_of_latest_run(store: ArtifactStore,
 
 
 def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots, smoke: bool) -> dict[str, Any]:
-    from hilma.eval.navload import plot_paths, precision_table, results_table
     from hilma.eval.policy_ref import policy_identity, resolve_planner_ref
     from hilma.store import read_job_spec
     from hilma.registry import BASELINES, planner_task_for_suite
@@ -107,24 +118,24 @@ def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots
     else:
         evaluate = task.evaluate()
     refs = ([(r, resolve_planner_ref(r, store, kinds)) for r in policies] if policies
-            else _planner_refs_of_latest_run(store, kinds))
+            else _planner_refs_of_latest_run(store, kinds, task.kind))
     suite = suite.smoke() if smoke else suite
+    # a suite that names its physics evaluates there; a NavLoad suite is its own domain
+    domain = suite.domain_name() if hasattr(suite, "domain_name") else suite.name
     results = []
-    attempts = len(suite.goals_relative_to_load_m) * suite.attempts_per_goal
     for name, res in refs:
-        status(f"[eval] {name} on {suite.name}: loading the planner and its controller, building {attempts} envs "
-               f"({attempts} attempts of at most {suite.timeout_s:g} s side by side)...")
+        status(f"[eval] {name} on {suite.name}: loading the planner and its controller, building the envs "
+               f"({suite.protocol_line()})...")
         vid = None if video is None else (Path(video) if len(refs) == 1 else
                                           Path(video).with_name(f"{Path(video).stem}-{name}{Path(video).suffix}"))
-        out = evaluate(res, store, suite, suite.name, name, vid)
+        out = evaluate(res, store, suite, domain, name, vid)
         out["identity"] = policy_identity(name, res.hash, read_job_spec(res.path, name))
         if plots is not None:
             png = Path(plots) / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}_{suite.name}.png"
-            plot_paths(out, png, suite.success_radius_m)
+            task.plot_result()(out, png, suite)
             out["plots"] = [str(png)]
         results.append(out)
-    return {"suite": suite.name, "smoke": smoke, "results": results,
-            "table": results_table(results)[0] + "\n" + precision_table(results)}
+    return {"suite": suite.name, "smoke": smoke, "results": results, "table": task.report_table()(results)}
 
 
 def track_evaluation(out: dict[str, Any], artifacts: Path, tracking_uri: str | None,

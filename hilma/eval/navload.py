@@ -11,7 +11,7 @@ from functools import partial
 
 from hilma.envs.navload import Episode, NavLoadDomain, NavLoadEnv, make_navload_env
 from hilma.eval.policy_ref import controller_of, load_controller
-from hilma.eval.stats import wilson_interval
+from hilma.eval.stats import rate_fields
 from hilma.learn.planner_policy import load_planner
 from hilma.progress import Progress
 from hilma.spec.experiment import TRAIN_DOMAIN
@@ -110,9 +110,7 @@ def summarize(suite: NavLoadSuite, rows: list[dict[str, Any]]) -> dict[str, Any]
     out: dict[str, Any] = {"attempts": n}
     for key, hits in [("success_rate", [r["success"] for r in rows])] + [
             (radius_key(r), [row[radius_key(r)] for row in rows]) for r in suite.precision_radii_m]:
-        k = int(sum(hits))
-        lo, hi = wilson_interval(k, n)
-        out.update({key: k / n if n else 0.0, f"{key}_successes": k, f"{key}_ci_low": lo, f"{key}_ci_high": hi})
+        out.update(rate_fields(key, hits))
     wins = [r["time_s"] for r in rows if r["success"]]
     final = np.array([r["final_load_goal_dist_m"] for r in rows])
     out.update({"avg_time_s": float(np.mean(wins)) if wins else None,
@@ -249,6 +247,16 @@ def plot_paths(result: dict[str, Any], path: Path, success_radius_m: float) -> N
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_result(result: dict[str, Any], path: Path, suite: NavLoadSuite) -> None:
+    """The figure of one NavLoad evaluation (the task registry's `plot`)."""
+    plot_paths(result, path, suite.success_radius_m)
+
+
+def report_table(results: list[dict[str, Any]]) -> str:
+    """The markdown tables of several NavLoad evaluations (the task registry's `table`)."""
+    return results_table(results)[0] + "\n" + precision_table(results)
 
 
 def evaluate_planner(planner: JobResult, store: ArtifactStore, suite: NavLoadSuite, domain: str, name: str,

@@ -19,3 +19,12 @@ def wilson_interval(successes: int, attempts: int, z: float = Z95) -> tuple[floa
     centre = (p + z2 / (2 * attempts)) / (1 + z2 / attempts)
     half = z * math.sqrt(p * (1 - p) / attempts + z2 / (4 * attempts * attempts)) / (1 + z2 / attempts)
     return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def rate_fields(key: str, hits) -> dict[str, float | int]:
+    """A success rate as an evaluation reports it: `key` (the rate; 0 with no attempts), `key_successes` and the
+    95% Wilson interval `key_ci_low`, `key_ci_high`, from one bool per attempt."""
+    hits = [bool(h) for h in hits]
+    k, n = sum(hits), len(hits)
+    lo, hi = wilson_interval(k, n)
+    return {key: k / n if n else 0.0, f"{key}_successes": k, f"{key}_ci_low": lo, f"{key}_ci_high": hi}

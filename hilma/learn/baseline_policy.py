@@ -32,15 +32,10 @@ def baseline_obs_dim(spec: JobSpec) -> int:
 
 def build_baseline_actor(spec: JobSpec, ref: str = "policy"):
     """An untrained rsl-rl MLPModel with exactly the architecture training built (hilma.learn.ppo.train_config)."""
-    from rsl_rl.utils import resolve_class
-
-    from hilma.learn.ppo import train_config
+    from hilma.learn.ppo import build_ppo_actor
 
     stage = baseline_stage(spec, ref)
-    cfg = train_config(stage.algorithm, 1, stage.observation.privileged_critic)
-    actor_class, actor_cfg = resolve_class(cfg["actor"])
-    dummy = TensorDict({"policy": torch.zeros(1, baseline_obs_dim(spec))}, batch_size=[1])
-    return actor_class(dummy, {"actor": ["policy"]}, "actor", len(spec.robot.joint_names), **actor_cfg)
+    return build_ppo_actor(stage.algorithm, baseline_obs_dim(spec), len(spec.robot.joint_names))
 
 
 def load_baseline(job_dir: Path, spec: JobSpec, ref: str | None = None) -> Callable[[np.ndarray], np.ndarray]:

@@ -24,16 +24,11 @@ def controller_stage(spec: JobSpec, ref: str = "policy") -> ControllerStage:
 
 def build_actor(spec: JobSpec, ref: str = "policy"):
     """An untrained rsl-rl MLPModel with exactly the architecture training built (hilma.learn.ppo.train_config)."""
-    from rsl_rl.utils import resolve_class
-
-    from hilma.learn.ppo import train_config
+    from hilma.learn.ppo import build_ppo_actor
 
     stage = controller_stage(spec, ref)
     obs_dim = spaces.controller_actor_layout(spec.robot, stage.observation).size
-    cfg = train_config(stage.algorithm, 1, stage.observation.privileged_critic)
-    actor_class, actor_cfg = resolve_class(cfg["actor"])
-    dummy = TensorDict({"policy": torch.zeros(1, obs_dim)}, batch_size=[1])
-    return actor_class(dummy, {"actor": ["policy"]}, "actor", len(spec.robot.joint_names), **actor_cfg)
+    return build_ppo_actor(stage.algorithm, obs_dim, len(spec.robot.joint_names))
 
 
 class ControllerPolicy:

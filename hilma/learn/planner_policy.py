@@ -1,4 +1,5 @@
-"""A trained planner's actor (DroQ / RLPD): saved with its sizes, rebuilt from its job spec, deterministic."""
+"""A trained planner's actor: DroQ / RLPD (saved with its sizes) or PPO (rsl-rl's MLP, exported as the controller's
+is), rebuilt from its job spec, deterministic."""
 
 from __future__ import annotations
 
@@ -8,8 +9,9 @@ from typing import Callable
 import numpy as np
 import torch
 
+from hilma.compile import spaces
 from hilma.learn.networks import TanhGaussianActor
-from hilma.spec.algorithm import DroQSpec
+from hilma.spec.algorithm import DroQSpec, PPOSpec
 from hilma.spec.job import JobSpec
 from hilma.storage import atomic_torch_save, load_checkpoint
 
@@ -23,6 +25,8 @@ def save_planner(path: Path, actor: torch.nn.Module, obs_dim: int, act_dim: int)
 def load_planner(job_dir: Path, spec: JobSpec) -> Callable[[np.ndarray], np.ndarray]:
     """The deterministic act function of the planner job in `job_dir` (whose typed spec is `spec`)."""
     alg = spec.stage.algorithm
+    if isinstance(alg, PPOSpec):
+        return _load_ppo_planner(job_dir, spec, alg)
     if not isinstance(alg, DroQSpec):  # RLPDSpec is a DroQSpec
         raise NotImplementedError(f"loading a {alg.kind} planner")
     state = load_checkpoint(Path(job_dir) / PLANNER_FILE)
@@ -33,5 +37,25 @@ def load_planner(job_dir: Path, spec: JobSpec) -> Callable[[np.ndarray], np.ndar
     def act(obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             return actor.deterministic(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+
+    return act
+
+
+def _load_ppo_planner(job_dir: Path, spec: JobSpec, alg: PPOSpec) -> Callable[[np.ndarray], np.ndarray]:
+    """A PPO planner's actor (policy/actor.pt, as train_and_export writes it): the Gaussian's mean."""
+    from tensordict import TensorDict
+
+    from hilma.learn.controller_policy import ACTOR_FILE, load_weights
+    from hilma.learn.ppo import build_ppo_actor
+
+    stage = spec.stage
+    obs_dim = spaces.planner_obs_layout(stage.task, stage.observation).size
+    actor = load_weights(build_ppo_actor(alg, obs_dim, spaces.planner_action_layout().size),
+                         Path(job_dir) / ACTOR_FILE, str(job_dir))
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        x = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+        with torch.inference_mode():
+            return actor(TensorDict({"policy": x}, batch_size=[x.shape[0]])).numpy()
 
     return act

@@ -40,6 +40,17 @@ def train_config(alg: PPOSpec, checkpoint_every: int, privileged_critic: bool, t
     }
 
 
+def build_ppo_actor(alg: PPOSpec, obs_dim: int, num_actions: int):
+    """An untrained rsl-rl MLPModel with exactly the architecture training builds from `alg` (train_config), for
+    loading a trained actor's weights."""
+    from rsl_rl.utils import resolve_class
+    from tensordict import TensorDict
+
+    actor_class, actor_cfg = resolve_class(train_config(alg, 1, False)["actor"])
+    dummy = TensorDict({"policy": torch.zeros(1, obs_dim)}, batch_size=[1])
+    return actor_class(dummy, {"actor": ["policy"]}, "actor", num_actions, **actor_cfg)
+
+
 LEGACY_CHECKPOINT = "ppo.pt"  # one file whose "iter" counted iterations done (the shipped go1_trot's)
 KEEP_CHECKPOINTS = 2  # the latest and the one before it, so a corrupt latest still leaves a good state
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from hilma.compile.graph import Job
-from hilma.errors import NotImplementedInHilma
+from hilma.errors import HilmaUserError, NotImplementedInHilma
 from hilma.registry import baseline_entry, task_entry
 from hilma.run.context import JobContext
 
@@ -42,14 +42,39 @@ def _baseline(name: str) -> Executor:
     return run
 
 
+def _train_planner(ctx: JobContext) -> dict[str, Any]:
+    """The planner job body of the stage's task (the task registry's `jobs` module)."""
+    return task_entry(ctx.stage.task.kind).job("run_planner_job")(ctx)
+
+
+def evaluated_task(ctx: JobContext) -> str:
+    """The planner task of an evaluate job's policies (a baseline's is the task it is built for); NavLoad's
+    evaluation takes what is not a planner task's. Policies of two tasks cannot share one evaluation's table."""
+    from hilma.store import read_job_spec
+
+    tasks = []
+    for name in ctx.stage.policies:
+        task = getattr(read_job_spec(ctx.inputs[name].path, name).stage, "task", None)
+        if task is not None and task_entry(task.kind).role == "planner" and task.kind not in tasks:
+            tasks.append(task.kind)
+    if len(tasks) > 1:
+        raise HilmaUserError(f"stage {ctx.stage.name}: its policies are of the tasks {', '.join(tasks)}; evaluate "
+                             "each task's policies in a stage of their own")
+    return tasks[0] if tasks else "navload"
+
+
+def _evaluate(ctx: JobContext) -> dict[str, Any]:
+    return task_entry(evaluated_task(ctx)).job("run_evaluate_job")(ctx)
+
+
 EXECUTORS: dict[str, Executor] = {
     "stand": _stand,
     "train_controller": _train_controller,
-    "train_planner": _navload("run_planner_job"),
+    "train_planner": _train_planner,
     "collect": _navload("run_collect_job"),
     "motion_dataset": _baseline("run_motion_dataset_job"),
     "train_baseline": _baseline("run_baseline_job"),
-    "evaluate": _navload("run_evaluate_job"),
+    "evaluate": _evaluate,
 }
 
 # What is not built yet, and which issue builds it.

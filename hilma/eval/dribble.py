@@ -1,0 +1,418 @@
+"""Dribble evaluation: command tracking (dribble-tracking) and Fig. 5's U-turn (dribble-uturn) in the training sim or
+a gazebo-like domain; their measures, tables and Fig. 5-style plots."""
+
+from __future__ import annotations
+
+import math
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from hilma.envs.dribble import DribbleDomain, DribbleEnv, DribbleEpisode, Schedule, make_dribble_env
+from hilma.envs.dribble_terms import direction_error, moving
+from hilma.errors import HilmaUserError
+from hilma.eval.policy_ref import controller_of, load_controller
+from hilma.eval.stats import rate_fields
+from hilma.learn.planner_policy import load_planner
+from hilma.progress import Progress
+from hilma.spec.suite import DribbleSuiteBase, DribbleTrackingSuite, DribbleUTurnSuite
+from hilma.spec.tasks.dribble import DribbleTask
+from hilma.store import ArtifactStore, JobResult, read_job_spec
+
+PATH_EVERY = 5  # controller steps between the path points an episode's row keeps (10 Hz)
+
+# ---------------------------------------------------------------- the protocols' episodes
+
+
+def _ball_of(suite: DribbleSuiteBase, task: DribbleTask, rng: np.random.Generator) -> tuple[float, float]:
+    """(mass, drag) of one episode: the suite's physics', or drawn from the task's training ranges."""
+    if suite.physics is not None:
+        return suite.physics.ball_mass_kg, suite.physics.ball_drag_coefficient
+    return (task.ball_mass_kg * rng.uniform(task.ball_mass_scale.low, task.ball_mass_scale.high),
+            float(rng.uniform(task.drag_coefficient.low, task.drag_coefficient.high)))
+
+
+def protocol_episodes(suite: DribbleSuiteBase, task: DribbleTask) -> list[DribbleEpisode]:
+    """The suite's fixed starts (its seed): tracking starts as training's (any heading, the ball ahead); the
+    U-turn's robot faces 0 degrees with the ball ahead, both a little perturbed."""
+    rng = np.random.default_rng(suite.seed)
+    out = []
+    for _ in range(suite.episodes):
+        if isinstance(suite, DribbleUTurnSuite):
+            yaw = float(rng.uniform(-suite.robot_yaw_jitter_rad, suite.robot_yaw_jitter_rad))
+            ball = tuple(float(x) for x in np.asarray(suite.ball_start_m) + rng.uniform(
+                -suite.ball_jitter_m, suite.ball_jitter_m, size=2))
+        else:
+            yaw = float(rng.uniform(-np.pi, np.pi))
+            ball = (float(rng.uniform(task.ball_start_ahead_m.low, task.ball_start_ahead_m.high)),
+                    float(rng.uniform(-task.ball_start_lateral_m, task.ball_start_lateral_m)))
+        out.append(DribbleEpisode(yaw, ball, *_ball_of(suite, task, rng)))
+    return out
+
+
+def uturn_schedule(suite: DribbleUTurnSuite) -> Schedule:
+    return tuple((float(t), suite.speed_m_s, math.radians(a)) for t, a in suite.segments)
+
+
+# ---------------------------------------------------------------- one run of a protocol
+
+
+def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray], np.ndarray],
+                 suite: DribbleSuiteBase, task: DribbleTask, policy_name: str,
+                 video_path: Path | None = None) -> dict[str, Any]:
+    """Every episode side by side (one env each) to the suite's length or a fall; their measures, summarised."""
+    episodes = protocol_episodes(suite, task)
+    uturn = isinstance(suite, DribbleUTurnSuite)
+    env = make_env(num_envs=len(episodes), episodes=episodes, training=False,
+                   schedule=uturn_schedule(suite) if uturn else None, episode_length_s=suite.episode_length_s,
+                   seed=suite.seed)
+    obs = env.reset()
+    env.trace = [(env.robot_xy(), env.ball_xy(), np.ones(env.num_envs, dtype=bool))]
+    if video_path is not None:
+        env.recorded_qpos = [env.ctrl.sim.qpos[0].copy()]
+    n = env.num_envs
+    active = np.ones(n, dtype=bool)
+    samples: list[list[dict]] = [[] for _ in range(n)]
+    rows: list[dict | None] = [None] * n
+    recorded = None
+    bar = Progress(env.max_episode_length, f"[eval] {policy_name} on {suite.name}", "planner steps")
+    while active.any():
+        _, terminated, truncated, info = env.advance(act(obs))
+        obs = env.observe()
+        for i in np.nonzero(active)[0]:
+            if not info["fell"][i]:  # the step a robot fell on is not measured (the env reset it within it)
+                samples[i].append({"t_s": float(info["elapsed_s"][i]), "step_s": float(info["step_s"][i]),
+                                   "vel": info["ball_vel"][i].tolist(), "command": info["command"][i].tolist(),
+                                   "command_age_s": float(info["command_age_s"][i]),
+                                   "yaw": float(info["robot_yaw"][i]), "dist_m": float(info["robot_ball_dist"][i])})
+            if terminated[i] or truncated[i]:
+                rows[i] = _episode_row(suite, episodes[i], samples[i], env.trace, i, bool(info["fell"][i]),
+                                       float(info["max_ball_dist"][i]), env.dt_ctrl)
+                active[i] = False
+                if i == 0 and env.recorded_qpos is not None:  # the first episode is over: stop recording
+                    recorded, env.recorded_qpos = env.recorded_qpos, None
+        bar.update(1, f"{int((~active).sum())}/{n} episodes finished")
+    bar.close()
+    video = None
+    if video_path is not None:
+        # The video hook: the existing render entry point as it is (the ball is in the scene). Decorations (the
+        # commanded direction, the heading segments) are for the lead once hilma/eval/video.py takes them.
+        from hilma.eval.video import write_video
+
+        video = str(write_video(env.ctrl.model, np.asarray(recorded), Path(video_path), policy_dt_s=env.dt_ctrl))
+    env.close()
+    rows = [r for r in rows if r is not None]
+    out = summarize_uturn(suite, rows) if uturn else summarize_tracking(suite, rows)
+    return {"policy": policy_name, "task": "dribble", "suite": suite.name, "protocol": suite.kind,
+            "domain": suite.domain_name(), "seed": suite.seed, "episode_length_s": suite.episode_length_s,
+            **out, **({"video": video} if video else {})}
+
+
+def _episode_row(suite: DribbleSuiteBase, ep: DribbleEpisode, samples: list[dict], trace: list, i: int, fell: bool,
+                 max_dist: float, dt_ctrl: float) -> dict[str, Any]:
+    """One episode's samples (planner rate), its robot and ball paths (from the controller rate, up to a fall:
+    `trace` holds the start and every controller step) and measures."""
+    live = [k for k, (_, _, alive) in enumerate(trace) if alive[i]]
+    robot = np.array([trace[k][0][i] for k in live])
+    ball = np.array([trace[k][1][i] for k in live])
+    row: dict[str, Any] = {"fell": fell, "max_ball_dist_m": round(max_dist, 3), "ball_mass_kg": ep.ball_mass_kg,
+                           "drag_coefficient": ep.drag_coefficient, "samples": samples,
+                           "robot_path": robot[::PATH_EVERY].round(4).tolist(),
+                           "ball_path": ball[::PATH_EVERY].round(4).tolist(), "path_dt_s": PATH_EVERY * dt_ctrl}
+    t_mid = np.array([s["t_s"] - s["step_s"] / 2 for s in samples])
+    vel = np.array([s["vel"] for s in samples]).reshape(-1, 2)
+    if isinstance(suite, DribbleUTurnSuite):
+        row.update(uturn_measures(suite, t_mid, vel, np.concatenate([robot, ball]), max_dist, fell))
+    else:
+        row.update(tracking_measures(suite, np.array([s["command"] for s in samples]).reshape(-1, 2),
+                                     np.array([s["command_age_s"] for s in samples]), vel, max_dist, fell))
+        row["robot_ball_dist_mean_m"] = float(np.mean([s["dist_m"] for s in samples])) if samples else None
+    return row
+
+
+# ---------------------------------------------------------------- measures (plain functions of one episode)
+
+
+def tracking_measures(suite: DribbleTrackingSuite, command: np.ndarray, command_age_s: np.ndarray, vel: np.ndarray,
+                      max_dist: float, fell: bool) -> dict[str, Any]:
+    """One tracking episode's sums: squared ball-velocity errors from settle_s after each command on, direction
+    errors where both the ball and the commanded velocity move (|v_x| + |v_y| >= moving_l1_m_s), ball lost."""
+    cmd_vel = command[:, :1] * np.stack([np.cos(command[:, 1]), np.sin(command[:, 1])], axis=1)
+    settled = command_age_s >= suite.settle_s
+    sq = np.sum(np.square(vel - cmd_vel), axis=1)[settled]
+    dirs = settled & moving(vel, suite.moving_l1_m_s) & moving(cmd_vel, suite.moving_l1_m_s)
+    err = np.degrees(direction_error(vel[dirs], command[dirs, 1]))
+    return {"vel_sq_sum": float(sq.sum()), "vel_samples": int(sq.size), "direction_err_deg_sum": float(err.sum()),
+            "direction_samples": int(err.size), "ball_lost": bool(max_dist > suite.lost_ball_m)}
+
+
+def uturn_measures(suite: DribbleUTurnSuite, t_mid: np.ndarray, vel: np.ndarray, path_xy: np.ndarray,
+                   max_dist: float, fell: bool) -> dict[str, Any]:
+    """Fig. 5's measures of one U-turn: the width of the robot's and ball's paths (path_xy, every point of both)
+    along the second segment's direction; per segment the mean ball direction error over its second half; per
+    turn the latency until the direction stays within max_direction_error_deg; the ball kept; no fall. The
+    direction counts only while the ball moves (|v_x| + |v_y| >= moving_l1_m_s); t_mid: each velocity sample's
+    time (the middle of its planner step)."""
+    starts = [t for t, _ in suite.segments]
+    ends = starts[1:] + [suite.end_s]
+    angles = np.radians([a for _, a in suite.segments])
+    axis = np.array([np.cos(angles[1]), np.sin(angles[1])])
+    width = float(np.ptp(path_xy @ axis)) if len(path_xy) else 0.0
+    go = moving(vel, suite.moving_l1_m_s) if len(vel) else np.zeros(0, dtype=bool)
+    band = suite.max_direction_error_deg
+    seg_err: list[float | None] = []
+    latency: list[float | None] = []
+    for j, (a, b) in enumerate(zip(starts, ends)):
+        err = np.degrees(direction_error(vel, np.full(len(vel), angles[j]))) if len(vel) else np.zeros(0)
+        half = go & (t_mid >= (a + b) / 2) & (t_mid < b)
+        seg_err.append(float(err[half].mean()) if half.any() else None)
+        if j == 0:
+            continue
+        inside = np.nonzero(go & (t_mid >= a) & (t_mid < b))[0]
+        out_of_band = [k for k in inside if err[k] > band]
+        if not len(inside) or (out_of_band and out_of_band[-1] == inside[-1]):
+            latency.append(None)  # never settled into the band
+            continue
+        settle = inside[0] if not out_of_band else inside[list(inside).index(out_of_band[-1]) + 1]
+        latency.append(max(0.0, float(t_mid[settle] - a)))
+    direction_ok = all(e is not None and e <= band for e in seg_err)
+    latency_ok = all(x is not None and x <= suite.max_turn_latency_s for x in latency)
+    width_ok, kept = width <= suite.max_width_m, max_dist <= suite.lost_ball_m
+    return {"width_m": round(width, 3), "segment_direction_err_deg": seg_err, "turn_latency_s": latency,
+            "width_ok": bool(width_ok), "direction_ok": bool(direction_ok), "latency_ok": bool(latency_ok),
+            "ball_kept": bool(kept), "passed": bool(width_ok and direction_ok and latency_ok and kept and not fell)}
+
+
+# ---------------------------------------------------------------- summaries
+
+
+def summarize_tracking(suite: DribbleTrackingSuite, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Pooled over the episodes: ball-velocity RMSE, mean direction error, robot-ball distance; ball lost and
+    falls as rates with 95% Wilson intervals."""
+    n = len(rows)
+    vel_n = sum(r["vel_samples"] for r in rows)
+    dir_n = sum(r["direction_samples"] for r in rows)
+    dists = [r["robot_ball_dist_mean_m"] for r in rows if r["robot_ball_dist_mean_m"] is not None]
+    out: dict[str, Any] = {
+        "attempts": n,
+        "ball_vel_rmse_m_s": math.sqrt(sum(r["vel_sq_sum"] for r in rows) / vel_n) if vel_n else None,
+        "direction_error_deg": sum(r["direction_err_deg_sum"] for r in rows) / dir_n if dir_n else None,
+        "robot_ball_dist_mean_m": float(np.mean(dists)) if dists else None,
+        "robot_ball_dist_max_m": max((r["max_ball_dist_m"] for r in rows), default=None),
+        **rate_fields("ball_lost_rate", [r["ball_lost"] for r in rows]),
+        **rate_fields("fall_rate", [r["fell"] for r in rows]),
+        "falls": int(sum(r["fell"] for r in rows)), "episodes": rows,
+    }
+    out["summary"] = (f"ball velocity RMSE {_num(out['ball_vel_rmse_m_s'], '.3f')} m/s, direction error "
+                      f"{_num(out['direction_error_deg'], '.1f')} deg, ball lost in {out['ball_lost_rate_successes']}/"
+                      f"{n}, {out['falls']}/{n} falls")
+    return out
+
+
+UTURN_RATES = (("uturn_pass_rate", "passed"), ("width_pass_rate", "width_ok"), ("direction_pass_rate", "direction_ok"),
+               ("latency_pass_rate", "latency_ok"), ("ball_kept_rate", "ball_kept"))
+
+
+def summarize_uturn(suite: DribbleUTurnSuite, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Each count a rate with its 95% Wilson interval (passed = every count at once, no fall), the width, the
+    segments' direction errors and the turns' latencies (means; a turn that never settled counts as failed)."""
+    n = len(rows)
+    out: dict[str, Any] = {"attempts": n}
+    for key, field in UTURN_RATES:
+        out.update(rate_fields(key, [r[field] for r in rows]))
+    out.update(rate_fields("fall_rate", [r["fell"] for r in rows]))
+    widths = [r["width_m"] for r in rows]
+    out["width_mean_m"] = float(np.mean(widths)) if widths else None
+    out["width_max_m"] = float(np.max(widths)) if widths else None
+    for j in range(len(suite.segments)):
+        errs = [r["segment_direction_err_deg"][j] for r in rows if r["segment_direction_err_deg"][j] is not None]
+        out[f"segment{j}_direction_error_deg"] = float(np.mean(errs)) if errs else None
+    for j in range(1, len(suite.segments)):
+        lat = [r["turn_latency_s"][j - 1] for r in rows if r["turn_latency_s"][j - 1] is not None]
+        out[f"turn{j}_latency_s"] = float(np.mean(lat)) if lat else None
+    out["falls"] = int(sum(r["fell"] for r in rows))
+    out["episodes"] = rows
+    out["summary"] = (f"U-turn passed {out['uturn_pass_rate_successes']}/{n}; width {_num(out['width_max_m'], '.2f')} "
+                      f"m at most, {out['falls']}/{n} falls")
+    return out
+
+
+# ---------------------------------------------------------------- tables and plots
+
+
+def _rate(r: dict[str, Any], key: str) -> str:
+    return (f"{r[f'{key}_successes']}/{r['attempts']} ({100 * r[key]:.0f}%, "
+            f"{100 * r[f'{key}_ci_low']:.0f}-{100 * r[f'{key}_ci_high']:.0f})")
+
+
+def _num(x: float | None, fmt: str) -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def report_table(results: list[dict[str, Any]]) -> str:
+    """Markdown: one table per protocol, a row per (policy, suite); rates as k/n (rate, 95% Wilson interval)."""
+    out = []
+    tracking = [r for r in results if r["protocol"] == "dribble_tracking"]
+    if tracking:
+        lines = ["| method | suite | domain | ball velocity RMSE (m/s) | direction error (deg) | robot-ball distance "
+                 "mean / max (m) | ball lost | falls |", "|" + "---|" * 8]
+        for r in tracking:
+            lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | {_num(r['ball_vel_rmse_m_s'], '.3f')} | "
+                         f"{_num(r['direction_error_deg'], '.1f')} | {_num(r['robot_ball_dist_mean_m'], '.2f')} / "
+                         f"{_num(r['robot_ball_dist_max_m'], '.2f')} | {_rate(r, 'ball_lost_rate')} | "
+                         f"{_rate(r, 'fall_rate')} |")
+        out.append("\n".join(lines) + "\n")
+    uturn = [r for r in results if r["protocol"] == "dribble_uturn"]
+    if uturn:
+        segs = sorted({k for r in uturn for k in r if k.startswith("segment") and k.endswith("_deg")})
+        turns = sorted({k for r in uturn for k in r if k.startswith("turn") and k.endswith("_latency_s")})
+        head = (["method", "suite", "domain", "passed", "width <= bar", "width mean / max (m)"]
+                + [f"{k.split('_')[0]} direction error (deg)" for k in segs] + [f"{k.split('_')[0]} latency (s)"
+                                                                               for k in turns]
+                + ["direction", "latency", "ball kept", "falls"])
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for r in uturn:
+            cells = [r["policy"], r["suite"], r["domain"], _rate(r, "uturn_pass_rate"), _rate(r, "width_pass_rate"),
+                     f"{_num(r['width_mean_m'], '.2f')} / {_num(r['width_max_m'], '.2f')}"]
+            cells += [_num(r.get(k), ".1f") for k in segs] + [_num(r.get(k), ".2f") for k in turns]
+            cells += [_rate(r, "direction_pass_rate"), _rate(r, "latency_pass_rate"), _rate(r, "ball_kept_rate"),
+                      _rate(r, "fall_rate")]
+            lines.append("| " + " | ".join(cells) + " |")
+        out.append("\n".join(lines) + "\n")
+    return "\n".join(out)
+
+
+def results_csv(results: list[dict[str, Any]]) -> str:
+    """One CSV row per (policy, suite): every number of the result (the same keys as its MLflow run's metrics)."""
+    keys = sorted({k for r in results for k, v in r.items()
+                   if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "seed"})
+    lines = [",".join(["method", "suite", "domain", *keys])]
+    for r in results:
+        lines.append(",".join([r["policy"], r["suite"], r["domain"]]
+                              + ["" if r.get(k) is None else f"{r[k]:.6g}" for k in keys]))
+    return "\n".join(lines) + "\n"
+
+
+def plot_result(result: dict[str, Any], path: Path, suite: DribbleSuiteBase) -> None:
+    """Fig. 5-style figure of one evaluation: top-down robot and ball paths (the U-turn's coloured by heading
+    segment, with the width bar along the second segment's direction) beside the ball's direction against the
+    command over time (the ball's only while it moves) and the robot's heading; tracking adds the ball's speed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    episodes = result["episodes"]
+    uturn = result["protocol"] == "dribble_uturn"
+    fig, axes = plt.subplots(1, 2 if uturn else 3, figsize=(13 if uturn else 16, 5.2), squeeze=False)
+    ax_path, ax_dir = axes[0, 0], axes[0, 1]
+    seg_colours = ["tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown"]
+    starts = [t for t, _ in suite.segments] + [suite.end_s] if uturn else None
+    for e, ep in enumerate(episodes):
+        robot, ball = np.asarray(ep["robot_path"]).reshape(-1, 2), np.asarray(ep["ball_path"]).reshape(-1, 2)
+        first = e == 0
+        lw, alpha = (2.0, 1.0) if first else (0.8, 0.35)
+        if uturn and len(robot):
+            t = np.arange(len(robot)) * ep["path_dt_s"]
+            for j in range(len(suite.segments)):
+                sel = (t >= starts[j]) & (t <= starts[j + 1])
+                ax_path.plot(robot[sel, 0], robot[sel, 1], color=seg_colours[j % 5], lw=lw, alpha=alpha)
+                ax_path.plot(ball[sel, 0], ball[sel, 1], ".", color=seg_colours[j % 5], ms=3 if first else 1.5,
+                             alpha=alpha)
+        elif len(robot):
+            ax_path.plot(robot[:, 0], robot[:, 1], color="0.3", lw=lw, alpha=alpha)
+            ax_path.plot(ball[:, 0], ball[:, 1], ".", color="tab:red", ms=2 if first else 1, alpha=alpha)
+        if len(robot):
+            ax_path.plot(robot[0, 0], robot[0, 1], "o", color="k", ms=4)
+        if ep["fell"] and len(robot):
+            ax_path.plot(robot[-1, 0], robot[-1, 1], "x", color="k", ms=8, mew=2)
+    if uturn:
+        a = math.radians(suite.segments[1][1])
+        axis = np.array([math.cos(a), math.sin(a)])
+        pts = np.concatenate([np.asarray(ep["robot_path"] + ep["ball_path"]).reshape(-1, 2) for ep in episodes])
+        if len(pts):  # the bar: 3.3 m from the paths' lowest point along the axis, as long as the paths are wide
+            side = np.array([-axis[1], axis[0]])
+            lo, a0, a1 = float((pts @ axis).min()), float((pts @ side).min()), float((pts @ side).max())
+            for off, style in ((lo, "-"), (lo + suite.max_width_m, "--")):
+                ends = np.array([off * axis + a0 * side, off * axis + a1 * side])
+                ax_path.plot(ends[:, 0], ends[:, 1], style, color="0.6", lw=0.8)
+        handles = [Line2D([], [], color=seg_colours[j % 5], lw=2, label=f"{ang:g} deg from {t0:g} s")
+                   for j, (t0, ang) in enumerate(suite.segments)]
+        handles += [Line2D([], [], color="0.6", ls="--", label=f"width bar {suite.max_width_m:g} m"),
+                    Line2D([], [], color="0.3", lw=2, label="robot (line), ball (dots)")]
+        ax_path.legend(handles=handles, fontsize=7, loc="best")
+    else:
+        ax_path.legend(handles=[Line2D([], [], color="0.3", lw=2, label="robot"),
+                                Line2D([], [], color="tab:red", marker=".", ls="", label="ball"),
+                                Line2D([], [], color="k", marker="x", ls="", label="fell")], fontsize=7)
+    ax_path.set_aspect("equal", adjustable="datalim")
+    ax_path.set_xlabel("x (m)")
+    ax_path.set_ylabel("y (m)")
+    ax_path.set_title("paths (episode 0 bold)", fontsize=9)
+
+    ep0 = episodes[0] if episodes else {"samples": []}
+    s = ep0["samples"]
+    if s:
+        t = np.array([x["t_s"] - x["step_s"] / 2 for x in s])
+        vel = np.array([x["vel"] for x in s])
+        cmd = np.array([x["command"] for x in s])
+        go = moving(vel, suite.moving_l1_m_s)
+        ball_dir = np.degrees(np.arctan2(vel[:, 1], vel[:, 0]))
+        cmd_dir = np.degrees(cmd[:, 1])
+        # unwrap each against the command so that a direction near +-180 plots beside it (Fig. 5 shifts by 360)
+        ball_dir = cmd_dir + (ball_dir - cmd_dir + 180.0) % 360.0 - 180.0
+        yaw = cmd_dir + (np.degrees([x["yaw"] for x in s]) - cmd_dir + 180.0) % 360.0 - 180.0
+        ax_dir.plot(t[go], ball_dir[go], ".", color="tab:blue", ms=3, alpha=0.6, label="ball (moving)")
+        ax_dir.plot(t, yaw, color="goldenrod", lw=2, label="robot heading")
+        ax_dir.step(t, cmd_dir, where="mid", color="tab:purple", ls="--", lw=2, label="command")
+        if uturn:
+            for t0, _ in suite.segments[1:]:
+                ax_dir.axvline(t0, color="0.7", lw=0.8)
+        ax_dir.set_xlabel("time (s)")
+        ax_dir.set_ylabel("velocity direction (deg)")
+        ax_dir.legend(fontsize=7, loc="best")
+        ax_dir.set_title("episode 0: ball direction vs command", fontsize=9)
+        if not uturn:
+            ax_s = axes[0, 2]
+            ax_s.plot(t, np.linalg.norm(vel, axis=1), color="tab:blue", lw=1.2, label="ball speed")
+            ax_s.step(t, cmd[:, 0], where="mid", color="tab:purple", ls="--", lw=2, label="commanded speed")
+            ax_s.set_xlabel("time (s)")
+            ax_s.set_ylabel("ball speed (m/s)")
+            ax_s.legend(fontsize=7)
+            ax_s.set_title("episode 0: ball speed vs command", fontsize=9)
+    fig.suptitle(f"{result['policy']} on {result['suite']} ({result['domain']}): {result.get('summary', '')}",
+                 fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+# ---------------------------------------------------------------- one planner on one suite
+
+
+def evaluate_dribble(planner: JobResult, store: ArtifactStore, suite: DribbleSuiteBase, domain: str, name: str,
+                     video_path: Path | None = None) -> dict[str, Any]:
+    """A Dribble suite's protocol for one planner, in the suite's domain (its physics, or the planner's training
+    sim). `domain` names it in the result (the suite's own: DribbleSuiteBase.domain_name)."""
+    t0 = time.time()
+    spec = read_job_spec(planner.path)
+    task = spec.stage.task
+    if not isinstance(task, DribbleTask):
+        raise HilmaUserError(f"{name}: a {task.kind} planner, not a dribble one: suite {suite.name} evaluates "
+                             "dribble planners")
+    act = load_planner(planner.path, spec)
+    dom = DribbleDomain.of_suite(suite, spec, task)
+    make_env = partial(make_dribble_env, spec, load_controller(controller_of(planner, store)), dom, task,
+                       spec.stage.observation)
+    out = run_protocol(make_env, act, suite, task, name, video_path)
+    out["domain"] = domain
+    out["wall_s"] = round(time.time() - t0, 2)
+    return out

@@ -1,0 +1,36 @@
+# The paper's Dribble task (Sec. V-A, V-B; Fig. 5): the frozen controller (pretrained:go1_trot's job) -> a PPO
+# planner (rsl-rl-lib, MLP [128, 64, 32] ELU as the paper's) dribbling a ball at a commanded speed and direction in
+# the training sim with DribbleBot's ball, drag (F = -c v|v| on x, y at every physics step) and perturbations ->
+# evaluation on command tracking and Fig. 5's U-turn, in the training sim and in Dribble's gazebo-like domain.
+extends: controller/go1_trot.yaml
+name: dribble
+description: HiLMa-Res Dribble with PPO over the frozen controller, evaluated on tracking and the U-turn
+stages:
+  - name: dribble_planner
+    kind: train_planner
+    controller: controller
+    # DribbleTask's defaults (hilma/spec/tasks/dribble.py): DribbleBot's ball (r 0.0889 m, 0.16-0.25 kg), drag c in
+    # [0.1, 0.8] drawn per episode and every 15 s, kicks, re-placements and a stale ball observation, commands
+    # (speed 0-1 m/s, any direction) every 7 s, 40 s episodes; the reward 1.0 ball_speed + 1.0 ball_angle + 0.5
+    # exp(-2 d_ball); observations egocentric with a 4-step history of robot and ball positions (no velocity).
+    task: {kind: dribble}
+    # The planner acts once per swing phase, as NavLoad's (planner_interval: swing_phase; a Bezier curve is one
+    # swing's). The critic also sees the privileged blocks of DribbleTask.critic_blocks: the drag coefficient, the
+    # ball's mass, the ball's and the base's planar velocity, the ball's true position.
+    observation: {history_steps: 0, privileged_critic: true}
+    # [choice] Action latency of 0-10 ms per episode in the training sim, nothing else randomised (the gazebo-like
+    # domain has 20 ms): NavLoad's base planner kept its training-sim success with it and stopped falling on
+    # gazebo-like (BENCHMARKS.md, "Training-sim randomization for the base planner").
+    randomization:
+      dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
+                 push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
+    # [choice] gamma 0.95 per planner step (~0.25 s): a 5 s horizon, past the ~3 s a 180-degree turn of the ball
+    # takes (DribbleBot's 0.99 at 50 Hz is 2 s); the rest is legged_gym's PPO as the controller's.
+    algorithm: {kind: ppo, gamma: 0.95}
+    budget: {num_envs: 256, iterations: 1500, checkpoint_every: 50}
+  - name: evaluate
+    kind: evaluate
+    policies: [dribble_planner]
+    # Each suite names its physics: dribble-tracking / dribble-uturn run in the planner's training sim,
+    # the -gazebo-like ones in Dribble's gazebo-like domain (specs/suites/dribble-*.yaml).
+    domains: [dribble-tracking, dribble-uturn, dribble-tracking-gazebo-like, dribble-uturn-gazebo-like]
