@@ -361,11 +361,16 @@ def bench_learner(num_envs: int = 128, iterations: int = 5, as_json: bool = type
 
 
 @bench_app.command("planner")
-def bench_planner(seconds: float = 10.0, num_envs: int = 16, as_json: bool = typer.Option(False, "--json")) -> None:
-    """DroQ update speed with the paper's NavLoad networks, NavLoad env steps/s, serial vs pipelined."""
-    from hilma.eval.bench import bench_planner as run
+def bench_planner(seconds: float = 10.0, num_envs: int = 16,
+                  task: str = typer.Option("navload", help="navload: DroQ updates, env steps/s, serial vs pipelined; "
+                                           "dribble: its env against NavLoad's, and PPO samples/s."),
+                  as_json: bool = typer.Option(False, "--json")) -> None:
+    """A planner's speed: its env's steps/s and its learner's (NavLoad: DroQ; Dribble: PPO)."""
+    from hilma.eval.bench import PLANNER_TASKS, bench_planner as run
 
-    out = run(seconds=seconds, num_envs=num_envs)
+    if task not in PLANNER_TASKS:
+        raise HilmaUserError(f"--task: must be one of {', '.join(PLANNER_TASKS)}, got {task!r}")
+    out = run(seconds=seconds, num_envs=num_envs, task=task)
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 

@@ -339,7 +339,84 @@ def bench_navload_env(num_envs: int, sim_threads: int | None = None):
                       controller_policy=_zero_controller, domain=NavLoadDomain.training(sim, task), num_envs=num_envs)
 
 
-def bench_planner(seconds: float = 10.0, num_envs: int = 16, torch_threads: int = 1) -> dict[str, Any]:
+def bench_dribble_env(num_envs: int, sim_threads: int | None = None):
+    """The Dribble planner env of the shipped controller spec (training sim, DribbleBot's perturbations, the ball's
+    drag at every physics step) over a zero-action controller, as bench_navload_env."""
+    from hilma.envs.dribble import DribbleDomain, DribbleEnv
+    from hilma.spec.observation import ObservationSpec
+    from hilma.spec.tasks.dribble import DribbleTask
+
+    spec = controller_spec()
+    sim = spec.sim if sim_threads is None else spec.sim.model_copy(update={"threads": sim_threads})
+    task = DribbleTask()
+    return DribbleEnv(robot=spec.robot, gait=spec.gait, residual=spec.residual, task=task,
+                      observation=ObservationSpec(history_steps=0, privileged_critic=True), controller=spec,
+                      controller_policy=_zero_controller, domain=DribbleDomain.training(sim, task), num_envs=num_envs)
+
+
+PLANNER_TASKS = ("navload", "dribble")
+
+
+def bench_planner(seconds: float = 10.0, num_envs: int = 16, torch_threads: int = 1,
+                  task: str = "navload") -> dict[str, Any]:
+    """A planner's learner and env speed; `task` navload (below) or dribble (bench_dribble_planner)."""
+    if task == "dribble":
+        return bench_dribble_planner(seconds, num_envs, torch_threads)
+    if task != "navload":
+        raise ValueError(f"task must be one of {PLANNER_TASKS}, got {task!r}")
+    return bench_navload_planner(seconds, num_envs, torch_threads)
+
+
+def bench_dribble_planner(seconds: float = 10.0, num_envs: int = 16, torch_threads: int = 1) -> dict[str, Any]:
+    """The Dribble planner against NavLoad's, in one process (a zero-action controller, training sim, `num_envs`
+    envs, one swing phase per step, the spec's MuJoCo threads), each timing a third of `seconds`:
+    - dribble_env_steps_per_s / navload_env_steps_per_s: env steps x num_envs per second (the whole batch
+      through the controller in one batched call per controller step; Dribble's drag makes one rollout call
+      per physics step);
+    - ppo_samples_per_s: rsl-rl PPO on the Dribble env as the train_planner job configures it (train_config of the
+      default PPOSpec, privileged critic), planner steps per second over collection and update (the first
+      iteration, warm-up, dropped), and its collection share."""
+    from hilma.spec.algorithm import PPOSpec
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(torch_threads)
+    part = seconds / 3
+    try:
+        rates = {}
+        for name, make in (("dribble", bench_dribble_env), ("navload", bench_navload_env)):
+            env = make(num_envs)
+            zero = np.zeros((num_envs, 17))
+            step = env.advance if name == "dribble" else env.step
+            step(zero)
+            steps, elapsed = _timed_calls(lambda _: step(zero), part)
+            rates[name] = steps * num_envs / elapsed
+            env.close()
+        env = bench_dribble_env(num_envs)
+        alg = PPOSpec()
+        cfg = train_config(alg, 10_000, True, tracking_uri="", run_id="", seed=0)
+        cfg["logger"] = {"class_name": _PerfRecorder}
+        # iterations for about a third of `seconds` at the env's rate (at least 2: the first is dropped)
+        iterations = max(2, 1 + int(part * rates["dribble"] / (alg.num_steps_per_env * num_envs)))
+        with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, contextlib.redirect_stdout(io.StringIO()):
+            runner = HilmaOnPolicyRunner(env, cfg, log_dir=tmp, device="cpu")
+            runner.learn(iterations, init_at_random_ep_len=True)
+        env.close()
+        perf = runner.logger.writer.perf
+        timed = sorted(perf)[1:]
+        collect = sum(perf[s]["Perf/collection_time"] for s in timed)
+        learn = sum(perf[s]["Perf/learning_time"] for s in timed)
+        samples = len(timed) * alg.num_steps_per_env * num_envs
+    finally:
+        torch.set_num_threads(old)
+    return {"dribble_env_steps_per_s": rates["dribble"], "navload_env_steps_per_s": rates["navload"],
+            "dribble_over_navload": rates["dribble"] / rates["navload"],
+            "ppo_samples_per_s": samples / (collect + learn), "ppo_collection_fraction": collect / (collect + learn),
+            "ppo_iterations": len(timed), "num_steps_per_env": alg.num_steps_per_env, "num_envs": num_envs,
+            "task": "dribble", "torch_threads": torch_threads, "machine": machine_info(), "peak_rss_mb": peak_rss_mb(),
+            "date": _now(), "mujoco": mujoco.__version__, "torch": torch.__version__}
+
+
+def bench_navload_planner(seconds: float = 10.0, num_envs: int = 16, torch_threads: int = 1) -> dict[str, Any]:
     """DroQ with the paper's NavLoad sizes (act 17, critic [256, 128] x 2, batch 256, UTD 20) and the NavLoad
     planner env (training sim, `num_envs` envs, one swing phase per step, a zero-action controller):
     - droq_updates_per_s: whole updates (UTD critic steps + actor + temperature) on random data;
@@ -392,8 +469,8 @@ def bench_planner(seconds: float = 10.0, num_envs: int = 16, torch_threads: int 
             "planner_env_steps_per_s": steps * num_envs / env_elapsed,
             "serial_planner_steps_per_s": serial, "pipelined_planner_steps_per_s": pipelined,
             "pipelined_over_serial": pipelined / serial,
-            "torch_threads": torch_threads, "machine": machine_info(), "peak_rss_mb": peak_rss_mb(), "date": _now(),
-            "mujoco": mujoco.__version__, "torch": torch.__version__}
+            "task": "navload", "torch_threads": torch_threads, "machine": machine_info(), "peak_rss_mb": peak_rss_mb(),
+            "date": _now(), "mujoco": mujoco.__version__, "torch": torch.__version__}
 
 
 def _stone_course(num: int, seed: int = 0):
