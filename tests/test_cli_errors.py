@@ -56,9 +56,9 @@ def test_unbuilt_job_kind_fails_before_running(tmp_path, write):
 
 
 def test_unbuilt_planner_task_fails_before_running(tmp_path, write):
-    spec = write("d.yaml", "name: dribble\nstages:\n  - {name: c, kind: train_controller, eval_suite: null}\n"
-                           "  - {name: p, kind: train_planner, controller: c, task: {kind: dribble},"
-                           " algorithm: {kind: ppo}}\n")
+    spec = write("s.yaml", "name: stepostone\nstages:\n  - {name: c, kind: train_controller, eval_suite: null}\n"
+                           "  - {name: p, kind: train_planner, controller: c, task: {kind: stepostone},"
+                           " observation: {depth: {}}, algorithm: {kind: ppo}}\n")
     out = hilma("run", spec, "--artifacts", tmp_path / "art")
-    assert out.returncode == 2 and "job 'p' (kind train_planner): not implemented yet: dribble planners" in out.stderr
+    assert out.returncode == 2 and "job 'p' (kind train_planner): not implemented yet: stepostone planners" in out.stderr
     assert not (tmp_path / "art" / "jobs").exists()

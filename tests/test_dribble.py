@@ -1,0 +1,346 @@
+"""The Dribble task: the ball's drag against its formula (and MuJoCo stepping it every physics step), the planner
+observation's layout and history order, the reward terms on hand-built states, the tracking and U-turn measures on
+synthetic episodes, the env's perturbations and exact state round trip, the registry and the spec's compilation."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from conftest import SPECS, hilma
+from hilma.compile import compile_experiment, spaces
+from hilma.envs import dribble_terms as dt
+from hilma.envs.dribble import DribbleDomain, DribbleEpisode, make_dribble_env
+from hilma.envs.frames import quat_to_rpy, rotate_yaw
+from hilma.eval.dribble import summarize_tracking, tracking_measures, uturn_measures
+from hilma.eval.policy_ref import load_controller
+from hilma.registry import planner_task_for_suite, task_entry
+from hilma.sim.batch import BatchedSim
+from hilma.sim.drag import PlanarDrag, planar_drag_force
+from hilma.spec.catalog import load_experiment
+from hilma.spec.suite import DribbleTrackingSuite, DribbleUTurnSuite
+from hilma.spec.tasks.dribble import DribbleTask
+from hilma.store import pretrained_dir
+
+# ---------------------------------------------------------------- drag
+
+
+def test_drag_is_minus_c_v_abs_v_on_x_and_y():
+    v = np.array([[1.0, -2.0], [0.0, 0.5], [-0.3, 0.0]])
+    c = np.array([0.5, 0.1, 0.8])
+    np.testing.assert_allclose(planar_drag_force(v, c), [[-0.5, 2.0], [0.0, -0.025], [0.8 * 0.09, 0.0]])
+
+
+BALL_XML = """<mujoco><option timestep="0.005" gravity="0 0 0"/><worldbody>
+<body name="ball" pos="0 0 1"><freejoint name="ball_root"/><geom type="sphere" size="0.1" mass="0.2"/></body>
+</worldbody></mujoco>"""
+
+
+def _free_ball(n: int, v0: np.ndarray, c: np.ndarray) -> tuple[BatchedSim, PlanarDrag]:
+    model = mujoco.MjModel.from_xml_string(BALL_XML)
+    sim = BatchedSim(model, n, threads=1)
+    qpos = np.tile(model.qpos0, (n, 1))
+    qvel = np.zeros((n, model.nv))
+    qvel[:, :2] = v0
+    sim.reset(None, qpos, qvel)
+    drag = PlanarDrag(model.body("ball").id, 0, n)
+    drag.coefficient[:] = c
+    sim.set_substep_force(drag)
+    return sim, drag
+
+
+def test_drag_acts_at_every_physics_step():
+    """A free ball (no gravity, no contact) under the drag, stepped 4 physics steps per call, is MuJoCo's mj_step
+    with xfrc_applied = -c v|v| written before each step, and follows the drag's analytic law."""
+    v0, c = np.array([[1.0, -2.0], [0.5, 0.25]]), np.array([0.4, 0.8])
+    sim, _ = _free_ball(2, v0, c)
+    for _ in range(50):
+        sim.step(np.zeros((2, 0)), 4)
+    model = mujoco.MjModel.from_xml_string(BALL_XML)
+    for i in range(2):
+        d = mujoco.MjData(model)
+        d.qvel[:2] = v0[i]
+        for _ in range(200):
+            d.xfrc_applied[1, :2] = planar_drag_force(d.qvel[None, :2], c[i:i + 1])[0]
+            mujoco.mj_step(model, d)
+        np.testing.assert_allclose(sim.qvel[i], d.qvel, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(sim.qpos[i], d.qpos, rtol=1e-12, atol=1e-15)
+    # m dv/dt = -c v|v| per axis: |v(t)| = |v0| / (1 + c |v0| t / m), here after 1 s (Euler at 5 ms: within 1%)
+    expected = v0 / (1 + c[:, None] * np.abs(v0) * 1.0 / 0.2)
+    np.testing.assert_allclose(sim.qvel[:, :2], expected, rtol=1e-2)
+    # one call of 4 physics steps is 4 calls of one
+    a, _ = _free_ball(2, v0, c)
+    b, _ = _free_ball(2, v0, c)
+    a.step(np.zeros((2, 0)), 4)
+    for _ in range(4):
+        b.step(np.zeros((2, 0)), 1)
+    np.testing.assert_array_equal(a.state, b.state)
+
+
+# ---------------------------------------------------------------- the env
+
+
+@pytest.fixture(scope="module")
+def planner_spec():
+    exp, suites = load_experiment(SPECS / "dribble.yaml")
+    return compile_experiment(exp, suites).job("dribble_planner").spec
+
+
+@pytest.fixture(scope="module")
+def controller():
+    return load_controller(pretrained_dir("go1_trot"))
+
+
+def _env(spec, controller, n=2, **options):
+    task = spec.stage.task
+    return make_dribble_env(spec, controller, DribbleDomain.training(spec.sim, task), task, spec.stage.observation,
+                            n, **options)
+
+
+def test_observation_layout_is_the_task_blocks_in_order(planner_spec, controller):
+    env = _env(planner_spec, controller, training=False)
+    task, obs = planner_spec.stage.task, planner_spec.stage.observation
+    assert env.obs_layout.blocks == tuple(spaces.planner_common_blocks(obs) + task.observation_blocks())
+    assert [b for b, _ in task.observation_blocks()] == ["ball_pos_history", "robot_pos_history", "heading_sin_cos",
+                                                         "ball_command", "ball_command_heading_frame"]
+    assert env.observe().shape == (2, env.obs_layout.size) == (2, 31)
+    assert env.get_observations()["privileged"].shape == (2, env.critic_layout.size) == (2, 8)
+    env.close()
+
+
+def test_histories_are_newest_first_and_egocentric(planner_spec, controller):
+    """After each planner step the ball's history is its (observed = true, in evaluation) positions at this and
+    the last 3 steps, the robot's its own at the 4 steps before, all relative to the robot now in its heading
+    frame; the heading and the command blocks follow."""
+    env = _env(planner_spec, controller, training=False)
+    sl = env.obs_layout.slices()
+    robots, balls = [env.robot_xy()], [env.ball_xy()]
+    rng = np.random.default_rng(0)
+    for _ in range(6):
+        a = rng.uniform(-0.3, 0.3, size=(2, 17))
+        a[:, 14] = 0.5  # walk forward
+        _, _, _, info = env.advance(a)
+        assert not info["fell"].any()
+        robots.append(info["robot_xy"])
+        balls.append(info["ball_xy"])
+        obs = env.observe()
+        k = len(robots) - 1
+        yaw = quat_to_rpy(env.ctrl.sim.qpos[:, 3:7])[:, 2]
+        for i in range(4):
+            b = balls[max(k - i, 0)]
+            np.testing.assert_allclose(obs[:, sl["ball_pos_history"]][:, 2 * i:2 * i + 2],
+                                       rotate_yaw(b - robots[k], yaw), atol=1e-5)
+            r = robots[max(k - 1 - i, 0)]
+            np.testing.assert_allclose(obs[:, sl["robot_pos_history"]][:, 2 * i:2 * i + 2],
+                                       rotate_yaw(r - robots[k], yaw), atol=1e-5)
+        s, th = env.command[:, 0], env.command[:, 1]
+        np.testing.assert_allclose(obs[:, sl["heading_sin_cos"]], np.stack([np.sin(yaw), np.cos(yaw)], 1), atol=1e-6)
+        np.testing.assert_allclose(obs[:, sl["ball_command"]], np.stack([s, np.sin(th), np.cos(th)], 1), atol=1e-6)
+        np.testing.assert_allclose(obs[:, sl["ball_command_heading_frame"]],
+                                   np.stack([s * np.cos(th - yaw), s * np.sin(th - yaw)], 1), atol=1e-5)
+    env.close()
+
+
+def test_env_applies_the_drag_of_each_episode(planner_spec, controller):
+    ep = [DribbleEpisode(0.0, (0.5, 0.0), 0.2, 0.3), DribbleEpisode(1.0, (0.5, 0.1), 0.25, 0.7)]
+    env = _env(planner_spec, controller, training=False, episodes=ep)
+    np.testing.assert_allclose(env.drag.coefficient, [0.3, 0.7])
+    np.testing.assert_allclose([m.body_mass[env.ball_body] for m in env.ctrl.sim.models], [0.2, 0.25])
+    env.ctrl.sim.add_qvel_columns(None, env.ball_dof, np.array([[0.5, -1.0], [0.0, 2.0]]))
+    xfrc = env.ctrl.sim.substep_forces()
+    v = env.ctrl.sim.qvel[:, env.ball_dof:env.ball_dof + 2]
+    np.testing.assert_allclose(xfrc[:, env.ball_body, :2], planar_drag_force(v, np.array([0.3, 0.7])))
+    assert not np.delete(xfrc, env.ball_body, axis=1).any() and not xfrc[:, env.ball_body, 2:].any()
+    env.close()
+
+
+def test_training_perturbations_kick_and_replace_the_ball(planner_spec, controller):
+    task = planner_spec.stage.task.model_copy(update={"kick_prob": 1.0, "replace_prob": 0.0,
+                                                       "observation_refresh_prob": 0.0})
+    env = make_dribble_env(planner_spec, controller, DribbleDomain.training(planner_spec.sim, task), task,
+                           planner_spec.stage.observation, 4, training=True)
+    seen = env.ball_obs.copy()
+    env._perturb()
+    v = env.ctrl.sim.qvel[:, env.ball_dof:env.ball_dof + 2]
+    assert (np.abs(v) > 0).all() and (np.abs(v) <= task.kick_max_m_s).all()
+    env._after_ctrl_step(np.ones(4, dtype=bool))  # never refreshed: the observed ball stays where it was seen
+    np.testing.assert_array_equal(env.ball_obs, seen)
+    env.task = task.model_copy(update={"kick_prob": 0.0, "replace_prob": 1.0})
+    env._perturb()
+    d = np.linalg.norm(env.ball_xy() - env.robot_xy(), axis=1)
+    assert (d >= task.ball_clearance_m).all() and (np.abs(env.ball_xy() - env.robot_xy()) <= 1.0).all()
+    assert not env.ctrl.sim.qvel[:, env.ball_dof:env.ball_dof + 6].any()  # placed at rest
+    env.close()
+
+
+def test_env_state_round_trip_is_exact(planner_spec, controller, tmp_path):
+    from test_exact_resume import same
+
+    g = np.random.default_rng(1)
+    actions = [g.uniform(-1, 1, size=(3, 17)) for _ in range(16)]
+    short = planner_spec.stage.task.model_copy(update={"episode_length_s": 1.0, "kick_prob": 0.05,
+                                                        "replace_prob": 0.05, "drag_resample_s": 0.5,
+                                                        "command_resample_s": 0.5})
+    spec = planner_spec.model_copy(update={"stage": planner_spec.stage.model_copy(update={"task": short})})
+    a = _env(spec, controller, 3, randomization=spec.stage.randomization)
+    for x in actions[:8]:
+        a.advance(x)
+    torch.save(a.state_dict(), tmp_path / "env.pt")
+    b = _env(spec, controller, 3, randomization=spec.stage.randomization, seed=7)
+    b.load_state_dict(torch.load(tmp_path / "env.pt", weights_only=True))
+    ends = 0
+    for x in actions[8:]:
+        ra, ta, ua, ia = a.advance(x)
+        rb, tb, ub, ib = b.advance(x)
+        assert same([ra, ta, ua, ia["ball_vel"], a.observe(), a.critic_observation()],
+                    [rb, tb, ub, ib["ball_vel"], b.observe(), b.critic_observation()]) == []
+        ends += int((ta | ua).sum())
+    assert ends > 0  # the steps after the restore went through episode ends too
+    assert same(a.state_dict(), b.state_dict()) == []
+    a.close(), b.close()
+
+
+# ---------------------------------------------------------------- reward terms
+
+
+def _state(**over) -> dt.DribbleState:
+    fields = dict(ball_vel_xy=np.array([[0.5, 0.0], [0.0, 0.5], [-0.5, 0.0]]), command_speed=np.full(3, 0.5),
+                  command_angle=np.zeros(3), robot_ball_dist=np.array([0.0, 0.5, 1.0]))
+    return dt.DribbleState(**{**fields, **over})
+
+
+def test_reward_terms_on_hand_built_states():
+    s = _state()
+    np.testing.assert_allclose(dt.ball_speed(s, sigma_m2_s2=0.5), [1.0, 1.0, 1.0])
+    np.testing.assert_allclose(dt.ball_angle(s), [1.0, 0.75, 0.0])  # along, 90 deg off, against
+    np.testing.assert_allclose(dt.close_ball(s, sigma_per_m=2.0), np.exp([0.0, -1.0, -2.0]))
+    slow = _state(ball_vel_xy=np.array([[0.0, 0.0], [0.3, 0.4], [1.0, 0.0]]))
+    np.testing.assert_allclose(dt.ball_speed(slow, sigma_m2_s2=0.5), np.exp([-0.5, 0.0, -0.5]))
+    assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards)
+
+
+def test_reward_term_typo_is_a_spec_error(write):
+    spec = write("d.yaml", "extends: " + str(SPECS / "dribble.yaml") + "\nname: d\nstages:\n"
+                 "  - name: dribble_planner\n    task: {kind: dribble, rewards: {close_ball: {params: {sigma: 2}}}}\n")
+    out = hilma("validate", spec)
+    assert out.returncode == 2 and "close_ball: unknown parameter(s) sigma" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+# ---------------------------------------------------------------- measures on synthetic episodes
+
+
+def _uturn_episode(suite: DribbleUTurnSuite, ramps=(1.0, 2.0), final=(0.0, 90.0, 180.0), dt_s=0.25, speed=0.35):
+    """A ball that turns linearly over `ramps[j]` seconds after each turn command, to `final[j]`."""
+    t_mid = np.arange(dt_s / 2, suite.end_s, dt_s)
+    starts = [t for t, _ in suite.segments]
+    ang = np.zeros_like(t_mid)
+    for k, t in enumerate(t_mid):
+        j = max(i for i, s in enumerate(starts) if s <= t)
+        if j == 0:
+            ang[k] = final[0]
+        else:
+            frac = min(1.0, (t - starts[j]) / ramps[j - 1])
+            ang[k] = final[j - 1] + frac * (final[j] - final[j - 1])
+    vel = speed * np.stack([np.cos(np.radians(ang)), np.sin(np.radians(ang))], axis=1)
+    ball = np.cumsum(vel * dt_s, axis=0)
+    robot = ball - 0.35 * vel / speed  # behind the ball
+    return t_mid, vel, robot, ball
+
+
+def test_uturn_measures_on_a_synthetic_turn():
+    suite = DribbleUTurnSuite(name="u")
+    t_mid, vel, robot, ball = _uturn_episode(suite, ramps=(0.5, 1.0))
+    # The width spans both paths along the 90-degree axis (y): a robot 0.35 m behind its ball adds that much
+    m = uturn_measures(suite, t_mid, vel, robot, ball, max_dist=0.4, fell=False)
+    assert m["width_m"] == pytest.approx(np.ptp(np.concatenate([robot, ball])[:, 1]), abs=1e-3)
+    assert m["ball_width_m"] == pytest.approx(np.ptp(ball[:, 1]), abs=1e-3)
+    assert m["width_m"] > suite.max_width_m > m["ball_width_m"] and not m["width_ok"]
+    t_mid, vel, robot, ball = _uturn_episode(suite)
+    m = uturn_measures(suite, t_mid, vel, ball, ball, max_dist=0.4, fell=False)  # a robot on its ball's path
+    assert m["width_m"] == pytest.approx(np.ptp(ball[:, 1]), abs=1e-3)
+    assert m["width_m"] <= suite.max_width_m and m["width_ok"]
+    assert m["segment_direction_err_deg"] == pytest.approx([0.0, 0.0, 0.0], abs=1e-9)
+    # within 20 deg once 7/9 of a 90-degree ramp has passed: the first such sample, at 0.25 s spacing
+    first = lambda ramp, turn: min(t for t in t_mid if t >= turn and 90 * (1 - (t - turn) / ramp) <= 20) - turn  # noqa
+    assert m["turn_latency_s"] == pytest.approx([first(1.0, 9.6), first(2.0, 18.1)])
+    assert m["direction_ok"] and m["latency_ok"] and m["ball_kept"] and m["passed"]
+
+
+def test_uturn_measures_fail_what_they_should():
+    suite = DribbleUTurnSuite(name="u")
+    t_mid, vel, _, path = _uturn_episode(suite, final=(0.0, 90.0, 130.0))  # the second turn stops 50 deg short
+    m = uturn_measures(suite, t_mid, vel, path, path, max_dist=1.2, fell=False)
+    assert m["turn_latency_s"][1] is None and not m["latency_ok"]
+    assert m["segment_direction_err_deg"][2] == pytest.approx(50.0) and not m["direction_ok"]
+    assert not m["ball_kept"] and not m["passed"]
+    wide = np.concatenate([path, [[0.0, path[:, 1].min() + 4.0]]])
+    assert not uturn_measures(suite, t_mid, vel, wide, path, 0.4, False)["width_ok"]
+    # a ball at rest has no direction: wrong directions while it stops do not count
+    stopped = vel.copy()
+    half0 = (t_mid > 5.0) & (t_mid < 9.6)
+    stopped[half0] = [0.05, 0.05]  # |vx| + |vy| = 0.1 < 0.15, pointing 45 deg off
+    assert uturn_measures(suite, t_mid, stopped, path, path, 0.4, False)["segment_direction_err_deg"][0] == 0.0
+    assert not uturn_measures(suite, t_mid, vel, path, path, 0.4, fell=True)["passed"]
+
+
+def test_tracking_measures_and_summary():
+    suite = DribbleTrackingSuite(name="t", settle_s=3.0)
+    k = 40
+    age = np.arange(k) * 0.25
+    command = np.tile([0.5, 0.0], (k, 1))
+    vel = np.where((age >= 3.0)[:, None], [0.4, 0.3], [5.0, -5.0])  # the unsettled samples are far off
+    m = tracking_measures(suite, command, age, vel, max_dist=0.6, fell=False)
+    assert m["vel_samples"] == int((age >= 3.0).sum()) == m["direction_samples"]
+    assert m["vel_sq_sum"] / m["vel_samples"] == pytest.approx(0.1)
+    assert m["direction_err_deg_sum"] / m["direction_samples"] == pytest.approx(math.degrees(math.atan2(0.3, 0.4)))
+    lost = tracking_measures(suite, command * [0.0, 1.0], age, vel, max_dist=1.5, fell=True)
+    assert lost["ball_lost"] and lost["direction_samples"] == 0  # a zero command has no direction
+    rows = [{**m, "fell": False, "max_ball_dist_m": 0.6, "robot_ball_dist_mean_m": 0.4},
+            {**lost, "fell": True, "max_ball_dist_m": 1.5, "robot_ball_dist_mean_m": 0.8}]
+    out = summarize_tracking(suite, rows)
+    assert out["ball_vel_rmse_m_s"] == pytest.approx(math.sqrt((m["vel_sq_sum"] + lost["vel_sq_sum"]) / (2 * 28)))
+    assert out["ball_lost_rate_successes"] == 1 and out["falls"] == 1 and out["attempts"] == 2
+    assert 0 < out["ball_lost_rate_ci_low"] < 0.5 < out["ball_lost_rate_ci_high"] < 1
+
+
+# ---------------------------------------------------------------- registry and spec
+
+
+def test_registry_entry_and_suites():
+    e = task_entry("dribble")
+    assert e.learners == ("ppo",) and e.unsupported("ppo") is None and "built: ppo" in e.unsupported("droq")
+    assert e.env_class().__name__ == "DribbleEnv" and e.terms().REWARD_TERMS is dt.REWARD_TERMS
+    assert planner_task_for_suite("dribble_uturn") is e and planner_task_for_suite("dribble_tracking") is e
+    assert e.job("run_planner_job").__module__ == "hilma.run.jobs.dribble"
+
+
+def test_spec_compiles_with_a_ppo_planner_and_its_critic():
+    exp, suites = load_experiment(SPECS / "dribble.yaml")
+    graph = compile_experiment(exp, suites)
+    assert [j.kind for j in graph.jobs] == ["train_controller", "train_planner", "evaluate"]
+    planner = graph.job("dribble_planner")
+    assert planner.env.observation["actor"]["size"] == 31 and planner.env.observation["privileged"]["size"] == 8
+    assert planner.learner.networks["critic"]["layers"][0] == 39 and planner.learner.algorithm == "ppo"
+    assert set(planner.spec.suites) == set() and set(graph.job("evaluate").spec.suites) == {
+        "dribble-tracking", "dribble-uturn", "dribble-tracking-gazebo-like", "dribble-uturn-gazebo-like"}
+    assert graph.job("controller").hash == "0f093d17fde1"  # pretrained:go1_trot's, cached
+    smoke = compile_experiment(exp, suites, smoke=True).job("dribble_planner").spec.stage
+    assert (smoke.budget.iterations, smoke.budget.num_envs, smoke.algorithm.num_steps_per_env) == (2, 4, 8)
+    uturn = compile_experiment(exp, suites, smoke=True).job("evaluate").spec.suites["dribble-uturn"]
+    assert uturn.segments == ((0.0, 0.0), (1.0, 90.0), (2.0, 180.0)) and uturn.end_s == 3.0
+
+
+def test_bench_planner_takes_the_task():
+    from hilma.eval.bench import bench_planner
+
+    out = bench_planner(seconds=0.9, num_envs=2, task="dribble")
+    for key in ("dribble_env_steps_per_s", "navload_env_steps_per_s", "ppo_samples_per_s"):
+        assert out[key] > 0 and math.isfinite(out[key]), key
+    assert out["task"] == "dribble" and out["ppo_iterations"] >= 1 and 0 < out["ppo_collection_fraction"] < 1
+    bad = hilma("bench", "planner", "--task", "dribbel", timeout=60)
+    assert bad.returncode == 2 and "--task" in bad.stderr and "Traceback" not in bad.stderr
