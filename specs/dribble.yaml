@@ -27,7 +27,13 @@ stages:
     # [choice] gamma 0.95 per planner step (~0.25 s): a 5 s horizon, past the ~3 s a 180-degree turn of the ball
     # takes (DribbleBot's 0.99 at 50 Hz is 2 s); the rest is legged_gym's PPO as the controller's.
     algorithm: {kind: ppo, gamma: 0.95}
-    budget: {num_envs: 256, iterations: 1500, checkpoint_every: 50}
+    # [choice] 256 envs x 24 planner steps x 1,000 iterations = 6.1M planner steps (77M controller steps, 40 s
+    # episodes: ~42,000 of them), about 14x the NavLoad base planner's 448k transitions (PPO is the less
+    # sample-efficient learner). Measured beside other trainings (load average 9-13 on the 2 cores): 426 planner
+    # steps/s for the real job; on a quiet machine ~800-1,300/s is expected, so ~1.3-2.1 h (~4 h at that load;
+    # BENCHMARKS.md, "Dribble planner throughput"). A longer budget continues this job's last checkpoint
+    # (--set stages.dribble_planner.budget.iterations=1500), as a controller's does.
+    budget: {num_envs: 256, iterations: 1000, checkpoint_every: 50}
   - name: evaluate
     kind: evaluate
     policies: [dribble_planner]

@@ -17,6 +17,7 @@ from hilma.compile import compile_experiment
 from hilma.run.context import JobContext
 from hilma.spec.catalog import load_experiment
 from hilma.store import ArtifactStore
+from hilma.storage import atomic_write_json
 from test_exact_resume import same, weights
 
 # Short episodes, commands, drag draws and frequent perturbations: every timer fires within the job.
@@ -26,14 +27,15 @@ SETS = ["budget.num_envs=2", "budget.iterations=5", "budget.checkpoint_every=1",
 KILL_AT = 3  # iterations done in model_2.pt; the resumed job runs the last 2
 
 
-def planner_ctx(root: Path) -> JobContext:
-    exp, suites = load_experiment(SPECS / "dribble.yaml", [f"stages.dribble_planner.{s}" for s in SETS])
+def planner_ctx(root: Path, more: list[str] = ()) -> JobContext:
+    exp, suites = load_experiment(SPECS / "dribble.yaml", [f"stages.dribble_planner.{s}" for s in [*SETS, *more]])
     graph = compile_experiment(exp, suites)
     job = graph.job("dribble_planner")
     controller = ArtifactStore(root).result(graph.job("controller").hash)  # pretrained:go1_trot
     assert controller is not None
     d = ArtifactStore(root).job_dir(job.hash)
     d.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(d / "spec.json", job.spec.dump())  # as the runner writes it (a lineage is found by it)
     return JobContext(job=job, dir=d, inputs={"controller": controller}, run=None, num_cpus=2)
 
 
@@ -75,6 +77,21 @@ def test_killed_dribble_planner_job_resumes_bit_identical(tmp_path, capsys):
     assert same(weights(ctx.checkpoint_dir / "model_4.pt"), weights(straight_ctx.checkpoint_dir / "model_4.pt")) == []
     assert resumed["train_metrics"] == straight["train_metrics"]  # episodes ended, and their logs came back too
     assert any(k.startswith("Episode_Dribble/") for k in straight["train_metrics"])
+
+
+def test_a_longer_budget_continues_the_shorter_job(tmp_path, capsys):
+    """The same Dribble planner with more iterations (another hash, the same lineage) continues the furthest
+    checkpoint of the shorter job under this root instead of starting over, as a controller job does."""
+    from hilma.run.jobs.dribble import run_planner_job
+
+    root = tmp_path / "art"
+    short = run_planner_job(planner_ctx(root, ["budget.iterations=2"]))
+    capsys.readouterr()
+    ctx = planner_ctx(root, ["budget.iterations=3"])
+    longer = run_planner_job(ctx)
+    out = capsys.readouterr().out
+    assert f"continuing job {planner_ctx(root, ['budget.iterations=2']).dir.name}" in out and "from iteration 2" in out
+    assert short["iterations"] == 2 and longer["iterations"] == 3
 
 
 if __name__ == "__main__":  # python tests/test_dribble_resume.py ROOT TORCH_THREADS

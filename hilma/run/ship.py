@@ -76,7 +76,7 @@ def _mb(path: Path) -> float:
 
 
 def lineage_section(src: Path, store: ArtifactStore) -> str:
-    """Budget extensions this job continued (hilma.run.jobs.controller.continue_from_lineage), oldest last."""
+    """Budget extensions this job continued (hilma.run.jobs.ppo_loop.continue_from_lineage), oldest last."""
     rows, d = [], src
     while True:
         progress = read_json(d / "progress.json") or {}

@@ -27,8 +27,9 @@ CODE_VERSIONS: dict[str, int] = {
     "evaluate": 2,  # 2: NavLoad attempts run until the load rests (or the timeout); success at every radius
 }
 
-# Budget fields that only say how long to train: controller jobs that differ only in these form one lineage,
-# and a job continues the furthest checkpoint of its lineage instead of starting over ("extend the budget").
+# Budget fields that only say how long to train: PPO jobs (controllers, PPO planners) that differ only in these
+# form one lineage, and a job continues the furthest checkpoint of its lineage instead of starting over ("extend the
+# budget").
 DURATION_FIELDS = ("iterations", "max_wall_s", "checkpoint_every")
 
 
@@ -53,7 +54,8 @@ def graph_hash(job_hashes: dict[str, str], smoke: bool) -> str:
 
 
 def lineage_hash(spec: "JobSpec") -> str:
-    """The hash of a controller job with its duration fields, evaluation suite and suites left out."""
+    """The hash of a PPO job (a controller's, a PPO planner's) with its duration fields, evaluation suite and
+    suites left out."""
     stage = spec.stage
     budget = stage.budget.model_dump(mode="json", exclude=set(DURATION_FIELDS))
     stage_dump = stage.model_dump(mode="json", exclude={"budget", "eval_suite"})

@@ -13,14 +13,10 @@ from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.eval.controller import evaluate_controller, write_report
 from hilma.eval.policy_ref import policy_identity
 from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
-from hilma.errors import HilmaUserError
-from hilma.learn.ppo import HilmaOnPolicyRunner, latest_checkpoint, load_latest_checkpoint, train_config
+from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import train_and_export
-from hilma.spec.hashing import lineage_hash
+from hilma.run.jobs.ppo_loop import continue_from_lineage, train_and_export
 from hilma.spec.suite import TrackingSuite
-from hilma.store import CHECKPOINT_DIR, pretrained_dirs, read_job_spec
-from hilma.storage import atomic_write_bytes, atomic_write_json, load_checkpoint, read_json
 
 
 def make_env(ctx: JobContext, num_envs: int | None = None) -> ControllerEnv:
@@ -43,46 +39,6 @@ def policy_contract(env: ControllerEnv, stage) -> dict[str, Any]:
         "observation_normalization": "inside the exported model (empirical mean/std)",
         "units": "rad, rad/s, m, m/s; attitude = roll, pitch, yaw (ZYX); angular velocity in the base frame",
     }
-
-
-def _iterations_done(checkpoint: Path) -> int | None:
-    """Iterations done in another job's checkpoint; None if it is not readable (not a base to continue)."""
-    try:
-        state = load_checkpoint(checkpoint)
-        return int(state.get("iterations_done", state["iter"]))  # a legacy ppo.pt's "iter" counts them
-    except (HilmaUserError, KeyError, TypeError, ValueError, AttributeError):
-        return None
-
-
-def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None:
-    """Copy the furthest checkpoint (<= target) of a job of the same lineage into this job; its folder or None."""
-    mine = lineage_hash(ctx.spec)
-    best: tuple[int, Path, Path] | None = None
-    for d in [*ctx.store.root.glob("jobs/*"), *pretrained_dirs()]:
-        ckpt = latest_checkpoint(d / CHECKPOINT_DIR)
-        if d == ctx.dir or ckpt is None or not (d / "spec.json").exists():
-            continue
-        try:
-            spec = read_job_spec(d)
-        except Exception:  # another hilma version's job: not of this lineage
-            continue
-        if spec.kind != "train_controller" or lineage_hash(spec) != mine:
-            continue
-        it = _iterations_done(ckpt)
-        if it is None:
-            ctx.log(f"{ckpt}: not a readable checkpoint; not continuing from it")
-            continue
-        if it <= target_iterations and (best is None or it > best[0]):
-            best = (it, d, ckpt)
-    if best is None:
-        return None
-    it, d, ckpt = best
-    # atomically: a copy cut short would be this job's latest checkpoint, unreadable
-    atomic_write_bytes(ctx.checkpoint_dir / ckpt.name, ckpt.read_bytes())
-    progress = read_json(d / "progress.json") or {"wall_s": 0.0}
-    atomic_write_json(ctx.dir / "progress.json", {**progress, "continued_from": d.name, "continued_at": it})
-    ctx.log(f"continuing job {d.name} (same spec but its budget) from iteration {it}")
-    return d.name
 
 
 def run_controller_job(ctx: JobContext) -> dict[str, Any]:

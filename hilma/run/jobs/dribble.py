@@ -15,7 +15,7 @@ from hilma.eval.dribble import evaluate_dribble, plot_result, report_table, resu
 from hilma.eval.policy_ref import load_controller, policy_identity
 from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import train_and_export
+from hilma.run.jobs.ppo_loop import continue_from_lineage, train_and_export
 from hilma.spec.experiment import TRAIN_DOMAIN
 from hilma.spec.suite import DribbleSuiteBase
 from hilma.store import read_job_spec
@@ -78,6 +78,8 @@ def _train(ctx: JobContext, env, controller) -> dict[str, Any]:
     with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
         runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.checkpoint_dir), device="cpu")
     found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
+    if found is None and continue_from_lineage(ctx, budget.iterations):  # a budget extension
+        found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
     samples_per_it = alg.num_steps_per_env * env.num_envs
     done = train_and_export(ctx, runner, found, budget.iterations, samples_per_it, budget.max_wall_s, _train_stats,
                             rsl_log, policy_contract(env, stage))

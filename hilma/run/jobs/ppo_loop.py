@@ -1,5 +1,7 @@
 """rsl-rl's learn() over a job's iteration budget: a progress bar, a line and progress.json at every checkpoint,
-and a wall-time budget that stops from the checkpoint hook. Shared by the PPO job kinds (controller, baselines)."""
+a wall-time budget that stops from the checkpoint hook, and a budget extension that continues the furthest
+checkpoint of a job that differs only in its budget. Shared by the PPO job kinds (controller, baselines, the
+Dribble planner)."""
 
 from __future__ import annotations
 
@@ -10,11 +12,55 @@ from typing import Callable
 
 import torch
 
-from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining
+from hilma.errors import HilmaUserError
+from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, latest_checkpoint
 from hilma.run.context import JobContext
-from hilma.storage import atomic_write_json, read_json
+from hilma.spec.hashing import lineage_hash
+from hilma.store import CHECKPOINT_DIR, pretrained_dirs, read_job_spec
+from hilma.storage import atomic_write_bytes, atomic_write_json, load_checkpoint, read_json
 
 PROGRESS_FILE = "progress.json"  # training wall time so far, and where a budget extension continued from
+
+
+def _iterations_done(checkpoint: Path) -> int | None:
+    """Iterations done in another job's checkpoint; None if it is not readable (not a base to continue)."""
+    try:
+        state = load_checkpoint(checkpoint)
+        return int(state.get("iterations_done", state["iter"]))  # a legacy ppo.pt's "iter" counts them
+    except (HilmaUserError, KeyError, TypeError, ValueError, AttributeError):
+        return None
+
+
+def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None:
+    """Copy the furthest checkpoint (<= target) of a job of the same kind and lineage (the same spec but its
+    budget's duration fields: hilma.spec.hashing.lineage_hash) into this job; that job's folder or None."""
+    mine = lineage_hash(ctx.spec)
+    best: tuple[int, Path, Path] | None = None
+    for d in [*ctx.store.root.glob("jobs/*"), *pretrained_dirs()]:
+        ckpt = latest_checkpoint(d / CHECKPOINT_DIR)
+        if d == ctx.dir or ckpt is None or not (d / "spec.json").exists():
+            continue
+        try:
+            spec = read_job_spec(d)
+        except Exception:  # another hilma version's job: not of this lineage
+            continue
+        if spec.kind != ctx.spec.kind or lineage_hash(spec) != mine:
+            continue
+        it = _iterations_done(ckpt)
+        if it is None:
+            ctx.log(f"{ckpt}: not a readable checkpoint; not continuing from it")
+            continue
+        if it <= target_iterations and (best is None or it > best[0]):
+            best = (it, d, ckpt)
+    if best is None:
+        return None
+    it, d, ckpt = best
+    # atomically: a copy cut short would be this job's latest checkpoint, unreadable
+    atomic_write_bytes(ctx.checkpoint_dir / ckpt.name, ckpt.read_bytes())
+    progress = read_json(d / PROGRESS_FILE) or {"wall_s": 0.0}
+    atomic_write_json(ctx.dir / PROGRESS_FILE, {**progress, "continued_from": d.name, "continued_at": it})
+    ctx.log(f"continuing job {d.name} (same spec but its budget) from iteration {it}")
+    return d.name
 
 
 def resume(ctx: JobContext, runner: HilmaOnPolicyRunner, found: tuple[Path, dict] | None) -> dict:
