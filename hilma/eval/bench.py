@@ -324,34 +324,32 @@ def _zero_controller(obs: torch.Tensor) -> torch.Tensor:
     return torch.zeros(obs.shape[0], 12)
 
 
-def bench_navload_env(num_envs: int, sim_threads: int | None = None):
-    """The NavLoad planner env of the shipped controller spec (training sim) over a zero-action controller
-    (top-level, so that a SubprocEnv child can build it)."""
-    from hilma.envs.navload import NavLoadDomain, NavLoadEnv
+def _planner_env(env_class, domain_class, task, num_envs: int, sim_threads: int | None, privileged_critic: bool):
+    """A planner env of the shipped controller spec (training sim) over a zero-action controller."""
     from hilma.spec.observation import ObservationSpec
-    from hilma.spec.tasks.navload import NavLoadTask
 
     spec = controller_spec()
     sim = spec.sim if sim_threads is None else spec.sim.model_copy(update={"threads": sim_threads})
-    task = NavLoadTask()
-    return NavLoadEnv(robot=spec.robot, gait=spec.gait, residual=spec.residual, task=task,
-                      observation=ObservationSpec(history_steps=0, privileged_critic=False), controller=spec,
-                      controller_policy=_zero_controller, domain=NavLoadDomain.training(sim, task), num_envs=num_envs)
+    return env_class(robot=spec.robot, gait=spec.gait, residual=spec.residual, task=task,
+                     observation=ObservationSpec(history_steps=0, privileged_critic=privileged_critic),
+                     controller=spec, controller_policy=_zero_controller, domain=domain_class.training(sim, task),
+                     num_envs=num_envs)
+
+
+def bench_navload_env(num_envs: int, sim_threads: int | None = None):
+    """The NavLoad planner env (top-level, so that a SubprocEnv child can build it)."""
+    from hilma.envs.navload import NavLoadDomain, NavLoadEnv
+    from hilma.spec.tasks.navload import NavLoadTask
+
+    return _planner_env(NavLoadEnv, NavLoadDomain, NavLoadTask(), num_envs, sim_threads, False)
 
 
 def bench_dribble_env(num_envs: int, sim_threads: int | None = None):
-    """The Dribble planner env of the shipped controller spec (training sim, DribbleBot's perturbations, the ball's
-    drag at every physics step) over a zero-action controller, as bench_navload_env."""
+    """The Dribble planner env (DribbleBot's perturbations, the ball's drag at every physics step)."""
     from hilma.envs.dribble import DribbleDomain, DribbleEnv
-    from hilma.spec.observation import ObservationSpec
     from hilma.spec.tasks.dribble import DribbleTask
 
-    spec = controller_spec()
-    sim = spec.sim if sim_threads is None else spec.sim.model_copy(update={"threads": sim_threads})
-    task = DribbleTask()
-    return DribbleEnv(robot=spec.robot, gait=spec.gait, residual=spec.residual, task=task,
-                      observation=ObservationSpec(history_steps=0, privileged_critic=True), controller=spec,
-                      controller_policy=_zero_controller, domain=DribbleDomain.training(sim, task), num_envs=num_envs)
+    return _planner_env(DribbleEnv, DribbleDomain, DribbleTask(), num_envs, sim_threads, True)
 
 
 PLANNER_TASKS = ("navload", "dribble")

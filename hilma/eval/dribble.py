@@ -14,6 +14,7 @@ import numpy as np
 from hilma.envs.dribble import DribbleDomain, DribbleEnv, DribbleEpisode, Schedule, make_dribble_env
 from hilma.envs.dribble_terms import direction_error, moving
 from hilma.errors import HilmaUserError
+from hilma.eval.plots import save_figure
 from hilma.eval.policy_ref import controller_of, load_controller
 from hilma.eval.stats import rate_fields
 from hilma.learn.planner_policy import load_planner
@@ -391,12 +392,7 @@ def plot_result(result: dict[str, Any], path: Path, suite: DribbleSuiteBase) -> 
     fig.suptitle(f"{result['policy']} on {result['suite']} ({result['domain']}): {result.get('summary', '')}",
                  fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.94))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)
+    save_figure(fig, path)
 
 
 # ---------------------------------------------------------------- one planner on one suite

@@ -77,10 +77,17 @@ def plot_foot_tracking(trace: dict, path: Path, *, dt: float, period_s: float, l
     ax.legend(fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)
+    return save_figure(fig, path, dpi=110)
+
+
+def save_figure(fig, path: Path, dpi: int = 100) -> Path:
+    """Write a matplotlib figure as PNG at `path` (written beside it, then renamed: never half a file) and close it."""
+    import matplotlib.pyplot as plt
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
     tmp.replace(path)
     return path

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import math
 from pathlib import Path
 from typing import Any
@@ -13,9 +12,9 @@ from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.eval.controller import evaluate_controller, write_report
 from hilma.eval.policy_ref import policy_identity
 from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
-from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint, train_config
+from hilma.learn.ppo import train_config
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import continue_from_lineage, train_and_export
+from hilma.run.jobs.ppo_loop import runner_and_checkpoint, train_and_export
 from hilma.spec.suite import TrackingSuite
 
 
@@ -49,13 +48,8 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     cfg = train_config(alg, budget.checkpoint_every, stage.observation.privileged_critic,
                        tracking_uri=ctx.run.tracking_uri if ctx.run else "",
                        run_id=ctx.run.run_id if ctx.run else "", seed=ctx.seed)
-    rsl_log = ctx.dir / "rsl_rl.log"
-    with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
-        runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.checkpoint_dir), device="cpu")
+    runner, found, rsl_log = runner_and_checkpoint(ctx, env, cfg)
     total = budget.iterations or 1
-    found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
-    if found is None and continue_from_lineage(ctx, total):
-        found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
     samples_per_it = alg.num_steps_per_env * env.num_envs
     done = train_and_export(ctx, runner, found, total, samples_per_it, budget.max_wall_s, _train_stats, rsl_log,
                             policy_contract(env, stage))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import math
 from typing import Any
 
@@ -13,9 +12,9 @@ from hilma.envs.dribble import DribbleDomain, make_dribble_env
 from hilma.errors import HilmaUserError
 from hilma.eval.dribble import evaluate_dribble, plot_result, report_table, results_csv
 from hilma.eval.policy_ref import load_controller, policy_identity
-from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint, train_config
+from hilma.learn.ppo import train_config
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import continue_from_lineage, train_and_export
+from hilma.run.jobs.ppo_loop import runner_and_checkpoint, train_and_export
 from hilma.spec.experiment import TRAIN_DOMAIN
 from hilma.spec.suite import DribbleSuiteBase
 from hilma.store import read_job_spec
@@ -74,12 +73,7 @@ def _train(ctx: JobContext, env, controller) -> dict[str, Any]:
     cfg = train_config(alg, budget.checkpoint_every, stage.observation.privileged_critic,
                        tracking_uri=ctx.run.tracking_uri if ctx.run else "",
                        run_id=ctx.run.run_id if ctx.run else "", seed=ctx.seed)
-    rsl_log = ctx.dir / "rsl_rl.log"
-    with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
-        runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.checkpoint_dir), device="cpu")
-    found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
-    if found is None and continue_from_lineage(ctx, budget.iterations):  # a budget extension
-        found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
+    runner, found, rsl_log = runner_and_checkpoint(ctx, env, cfg)
     samples_per_it = alg.num_steps_per_env * env.num_envs
     done = train_and_export(ctx, runner, found, budget.iterations, samples_per_it, budget.max_wall_s, _train_stats,
                             rsl_log, policy_contract(env, stage))

@@ -13,7 +13,7 @@ from typing import Callable
 import torch
 
 from hilma.errors import HilmaUserError
-from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, latest_checkpoint
+from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, latest_checkpoint, load_latest_checkpoint
 from hilma.run.context import JobContext
 from hilma.spec.hashing import lineage_hash
 from hilma.store import CHECKPOINT_DIR, pretrained_dirs, read_job_spec
@@ -61,6 +61,20 @@ def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None
     atomic_write_json(ctx.dir / PROGRESS_FILE, {**progress, "continued_from": d.name, "continued_at": it})
     ctx.log(f"continuing job {d.name} (same spec but its budget) from iteration {it}")
     return d.name
+
+
+def runner_and_checkpoint(ctx: JobContext, env, cfg: dict) -> tuple[HilmaOnPolicyRunner, tuple[Path, dict] | None,
+                                                                      Path]:
+    """rsl-rl's runner over `env` (its console output in the job's rsl_rl.log), and the checkpoint to resume: the
+    job's own latest, else its lineage's furthest (a longer budget: continue_from_lineage). Returns (runner,
+    (path, state) or None, the rsl_rl.log path)."""
+    rsl_log = ctx.dir / "rsl_rl.log"
+    with open(rsl_log, "a") as log_file, contextlib.redirect_stdout(log_file):
+        runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(ctx.checkpoint_dir), device="cpu")
+    found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
+    if found is None and continue_from_lineage(ctx, ctx.stage.budget.iterations or 1):
+        found = load_latest_checkpoint(ctx.checkpoint_dir, ctx.log)
+    return runner, found, rsl_log
 
 
 def resume(ctx: JobContext, runner: HilmaOnPolicyRunner, found: tuple[Path, dict] | None) -> dict:
