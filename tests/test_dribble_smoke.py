@@ -40,6 +40,9 @@ def test_dribble_smoke_run(tmp_path):
         ("dribble-tracking", "train"), ("dribble-uturn", "train"), ("dribble-tracking-gazebo-like", "gazebo-like"),
         ("dribble-uturn-gazebo-like", "gazebo-like")]
     assert (evaluate / "table.csv").read_text().startswith("method,suite,domain,")
+    for r in results:  # a video of each U-turn's first episode, or the one line saying why there is none
+        if "uturn" in r["suite"]:
+            assert (Path(r["video"]).stat().st_size > 1000) if "video" in r else "rendering" in r["video_error"]
 
     client = MlflowClient(default_tracking_uri(art))
     exp = client.get_experiment_by_name("dribble")

@@ -63,8 +63,10 @@ def uturn_schedule(suite: DribbleUTurnSuite) -> Schedule:
 
 def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray], np.ndarray],
                  suite: DribbleSuiteBase, task: DribbleTask, policy_name: str,
-                 video_path: Path | None = None) -> dict[str, Any]:
-    """Every episode side by side (one env each) to the suite's length or a fall; their measures, summarised."""
+                 video_path: Path | None = None, video_optional: bool = False) -> dict[str, Any]:
+    """Every episode side by side (one env each) to the suite's length or a fall; their measures, summarised.
+    `video_path`: a video of the first episode; where offscreen rendering is unavailable that is a one-line
+    HilmaUserError, or with `video_optional` a `video_error` line in the result."""
     episodes = protocol_episodes(suite, task)
     uturn = isinstance(suite, DribbleUTurnSuite)
     env = make_env(num_envs=len(episodes), episodes=episodes, training=False,
@@ -97,19 +99,26 @@ def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray]
                     recorded, env.recorded_qpos = env.recorded_qpos, None
         bar.update(1, f"{int((~active).sum())}/{n} episodes finished")
     bar.close()
-    video = None
+    video = video_error = None
     if video_path is not None:
         # The video hook: the existing render entry point as it is (the ball is in the scene). Decorations (the
         # commanded direction, the heading segments) are for the lead once hilma/eval/video.py takes them.
         from hilma.eval.video import write_video
 
-        video = str(write_video(env.ctrl.model, np.asarray(recorded), Path(video_path), policy_dt_s=env.dt_ctrl))
+        try:
+            video = str(write_video(env.ctrl.model, np.asarray(recorded), Path(video_path),
+                                    policy_dt_s=env.dt_ctrl))
+        except HilmaUserError as exc:
+            if not video_optional:
+                env.close()
+                raise
+            video_error = exc.lines[0]
     env.close()
     rows = [r for r in rows if r is not None]
     out = summarize_uturn(suite, rows) if uturn else summarize_tracking(suite, rows)
     return {"policy": policy_name, "task": "dribble", "suite": suite.name, "protocol": suite.kind,
             "domain": suite.domain_name(), "seed": suite.seed, "episode_length_s": suite.episode_length_s,
-            **out, **({"video": video} if video else {})}
+            **out, **({"video": video} if video else {}), **({"video_error": video_error} if video_error else {})}
 
 
 def _episode_row(suite: DribbleSuiteBase, ep: DribbleEpisode, samples: list[dict], trace: list, i: int, fell: bool,
@@ -399,9 +408,10 @@ def plot_result(result: dict[str, Any], path: Path, suite: DribbleSuiteBase) -> 
 
 
 def evaluate_dribble(planner: JobResult, store: ArtifactStore, suite: DribbleSuiteBase, domain: str, name: str,
-                     video_path: Path | None = None) -> dict[str, Any]:
+                     video_path: Path | None = None, video_optional: bool = False) -> dict[str, Any]:
     """A Dribble suite's protocol for one planner, in the suite's domain (its physics, or the planner's training
-    sim). `domain` names it in the result (the suite's own: DribbleSuiteBase.domain_name)."""
+    sim). `domain` names it in the result (the suite's own: DribbleSuiteBase.domain_name). `video_path`: a video of
+    its first episode (see run_protocol for `video_optional`)."""
     t0 = time.time()
     spec = read_job_spec(planner.path)
     task = spec.stage.task
@@ -412,7 +422,7 @@ def evaluate_dribble(planner: JobResult, store: ArtifactStore, suite: DribbleSui
     dom = DribbleDomain.of_suite(suite, spec, task)
     make_env = partial(make_dribble_env, spec, load_controller(controller_of(planner, store)), dom, task,
                        spec.stage.observation)
-    out = run_protocol(make_env, act, suite, task, name, video_path)
+    out = run_protocol(make_env, act, suite, task, name, video_path, video_optional)
     out["domain"] = domain
     out["wall_s"] = round(time.time() - t0, 2)
     return out

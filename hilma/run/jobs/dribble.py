@@ -16,7 +16,7 @@ from hilma.learn.ppo import train_config
 from hilma.run.context import JobContext
 from hilma.run.jobs.ppo_loop import runner_and_checkpoint, train_and_export
 from hilma.spec.experiment import TRAIN_DOMAIN
-from hilma.spec.suite import DribbleSuiteBase
+from hilma.spec.suite import DribbleSuiteBase, DribbleUTurnSuite
 from hilma.store import read_job_spec
 from hilma.storage import atomic_write_bytes, atomic_write_json
 
@@ -109,17 +109,25 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
         inp = ctx.inputs[name]
         identity = policy_identity(name, inp.hash, read_job_spec(inp.path, name))
         for suite in suites:
-            res = evaluate_dribble(inp, ctx.store, suite, suite.domain_name(), name)
+            # A video of each U-turn's first episode (the existing render entry point, no decorations yet); where
+            # offscreen rendering is unavailable the job says so in one line and goes on.
+            video = ctx.dir / "videos" / f"{name}_{suite.name}.mp4" if isinstance(suite, DribbleUTurnSuite) else None
+            res = evaluate_dribble(inp, ctx.store, suite, suite.domain_name(), name, video, video_optional=True)
             ctx.log(f"{name} on {suite.name} ({suite.domain_name()}): {res['summary']}")
+            if res.get("video_error"):
+                ctx.log(f"no video: {res['video_error']}")
             png = ctx.dir / "plots" / f"{name}_{suite.name}.png"
             plot_result(res, png, suite)
             res["identity"] = identity
+            files = [(png, "plots")] + ([(res["video"], "video")] if res.get("video") else [])
             ctx.log_evaluation({k: v for k, v in res.items() if k != "identity"}, identity, suite=suite.name,
-                               domain=suite.domain_name(), files=[(png, "plots")])
+                               domain=suite.domain_name(), files=files)
             results.append(res)
     md = report_table(results)
     atomic_write_bytes(ctx.dir / "table.md", md.encode())
     atomic_write_bytes(ctx.dir / "table.csv", results_csv(results).encode())
     atomic_write_json(ctx.dir / "results.json", {"results": results})
+    artifacts = ["table.md", "table.csv", "results.json", "plots"] + (["videos"] if (ctx.dir / "videos").is_dir()
+                                                                        else [])
     return {"results": [{k: v for k, v in r.items() if k != "episodes"} for r in results],
-            "table": md, "artifacts": ["table.md", "table.csv", "results.json", "plots"], "summary": "\n" + md}
+            "table": md, "artifacts": artifacts, "summary": "\n" + md}
