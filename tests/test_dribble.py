@@ -255,15 +255,18 @@ def _uturn_episode(suite: DribbleUTurnSuite, ramps=(1.0, 2.0), final=(0.0, 90.0,
 def test_uturn_measures_on_a_synthetic_turn():
     suite = DribbleUTurnSuite(name="u")
     t_mid, vel, robot, ball = _uturn_episode(suite, ramps=(0.5, 1.0))
-    # The width spans both paths along the 90-degree axis (y): a robot 0.35 m behind its ball adds that much
+    # The bar is on the ball's path along the 90-degree axis (y); a robot 0.35 m behind its ball makes both
+    # paths together wider than the bar even for a turn this sharp, and that is reported beside it.
     m = uturn_measures(suite, t_mid, vel, robot, ball, max_dist=0.4, fell=False)
-    assert m["width_m"] == pytest.approx(np.ptp(np.concatenate([robot, ball])[:, 1]), abs=1e-3)
-    assert m["ball_width_m"] == pytest.approx(np.ptp(ball[:, 1]), abs=1e-3)
-    assert m["width_m"] > suite.max_width_m > m["ball_width_m"] and not m["width_ok"]
-    t_mid, vel, robot, ball = _uturn_episode(suite)
-    m = uturn_measures(suite, t_mid, vel, ball, ball, max_dist=0.4, fell=False)  # a robot on its ball's path
     assert m["width_m"] == pytest.approx(np.ptp(ball[:, 1]), abs=1e-3)
+    assert m["paths_width_m"] == pytest.approx(np.ptp(np.concatenate([robot, ball])[:, 1]), abs=1e-3)
+    assert m["paths_width_m"] > suite.max_width_m > m["width_m"] and m["width_ok"]
+    t_mid, vel, robot, ball = _uturn_episode(suite)
+    m = uturn_measures(suite, t_mid, vel, robot, ball, max_dist=0.4, fell=False)
     assert m["width_m"] <= suite.max_width_m and m["width_ok"]
+    wide = uturn_measures(suite, t_mid, vel, robot, ball + [0.0, 0.0] + np.outer(t_mid > 20, [0.0, 0.5]),
+                          max_dist=0.4, fell=False)  # the ball drifts 0.5 m further along the 90-degree axis
+    assert not wide["width_ok"] and not wide["passed"]
     assert m["segment_direction_err_deg"] == pytest.approx([0.0, 0.0, 0.0], abs=1e-9)
     # within 20 deg once 7/9 of a 90-degree ramp has passed: the first such sample, at 0.25 s spacing
     first = lambda ramp, turn: min(t for t in t_mid if t >= turn and 90 * (1 - (t - turn) / ramp) <= 20) - turn  # noqa

@@ -161,8 +161,8 @@ def tracking_measures(suite: DribbleTrackingSuite, command: np.ndarray, command_
 
 def uturn_measures(suite: DribbleUTurnSuite, t_mid: np.ndarray, vel: np.ndarray, robot_xy: np.ndarray,
                    ball_xy: np.ndarray, max_dist: float, fell: bool) -> dict[str, Any]:
-    """Fig. 5's measures of one U-turn: the width of the robot's and ball's paths (every point of both) along the
-    second segment's direction (and the ball's alone, beside it); per segment the mean ball direction error over
+    """Fig. 5's measures of one U-turn: the width of the ball's path along the second segment's direction (and of
+    the robot's and ball's paths together, beside it); per segment the mean ball direction error over
     its second half; per turn the latency until the direction stays within max_direction_error_deg; the ball
     kept; no fall. The direction counts only while the ball moves (|v_x| + |v_y| >= moving_l1_m_s); t_mid: each
     velocity sample's time (the middle of its planner step)."""
@@ -171,8 +171,10 @@ def uturn_measures(suite: DribbleUTurnSuite, t_mid: np.ndarray, vel: np.ndarray,
     angles = np.radians([a for _, a in suite.segments])
     axis = np.array([np.cos(angles[1]), np.sin(angles[1])])
     path_xy = np.concatenate([np.reshape(robot_xy, (-1, 2)), np.reshape(ball_xy, (-1, 2))])
-    width = float(np.ptp(path_xy @ axis)) if len(path_xy) else 0.0
-    ball_width = float(np.ptp(np.reshape(ball_xy, (-1, 2)) @ axis)) if len(ball_xy) else 0.0
+    paths_width = float(np.ptp(path_xy @ axis)) if len(path_xy) else 0.0
+    # [choice] The width bar is on the ball's path: the bar's arithmetic (0.35 m/s x 8.5 s = 3.0 m) is the ball's,
+    # and a robot 0.35 m behind a perfectly tracked ball would make robot-and-ball 3.33 m, over the bar.
+    width = float(np.ptp(np.reshape(ball_xy, (-1, 2)) @ axis)) if len(ball_xy) else 0.0
     go = moving(vel, suite.moving_l1_m_s) if len(vel) else np.zeros(0, dtype=bool)
     band = suite.max_direction_error_deg
     seg_err: list[float | None] = []
@@ -193,7 +195,8 @@ def uturn_measures(suite: DribbleUTurnSuite, t_mid: np.ndarray, vel: np.ndarray,
     direction_ok = all(e is not None and e <= band for e in seg_err)
     latency_ok = all(x is not None and x <= suite.max_turn_latency_s for x in latency)
     width_ok, kept = width <= suite.max_width_m, max_dist <= suite.lost_ball_m
-    return {"width_m": round(width, 3), "ball_width_m": round(ball_width, 3), "segment_direction_err_deg": seg_err, "turn_latency_s": latency,
+    return {"width_m": round(width, 3), "paths_width_m": round(paths_width, 3), "segment_direction_err_deg": seg_err,
+            "turn_latency_s": latency,
             "width_ok": bool(width_ok), "direction_ok": bool(direction_ok), "latency_ok": bool(latency_ok),
             "ball_kept": bool(kept), "passed": bool(width_ok and direction_ok and latency_ok and kept and not fell)}
 
@@ -239,7 +242,7 @@ def summarize_uturn(suite: DribbleUTurnSuite, rows: list[dict[str, Any]]) -> dic
     widths = [r["width_m"] for r in rows]
     out["width_mean_m"] = float(np.mean(widths)) if widths else None
     out["width_max_m"] = float(np.max(widths)) if widths else None
-    out["ball_width_max_m"] = max((r["ball_width_m"] for r in rows), default=None)
+    out["paths_width_max_m"] = max((r["paths_width_m"] for r in rows), default=None)
     for j in range(len(suite.segments)):
         errs = [r["segment_direction_err_deg"][j] for r in rows if r["segment_direction_err_deg"][j] is not None]
         out[f"segment{j}_direction_error_deg"] = float(np.mean(errs)) if errs else None
@@ -282,7 +285,7 @@ def report_table(results: list[dict[str, Any]]) -> str:
     if uturn:
         segs = sorted({k for r in uturn for k in r if k.startswith("segment") and k.endswith("_deg")})
         turns = sorted({k for r in uturn for k in r if k.startswith("turn") and k.endswith("_latency_s")})
-        head = (["method", "suite", "domain", "passed", "width <= bar", "width mean / max (m)", "ball's width max (m)"]
+        head = (["method", "suite", "domain", "passed", "width <= bar", "ball's width mean / max (m)", "robot + ball width max (m)"]
                 + [f"{k.split('_')[0]} direction error (deg)" for k in segs] + [f"{k.split('_')[0]} latency (s)"
                                                                                for k in turns]
                 + ["direction", "latency", "ball kept", "falls"])
@@ -290,7 +293,7 @@ def report_table(results: list[dict[str, Any]]) -> str:
         for r in uturn:
             cells = [r["policy"], r["suite"], r["domain"], _rate(r, "uturn_pass_rate"), _rate(r, "width_pass_rate"),
                      f"{_num(r['width_mean_m'], '.2f')} / {_num(r['width_max_m'], '.2f')}",
-                     _num(r.get("ball_width_max_m"), ".2f")]
+                     _num(r.get("paths_width_max_m"), ".2f")]
             cells += [_num(r.get(k), ".1f") for k in segs] + [_num(r.get(k), ".2f") for k in turns]
             cells += [_rate(r, "direction_pass_rate"), _rate(r, "latency_pass_rate"), _rate(r, "ball_kept_rate"),
                       _rate(r, "fall_rate")]

@@ -179,8 +179,9 @@ class DribbleUTurnSuite(DribbleSuiteBase):
         default=((0.0, 0.0), (9.6, 90.0), (18.1, 180.0)), min_length=2,
         description="(start s, commanded direction deg) of each segment (Fig. 5).")
     end_s: PositiveFloat = Field(default=31.5, le=MAX_EPISODE_S, description="The last segment ends here.")
-    max_width_m: PositiveFloat = Field(default=3.3, description="Pass: the robot's and ball's paths extend at "
-                                       "most this along the second segment's direction.")
+    max_width_m: PositiveFloat = Field(default=3.3, description="Pass: the ball's path extends at most this along "
+                                       "the second segment's direction (the robot's and ball's together are "
+                                       "reported beside it).")
     max_direction_error_deg: PositiveFloat = Field(
         default=20.0, description="Pass: the mean ball direction error over each segment's second half, and the "
         "band a turn must settle into.")

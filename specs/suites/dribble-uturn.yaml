@@ -1,8 +1,8 @@
 # The U-turn of the paper's Fig. 5 in the planner's training sim: the commanded ball direction is 0 deg for
 # 0-9.6 s, 90 deg to 18.1 s and 180 deg to 31.5 s, at 0.35 m/s ([choice]: the paper gives no speed; at 0.35 m/s
 # the 8.5 s 90-deg leg is 3.0 m if tracked at once, so 3.3 m leaves room only for a sharp turn). 8 episodes with
-# small start perturbations. Pass counts (each a rate with its 95% Wilson interval): the robot's and ball's paths
-# within 3.3 m along the 90-deg axis; mean direction error <= 20 deg over each segment's second half; each turn
+# small start perturbations. Pass counts (each a rate with its 95% Wilson interval): the ball's path within 3.3 m
+# along the 90-deg axis; mean direction error <= 20 deg over each segment's second half; each turn
 # settled within 20 deg in <= 3 s; the ball within 1 m; no fall.
 kind: dribble_uturn
 name: dribble-uturn
