@@ -296,7 +296,11 @@ def eval_cmd(suite: str = typer.Option(..., help="Suite name (specs/suites/) or 
              policy: Optional[list[str]] = typer.Option(None, help="pretrained:NAME, a checkpoint, or a job dir."),
              artifacts: Path = typer.Option(DEFAULT_ARTIFACTS),
              as_json: bool = typer.Option(False, "--json"),
-             video: Optional[Path] = typer.Option(None, help="Write an MP4 of the first episode here."),
+             video: Optional[Path] = typer.Option(None, help="Write an MP4 here: every attempt of a NavLoad suite "
+                                                  "in order (the goal drawn, a text line), a controller suite's first "
+                                                  "episode."),
+             video_attempt: Optional[int] = typer.Option(None, help="The one attempt (1-based) the --video of a "
+                                                         "NavLoad suite shows."),
              plots: Optional[Path] = typer.Option(None, help="Write plots into this folder."),
              smoke: bool = typer.Option(False, help="Shrink the suite to one short episode."),
              tracking_uri: Optional[str] = typer.Option(None, help="MLflow tracking URI (default: sqlite in "
@@ -309,7 +313,8 @@ def eval_cmd(suite: str = typer.Option(..., help="Suite name (specs/suites/) or 
     from hilma.eval.cli_eval import EVAL_EXPERIMENT as EVAL_EXPERIMENT_NAME
     from hilma.eval.cli_eval import evaluate_cli, track_evaluation
 
-    out = evaluate_cli(suite, policy or [], artifacts, video=video, plots=plots, smoke=smoke)
+    out = evaluate_cli(suite, policy or [], artifacts, video=video, plots=plots, smoke=smoke,
+                       video_attempt=video_attempt)
     if track:
         status("[eval] logging to MLflow...")
         out["mlflow_run_id"] = track_evaluation(out, artifacts, tracking_uri, plots)

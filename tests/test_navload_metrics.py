@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hilma.eval.navload import _attempt_row, precision_table, radius_key, summarize
+from hilma.eval.navload import AttemptEnd, _attempt_row, precision_table, radius_key, summarize
 from hilma.eval.stats import wilson_interval
 from hilma.envs.navload import Episode
 from hilma.spec.suite import NavLoadSuite
@@ -47,7 +47,7 @@ def test_per_radius_success_on_hand_built_attempts():
     info = _info(5, entered=[True, True, True, False, True], at_rest=[True, True, False, True, True],
                  final_dist=[0.1, 0.2, 0.25, 0.61, 0.05], entry_time_s=[10.0, 12.0, 8.0, np.nan, 5.0],
                  fell=[False, False, False, False, True])
-    rows = [_attempt_row(suite, item, info, i, [[0, 0, 1, 0]]) for i in range(5)]
+    rows = [_attempt_row(suite, item, AttemptEnd.from_info(info, i), [[0, 0, 1, 0]]) for i in range(5)]
     assert [r["success"] for r in rows] == [True, True, True, False, False]
     assert [r[radius_key(0.3)] for r in rows] == [True, True, False, False, False]
     assert [r[radius_key(0.15)] for r in rows] == [True, False, False, False, False]

@@ -23,6 +23,7 @@ from hilma.envs import baseline_terms as bterms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig, columns
 from hilma.envs.frames import rotate_yaw, wrap_angle
 from hilma.envs.navload import LOAD, AttemptMeasures, Episode, NavLoadDomain, NavLoadEnv, place_episode
+from hilma.envs.recording import AttemptRecorder
 from hilma.gait.bezier import pair_params_to_legs
 from hilma.gait.kinematics import foot_positions_base
 from hilma.sim.scene import LEG_CONTACT_SUFFIX
@@ -297,7 +298,7 @@ class BaselineProtocolEnv:
 
     def __init__(self, env: BaselineNavLoadEnv, *, episode_length_s: float, success_radius_m: float,
                  end_at_rest: bool, rest_speed_m_s: float, rest_s: float):
-        self.ctrl = env  # run_protocol reads env.ctrl.sim / env.ctrl.model (videos)
+        self.ctrl = env  # run_protocol reads env.ctrl.sim and env.ctrl.model (videos)
         self.num_envs = n = env.num_envs
         self.obs_dim, self.act_dim = env.obs_dim, env.num_actions
         self.dt_ctrl = env.dt
@@ -308,7 +309,7 @@ class BaselineProtocolEnv:
         self.steps = np.zeros(n, dtype=np.int64)
         self.elapsed_s = np.zeros(n)
         self.attempt = AttemptMeasures(n, success_radius_m, rest_speed_m_s, self.dt_ctrl)
-        self.recorded_qpos: list[np.ndarray] | None = None
+        self.recorder: AttemptRecorder | None = None  # set by an evaluation that makes a video
 
     def load_xy(self) -> np.ndarray:
         return self.ctrl.load_xy()
@@ -331,10 +332,10 @@ class BaselineProtocolEnv:
 
     def step(self, action: np.ndarray):
         obs, reward, done, extras = self.ctrl.step(torch.as_tensor(np.asarray(action), dtype=torch.float32))
-        if self.recorded_qpos is not None:
-            self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
         done = done.numpy().astype(bool)
         fell = done & ~extras["time_outs"].numpy().astype(bool)
+        if self.recorder is not None:
+            self.recorder.record(self.ctrl.sim.qpos, ~fell)
         self.elapsed_s += self.dt_ctrl
         self.steps += 1
         self.attempt.track(~fell, self.load_xy(), self.ctrl.goal, self.ctrl.load_speed(), self.elapsed_s)

@@ -15,6 +15,7 @@ from hilma.envs import navload_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.learn.controller_policy import ControllerPolicy
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
+from hilma.envs.recording import AttemptRecorder
 from hilma.sim.scene import SceneObject
 from hilma.spec.experiment import PLANNER_RANDOMIZATION, TRAIN_DOMAIN
 from hilma.spec.job import JobSpec
@@ -199,7 +200,7 @@ class NavLoadEnv:
         self.prev_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
         self.attempt = AttemptMeasures(n, self.success_radius, self.rest_speed, self.dt_ctrl)
-        self.recorded_qpos: list[np.ndarray] | None = None  # set to [] to record env 0 at the controller rate
+        self.recorder: AttemptRecorder | None = None  # set by an evaluation that makes a video
         self.reset()
 
     # ------------------------------------------------------------------ episodes
@@ -345,14 +346,14 @@ class NavLoadEnv:
             with torch.inference_mode():
                 act = self.policy(obs["policy"])
             obs, _, done, extras = self.ctrl.step(act)
-            if self.recorded_qpos is not None:
-                self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
             done = done.numpy().astype(bool)
             if done.any():
                 self.ctrl.set_goals(pairs, cmd)  # a controller auto-reset resampled goals: keep the planner's
                 obs = self.ctrl.get_observations()  # the step's observation holds the resampled ones
             live = ~fell & ~(done & ~extras["time_outs"].numpy().astype(bool))
             fell |= done & ~extras["time_outs"].numpy().astype(bool)
+            if self.recorder is not None:
+                self.recorder.record(self.ctrl.sim.qpos, live)
             self.elapsed_s += self.dt_ctrl
             self.attempt.track(live, self.load_xy(), self.goal, self.load_speed(), self.elapsed_s)
             new_swing = (self.ctrl.is_swing & ~start_swing).any(axis=1)

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from hilma.errors import HilmaUserError
+from hilma.eval.video.clip import VideoRequest
 from hilma.progress import status
 from hilma.registry import planner_task_for_suite
 from hilma.store import ArtifactStore, JobResult
@@ -15,18 +16,24 @@ from hilma.storage import atomic_write_json, read_json
 EVAL_EXPERIMENT = "hilma-eval"  # the MLflow experiment that holds every `hilma eval`
 
 
+def _file_tag(name: str) -> str:
+    """A policy's name as part of a file name (pretrained:navload_base -> pretrained_navload_base)."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
 def _per_policy(path: Path | None, index: int, res, many: bool, folder: bool) -> Path | None:
     """One video file / plots folder per policy when several are evaluated."""
     if path is None or not many:
         return path
     tag = f"{index}-{res.job_dir.name}" + ("" if res.weights.name == "actor.pt" else f"-{res.weights.stem}")
-    tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", tag)
+    tag = _file_tag(tag)
     path = Path(path)
     return path / tag if folder else path.with_name(f"{path.stem}-{tag}{path.suffix}")
 
 
 def evaluate_cli(suite: str, policies: list[str], artifacts: Path, video: Path | None = None,
-                 plots: Path | None = None, smoke: bool = False) -> dict[str, Any]:
+                 plots: Path | None = None, smoke: bool = False, video_attempt: int | None = None) -> dict[str, Any]:
+    """`video_attempt`: the one attempt (1-based) a NavLoad suite's video shows; None = every attempt in order."""
     import torch
 
     from hilma.spec.catalog import load_runner
@@ -35,18 +42,23 @@ def evaluate_cli(suite: str, policies: list[str], artifacts: Path, video: Path |
     saved = torch.get_num_threads()
     torch.set_num_threads(load_runner(None).torch_threads_for("evaluate"))
     try:
-        return _evaluate(suite, policies, artifacts, video, plots, smoke)
+        return _evaluate(suite, policies, artifacts, video, plots, smoke, video_attempt)
     finally:
         torch.set_num_threads(saved)
 
 
 def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | None, plots: Path | None,
-              smoke: bool) -> dict[str, Any]:
+              smoke: bool, video_attempt: int | None) -> dict[str, Any]:
     from hilma.spec.catalog import load_suite
 
     spec = load_suite(suite)
+    if video_attempt is not None and video is None:
+        raise HilmaUserError("--video-attempt chooses the attempt of a video: pass --video FILE too")
     if planner_task_for_suite(spec.kind) is not None:
-        return _evaluate_planners(spec, policies, Path(artifacts), video, plots, smoke)
+        return _evaluate_planners(spec, policies, Path(artifacts), video, plots, smoke, video_attempt)
+    if video_attempt is not None:
+        raise HilmaUserError(f"--video-attempt: suite {spec.name} has episodes, not attempts; its video shows the "
+                             "first episode")
     if not policies:
         raise HilmaUserError(f"suite {spec.name}: pass --policy (pretrained:NAME, a job directory, or a checkpoint)")
 
@@ -91,7 +103,8 @@ def _planner_refs_of_latest_run(store: ArtifactStore,
     return out
 
 
-def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots, smoke: bool) -> dict[str, Any]:
+def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots, smoke: bool,
+                       video_attempt: int | None) -> dict[str, Any]:
     from hilma.eval.navload import plot_paths, precision_table, results_table
     from hilma.eval.policy_ref import policy_identity, resolve_planner_ref
     from hilma.store import read_job_spec
@@ -106,20 +119,24 @@ def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots
         evaluate, kinds = evaluate_navload_policy, NAVLOAD_POLICY_KINDS
     else:
         evaluate = task.evaluate()
+    suite = suite.smoke() if smoke else suite
+    attempts = len(suite.goals_relative_to_load_m) * suite.attempts_per_goal
+    if video_attempt is not None and not 1 <= video_attempt <= attempts:  # before any policy is looked up
+        raise HilmaUserError(f"--video-attempt {video_attempt}: suite {suite.name}{' (--smoke)' if smoke else ''} "
+                             f"has {attempts} attempt{'s' if attempts != 1 else ''}; choose 1-{attempts}")
     refs = ([(r, resolve_planner_ref(r, store, kinds)) for r in policies] if policies
             else _planner_refs_of_latest_run(store, kinds))
-    suite = suite.smoke() if smoke else suite
     results = []
-    attempts = len(suite.goals_relative_to_load_m) * suite.attempts_per_goal
     for name, res in refs:
         status(f"[eval] {name} on {suite.name}: loading the planner and its controller, building {attempts} envs "
                f"({attempts} attempts of at most {suite.timeout_s:g} s side by side)...")
-        vid = None if video is None else (Path(video) if len(refs) == 1 else
-                                          Path(video).with_name(f"{Path(video).stem}-{name}{Path(video).suffix}"))
+        vid = None if video is None else VideoRequest(
+            Path(video) if len(refs) == 1 else Path(video).with_name(f"{Path(video).stem}-{_file_tag(name)}"
+                                                                     f"{Path(video).suffix}"), video_attempt)
         out = evaluate(res, store, suite, suite.name, name, vid)
         out["identity"] = policy_identity(name, res.hash, read_job_spec(res.path, name))
         if plots is not None:
-            png = Path(plots) / f"{re.sub(r'[^A-Za-z0-9_.-]+', '_', name)}_{suite.name}.png"
+            png = Path(plots) / f"{_file_tag(name)}_{suite.name}.png"
             plot_paths(out, png, suite.success_radius_m)
             out["plots"] = [str(png)]
         results.append(out)

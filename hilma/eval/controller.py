@@ -10,6 +10,7 @@ from typing import Any, Callable
 import numpy as np
 
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
+from hilma.eval.video.clip import Decorations, Frame
 from hilma.learn.controller_policy import controller_stage
 from hilma.progress import Progress
 from hilma.spec.job import JobSpec
@@ -55,6 +56,38 @@ class _Sums:
         self.swing_sq, self.swing_n = np.zeros(n), np.zeros(n)
         self.stance_sq, self.stance_n = np.zeros(n), np.zeros(n)
         self.vel_sq, self.vel_n = np.zeros((n, 3)), np.zeros(n)
+
+
+VIDEO_SECONDS = 10.0  # the controller video shows the first episode's beginning
+
+
+class _EpisodeDecorations(Decorations):
+    """A floor grid (the tracking camera would otherwise show the robot walking on the spot) and a text line."""
+
+    text_lines = 1
+
+    def __init__(self, title: str, floor: tuple):
+        self.title, self.floor = title, floor
+
+    def geoms(self, frame: Frame) -> tuple:
+        return self.floor
+
+    def text(self, frame: Frame) -> tuple[str]:
+        return (f"{self.title}   t {frame.time_s:4.1f} s",)
+
+
+def write_episode_video(model, qpos: np.ndarray, path: Path, *, dt_s: float, title: str, body: str) -> Path:
+    """An episode from a camera tracking `body` (the robot's base), a text line over it."""
+    from hilma.eval.video import Clip, TrackingCamera, write_clips
+    from hilma.eval.video.geoms import floor_grid
+
+    qpos = np.asarray(qpos)
+    floor = tuple(floor_grid(tuple(qpos[:, :2].min(axis=0) - 3.0), tuple(qpos[:, :2].max(axis=0) + 3.0), 0.5))
+
+    # [choice] Behind and to the side of the trunk, 30 degrees down: the legs' swing shows, and the view stays
+    # below the horizon (no sky, which MuJoCo draws black without a skybox).
+    camera = TrackingCamera(body, distance=1.6, azimuth_deg=135.0, elevation_deg=-30.0)
+    return write_clips(model, [Clip(qpos, dt_s, camera, _EpisodeDecorations(title, floor))], path).path
 
 
 def _rms(sq: float, n: float) -> float | None:
@@ -132,8 +165,6 @@ def evaluate_controller(policy: Callable, job_spec: JobSpec, suite: TrackingSuit
     trace_steps = env.max_episode_length if plots_dir is not None else 0
     video_steps = 0
     if video_path is not None:
-        from hilma.eval.video import VIDEO_SECONDS
-
         video_steps = int(round(min(VIDEO_SECONDS, suite.episode_length_s) / dt))
     rows: list[dict[str, Any]] = []
     total = {"swing_sq": 0.0, "swing_n": 0.0, "stance_sq": 0.0, "stance_n": 0.0,
@@ -190,9 +221,9 @@ def evaluate_controller(policy: Callable, job_spec: JobSpec, suite: TrackingSuit
                                       title=f"{name} on {suite.name}, episode 0")
             out["plots"] = [str(path)]
         if video_path is not None and first_trace is not None:
-            from hilma.eval.video import write_video
-
-            out["video"] = str(write_video(env.model, first_trace["qpos"], Path(video_path), policy_dt_s=dt))
+            out["video"] = str(write_episode_video(env.model, first_trace["qpos"], Path(video_path), dt_s=dt,
+                                                   title=f"{name} on {suite.name}, episode 1 of {suite.episodes}",
+                                                   body=env.cfg.robot.base_body))
     finally:
         bar.close(f"{len(rows)}/{suite.episodes} episodes finished")
         env.sim.close()

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from functools import partial
-
 from hilma.envs.navload import Episode, NavLoadDomain, NavLoadEnv, make_navload_env
+from hilma.envs.recording import AttemptRecorder
 from hilma.eval.policy_ref import controller_of, load_controller
 from hilma.eval.stats import wilson_interval
+from hilma.eval.video.clip import VideoRequest
 from hilma.learn.planner_policy import load_planner
 from hilma.progress import Progress
 from hilma.spec.experiment import TRAIN_DOMAIN
@@ -43,22 +45,48 @@ def radius_key(radius_m: float) -> str:
     return f"success_rate_r{round(radius_m * 100)}cm"
 
 
+@dataclass(frozen=True)
+class AttemptEnd:
+    """How one protocol attempt ended, from the step info of its last step."""
+
+    fell: bool
+    entered: bool  # the load entered the success disc (Table I's success), not after a fall
+    at_rest: bool
+    final_dist_m: float
+    end_time_s: float
+    entry_time_s: float | None
+    path_len_m: float
+
+    @classmethod
+    def from_info(cls, info: dict, i: int) -> "AttemptEnd":
+        fell = bool(info["fell"][i])
+        entered = bool(info["entered"][i]) and not fell
+        return cls(fell=fell, entered=entered, at_rest=bool(info["at_rest"][i]) and not fell,
+                   final_dist_m=float(info["final_dist"][i]), end_time_s=float(info["elapsed_s"][i]),
+                   entry_time_s=float(info["entry_time_s"][i]) if entered else None,
+                   path_len_m=float(info["path_len_m"][i]))
+
+    def rests_within(self, radius_m: float) -> bool:
+        return self.at_rest and self.final_dist_m <= radius_m
+
+
 def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray], np.ndarray],
                  suite: NavLoadSuite, policy_name: str, domain_name: str,
-                 video_path: Path | None = None) -> dict[str, Any]:
+                 video: VideoRequest | None = None) -> dict[str, Any]:
     """All attempts side by side (one env each). An attempt ends on a fall, at the timeout, or once the load,
-    having entered Table I's disc, has come to rest; one attempt serves every radius."""
+    having entered Table I's disc, has come to rest; one attempt serves every radius. `video`: record the chosen
+    attempts and render them one after the other (hilma.eval.navload_video)."""
     items = protocol_episodes(suite)
+    filmed = video.attempt_indices(len(items)) if video is not None else []
     env = make_env(episodes=[e for e, _, _ in items], num_envs=len(items), end_at_rest=True,
                    episode_length_s=suite.timeout_s, success_radius_m=suite.success_radius_m,
                    rest_speed_m_s=suite.rest_speed_m_s, rest_s=suite.rest_s)
     obs = env.reset()
-    if video_path is not None:
-        env.recorded_qpos = [env.ctrl.sim.qpos[0].copy()]
+    recorder = env.recorder = AttemptRecorder(env.ctrl.sim.qpos, filmed) if filmed else None
     active = np.ones(len(items), dtype=bool)
+    ends: list[AttemptEnd | None] = [None] * len(items)
     rows: list[dict[str, Any] | None] = [None] * len(items)
     paths = [[(*env.robot_xy()[i], *env.load_xy()[i])] for i in range(len(items))]
-    recorded = None
     # The bar counts planner steps up to the timeout (the attempts run side by side: the ETA is the longest
     # one's); beside it, how many attempts have finished.
     bar = Progress(env.max_planner_steps, f"[eval] {policy_name} on {domain_name}", "planner steps")
@@ -68,39 +96,41 @@ def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray]
             ended = terminated[i] or truncated[i]
             paths[i].append((*env.robot_xy()[i], *env.load_xy()[i]) if not ended else paths[i][-1])
             if ended:
-                rows[i] = _attempt_row(suite, items[i], info, i, paths[i])
+                ends[i] = AttemptEnd.from_info(info, i)
+                rows[i] = _attempt_row(suite, items[i], ends[i], paths[i])
                 active[i] = False
-                if i == 0 and env.recorded_qpos is not None:  # the first attempt is over: stop recording
-                    recorded, env.recorded_qpos = env.recorded_qpos, None
+                if recorder is not None:
+                    recorder.end(i)
         bar.update(1, f"{int((~active).sum())}/{len(items)} attempts finished")
     bar.set(bar.total, f"{len(items)}/{len(items)} attempts finished")
     bar.close()
-    video = None
-    if video_path is not None:
-        from hilma.eval.video import write_video
+    rendered = None
+    try:
+        if recorder is not None:
+            from hilma.eval.navload_video import FilmedAttempt, write_navload_video
 
-        video = str(write_video(env.ctrl.model, np.asarray(recorded), Path(video_path), policy_dt_s=env.dt_ctrl))
-    env.close()
+            filmed_attempts = [FilmedAttempt(index=i, episode=items[i][0],
+                                             goal=goal_name(*suite.goals_relative_to_load_m[items[i][1]]),
+                                             qpos=recorder.qpos(i), end=ends[i]) for i in filmed]
+            rendered = write_navload_video(env.ctrl.model, filmed_attempts, len(items), suite, policy_name,
+                                           domain_name, video.path, dt_s=env.dt_ctrl)
+    finally:
+        env.close()
     out = summarize(suite, [r for r in rows if r is not None])
     return {"policy": policy_name, "task": "navload", "domain": domain_name, **out,
-            **({"video": video} if video else {})}
+            **({"video": str(rendered.path), "video_attempts": [i + 1 for i in filmed]} if rendered else {})}
 
 
-def _attempt_row(suite: NavLoadSuite, item: tuple[Episode, int, int], info: dict, i: int,
-                 path: list) -> dict[str, Any]:
+def _attempt_row(suite: NavLoadSuite, item: tuple[Episode, int, int], end: AttemptEnd, path: list) -> dict[str, Any]:
     ep, g, attempt = item
-    fell = bool(info["fell"][i])
-    entered = bool(info["entered"][i]) and not fell
-    at_rest = bool(info["at_rest"][i]) and not fell
-    final = float(info["final_dist"][i])
     row = {"goal": goal_name(*suite.goals_relative_to_load_m[g]), "goal_xy": list(ep.goal_xy),
-           "attempt": attempt, "success": entered, "fell": fell,
-           "time_s": round(float(info["entry_time_s"][i]), 2) if entered else None,
-           "end_time_s": round(float(info["elapsed_s"][i]), 2), "at_rest": at_rest,
-           "final_load_goal_dist_m": round(final, 3), "path_len_m": round(float(info["path_len_m"][i]), 3),
+           "attempt": attempt, "success": end.entered, "fell": end.fell,
+           "time_s": round(end.entry_time_s, 2) if end.entry_time_s is not None else None,
+           "end_time_s": round(end.end_time_s, 2), "at_rest": end.at_rest,
+           "final_load_goal_dist_m": round(end.final_dist_m, 3), "path_len_m": round(end.path_len_m, 3),
            "path": [list(map(float, p)) for p in path]}
     for r in suite.precision_radii_m:
-        row[radius_key(r)] = at_rest and final <= r
+        row[radius_key(r)] = end.rests_within(r)
     return row
 
 
@@ -252,11 +282,11 @@ def plot_paths(result: dict[str, Any], path: Path, success_radius_m: float) -> N
 
 
 def evaluate_planner(planner: JobResult, store: ArtifactStore, suite: NavLoadSuite, domain: str, name: str,
-                     video_path: Path | None = None) -> dict[str, Any]:
+                     video: VideoRequest | None = None) -> dict[str, Any]:
     """Table I's protocol for one planner in one domain ('train' = its training physics, else `suite`'s)."""
     spec = read_job_spec(planner.path)
     act = load_planner(planner.path, spec)
     task, observation = spec.stage.task, spec.stage.observation
     dom = NavLoadDomain.named(domain, spec, task, suite if domain != TRAIN_DOMAIN else None)
     make_env = partial(make_navload_env, spec, load_controller(controller_of(planner, store)), dom, task, observation)
-    return run_protocol(make_env, act, suite, name, domain, video_path)
+    return run_protocol(make_env, act, suite, name, domain, video)
