@@ -171,3 +171,18 @@ def test_video_attempt_out_of_range_is_one_line(tmp_path):
     assert out.stderr.strip() == "--video-attempt 9: suite gazebo-like has 8 attempts; choose 1-8"
     assert not (tmp_path / "v.mp4").exists()
 
+
+def test_evaluate_stage_video_field_keeps_hashes_and_maps_to_requests(tmp_path):
+    from pydantic import ValidationError
+
+    from hilma.run.jobs.navload import _video_request
+    from hilma.spec.experiment import EvaluateStage
+
+    stage = EvaluateStage(name="e", policies=("p",))
+    assert stage.video == "none" and "video" not in stage.model_dump()  # default: the job hash of before
+    assert EvaluateStage(name="e", policies=("p",), video="all").model_dump()["video"] == "all"
+    with pytest.raises(ValidationError):
+        EvaluateStage(name="e", policies=("p",), video="some")
+    assert _video_request("none", tmp_path / "v.mp4") is None
+    assert _video_request("first", tmp_path / "v.mp4") == VideoRequest(tmp_path / "v.mp4", attempt=1)
+    assert _video_request("all", tmp_path / "v.mp4").attempt_indices(3) == [0, 1, 2]

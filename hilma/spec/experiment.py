@@ -188,6 +188,13 @@ class EvaluateStage(StageBase):
     policies: tuple[str, ...] = Field(min_length=1, description="Stage names whose policies are evaluated.")
     domains: tuple[str, ...] = Field(default=(TRAIN_DOMAIN,), min_length=1)
     episodes: NonNegInt | None = Field(default=None, le=MAX_EPISODES, description="None = the suite's protocol.")
+    video: Literal["none", "first", "all"] = added_field(
+        "none",
+        description="A video per (policy, domain) as a job artifact (videos/POLICY_DOMAIN.mp4, also in its MLflow "
+        "run): `first` = the suite's first attempt, `all` = every attempt in order, each with the goal drawn and "
+        "a text line. [choice] none by default: rendering on a machine without a GPU costs about as much as the "
+        "evaluation itself (BENCHMARKS.md, \"Evaluation videos\").",
+    )
 
 
 Stage = tagged_union(StandStage, ControllerStage, PlannerStage, CollectStage, MotionDatasetStage, BaselineStage,

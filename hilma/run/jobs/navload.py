@@ -17,6 +17,7 @@ from hilma.errors import HilmaUserError
 from hilma.eval.baseline import evaluate_navload_policy
 from hilma.eval.navload import plot_paths, precision_table, radius_key, results_table
 from hilma.eval.policy_ref import controller_of, load_controller, policy_identity
+from hilma.eval.video.clip import VideoRequest
 from hilma.learn.augment import mirrored_sampler
 from hilma.learn.droq import DroQ
 from hilma.learn.planner_policy import PLANNER_FILE, load_planner, save_planner
@@ -307,6 +308,11 @@ def _protocol_suite(ctx: JobContext, domain: str) -> tuple[NavLoadSuite, str]:
     return NavLoadSuite(name=TRAIN_DOMAIN), "default"
 
 
+def _video_request(which: str, path: Path) -> VideoRequest | None:
+    """The evaluate stage's `video` (none | first | all) as the evaluation's video request."""
+    return None if which == "none" else VideoRequest(path, attempt=1 if which == "first" else None)
+
+
 def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
     stage = ctx.stage
     results = []
@@ -315,7 +321,8 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
         identity = policy_identity(name, inp.hash, read_job_spec(inp.path, name))
         for domain in stage.domains:
             suite, protocol = _protocol_suite(ctx, domain)
-            res = evaluate_navload_policy(inp, ctx.store, suite, domain, name)  # a planner or a baseline
+            video = _video_request(stage.video, ctx.dir / "videos" / f"{name}_{domain}.mp4")
+            res = evaluate_navload_policy(inp, ctx.store, suite, domain, name, video)  # a planner or a baseline
             avg = "n/a (no success)" if res["avg_time_s"] is None else f"{res['avg_time_s']:.1f} s"
             ctx.log(f"{name} on {domain}: {100 * res['success_rate']:.1f}% entered the goal disc, "
                     f"{100 * res[radius_key(max(suite.precision_radii_m))]:.1f}% at rest within "
@@ -324,13 +331,15 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
             plot_paths(res, png, suite.success_radius_m)
             res.update(identity=identity, suite=protocol)
             # one child run of this job's run per (policy, suite): hilma eval's scheme (hilma.tracking)
+            files = [(png, "plots")] + ([(Path(res["video"]), "video")] if res.get("video") else [])
             ctx.log_evaluation({k: v for k, v in res.items() if k != "identity"}, identity, suite=protocol,
-                               domain=domain, files=[(png, "plots")])
+                               domain=domain, files=files)
             results.append(res)
     md, csv = results_table(results)
     md += "\n" + precision_table(results)
     atomic_write_bytes(ctx.dir / "table.md", md.encode())
     atomic_write_bytes(ctx.dir / "table.csv", csv.encode())
     atomic_write_json(ctx.dir / "results.json", {"results": results})
+    artifacts = ["table.md", "table.csv", "results.json", "plots"] + (["videos"] if stage.video != "none" else [])
     return {"results": [{k: v for k, v in r.items() if k != "episodes"} for r in results],
-            "table": md, "artifacts": ["table.md", "table.csv", "results.json", "plots"], "summary": "\n" + md}
+            "table": md, "artifacts": artifacts, "summary": "\n" + md}
