@@ -13,10 +13,12 @@ import numpy as np
 
 from hilma.envs.dribble import DribbleDomain, DribbleEnv, DribbleEpisode, Schedule, make_dribble_env
 from hilma.envs.dribble_terms import direction_error, moving
+from hilma.envs.recording import AttemptRecorder
 from hilma.errors import HilmaUserError
 from hilma.eval.plots import save_figure
 from hilma.eval.policy_ref import controller_of, load_controller
 from hilma.eval.stats import rate_fields
+from hilma.eval.video.clip import VideoRequest
 from hilma.learn.planner_policy import load_planner
 from hilma.progress import Progress
 from hilma.spec.suite import DribbleSuiteBase, DribbleTrackingSuite, DribbleUTurnSuite
@@ -63,10 +65,10 @@ def uturn_schedule(suite: DribbleUTurnSuite) -> Schedule:
 
 def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray], np.ndarray],
                  suite: DribbleSuiteBase, task: DribbleTask, policy_name: str,
-                 video_path: Path | None = None, video_optional: bool = False) -> dict[str, Any]:
+                 video: VideoRequest | None = None, video_optional: bool = False) -> dict[str, Any]:
     """Every episode side by side (one env each) to the suite's length or a fall; their measures, summarised.
-    `video_path`: a video of the first episode; where offscreen rendering is unavailable that is a one-line
-    HilmaUserError, or with `video_optional` a `video_error` line in the result."""
+    `video`: the episodes it asks for (hilma.eval.dribble_video); where offscreen rendering is unavailable that is
+    a one-line HilmaUserError, or with `video_optional` a `video_error` line in the result."""
     episodes = protocol_episodes(suite, task)
     uturn = isinstance(suite, DribbleUTurnSuite)
     env = make_env(num_envs=len(episodes), episodes=episodes, training=False,
@@ -74,13 +76,12 @@ def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray]
                    seed=suite.seed)
     obs = env.reset()
     env.trace = [(env.robot_xy(), env.ball_xy(), np.ones(env.num_envs, dtype=bool))]
-    if video_path is not None:
-        env.recorded_qpos = [env.ctrl.sim.qpos[0].copy()]
+    filmed = video.attempt_indices(len(episodes)) if video is not None else []
+    recorder = env.recorder = AttemptRecorder(env.ctrl.sim.qpos, filmed, env.command) if filmed else None
     n = env.num_envs
     active = np.ones(n, dtype=bool)
     samples: list[list[dict]] = [[] for _ in range(n)]
     rows: list[dict | None] = [None] * n
-    recorded = None
     bar = Progress(env.max_episode_length, f"[eval] {policy_name} on {suite.name}", "planner steps")
     while active.any():
         _, terminated, truncated, info = env.advance(act(obs))
@@ -95,19 +96,19 @@ def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray]
                 rows[i] = _episode_row(suite, episodes[i], samples[i], env.trace, i, bool(info["fell"][i]),
                                        float(info["max_ball_dist"][i]), env.dt_ctrl)
                 active[i] = False
-                if i == 0 and env.recorded_qpos is not None:  # the first episode is over: stop recording
-                    recorded, env.recorded_qpos = env.recorded_qpos, None
+                if recorder is not None:
+                    recorder.end(i)
         bar.update(1, f"{int((~active).sum())}/{n} episodes finished")
     bar.close()
-    video = video_error = None
-    if video_path is not None:
-        # The video hook: the existing render entry point as it is (the ball is in the scene). Decorations (the
-        # commanded direction, the heading segments) are for the lead once hilma/eval/video.py takes them.
-        from hilma.eval.video import write_video
+    video_file = video_error = None
+    if recorder is not None:
+        from hilma.eval.dribble_video import FilmedEpisode, write_dribble_video
 
+        films = [FilmedEpisode(index=i, qpos=recorder.qpos(i), command=recorder.extra(i),
+                               outcome=_outcome(rows[i], suite)) for i in filmed]
         try:
-            video = str(write_video(env.ctrl.model, np.asarray(recorded), Path(video_path),
-                                    policy_dt_s=env.dt_ctrl))
+            video_file = str(write_dribble_video(env.ctrl.model, films, len(episodes), policy_name, suite.name,
+                                                 video.path, dt_s=env.dt_ctrl).path)
         except HilmaUserError as exc:
             if not video_optional:
                 env.close()
@@ -118,7 +119,20 @@ def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray]
     out = summarize_uturn(suite, rows) if uturn else summarize_tracking(suite, rows)
     return {"policy": policy_name, "task": "dribble", "suite": suite.name, "protocol": suite.kind,
             "domain": suite.domain_name(), "seed": suite.seed, "episode_length_s": suite.episode_length_s,
-            **out, **({"video": video} if video else {}), **({"video_error": video_error} if video_error else {})}
+            **out, **({"video": video_file} if video_file else {}),
+            **({"video_error": video_error} if video_error else {})}
+
+
+def _outcome(row: dict[str, Any], suite: DribbleSuiteBase) -> str:
+    """How an episode ended, in the protocol's terms (the video's last text line)."""
+    if row["fell"]:
+        return "fell"
+    if "passed" in row:
+        failed = [what for what, key in (("width", "width_ok"), ("direction", "direction_ok"),
+                                         ("latency", "latency_ok"), ("ball kept", "ball_kept")) if not row[key]]
+        return f"U-turn passed (ball's width {row['width_m']:.2f} m)" if row["passed"] else \
+            f"U-turn failed: {', '.join(failed)} (ball's width {row['width_m']:.2f} m)"
+    return ("ball lost" if row["ball_lost"] else "ball kept") + f", at most {row['max_ball_dist_m']:.2f} m away"
 
 
 def _episode_row(suite: DribbleSuiteBase, ep: DribbleEpisode, samples: list[dict], trace: list, i: int, fell: bool,
@@ -411,10 +425,10 @@ def plot_result(result: dict[str, Any], path: Path, suite: DribbleSuiteBase) -> 
 
 
 def evaluate_dribble(planner: JobResult, store: ArtifactStore, suite: DribbleSuiteBase, domain: str, name: str,
-                     video_path: Path | None = None, video_optional: bool = False) -> dict[str, Any]:
+                     video: VideoRequest | None = None, video_optional: bool = False) -> dict[str, Any]:
     """A Dribble suite's protocol for one planner, in the suite's domain (its physics, or the planner's training
-    sim). `domain` names it in the result (the suite's own: DribbleSuiteBase.domain_name). `video_path`: a video of
-    its first episode (see run_protocol for `video_optional`)."""
+    sim). `domain` names it in the result (the suite's own: DribbleSuiteBase.domain_name). `video`: the episodes
+    to film (see run_protocol for `video_optional`)."""
     t0 = time.time()
     spec = read_job_spec(planner.path)
     task = spec.stage.task
@@ -425,7 +439,7 @@ def evaluate_dribble(planner: JobResult, store: ArtifactStore, suite: DribbleSui
     dom = DribbleDomain.of_suite(suite, spec, task)
     make_env = partial(make_dribble_env, spec, load_controller(controller_of(planner, store)), dom, task,
                        spec.stage.observation)
-    out = run_protocol(make_env, act, suite, task, name, video_path, video_optional)
+    out = run_protocol(make_env, act, suite, task, name, video, video_optional)
     out["domain"] = domain
     out["wall_s"] = round(time.time() - t0, 2)
     return out

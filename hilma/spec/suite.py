@@ -106,8 +106,11 @@ class NavLoadSuite(SimToSimPhysics):
         return self.model_copy(update={"goals_relative_to_load_m": self.goals_relative_to_load_m[:1],
                                        "attempts_per_goal": 1, "timeout_s": 3.0})
 
+    def attempt_count(self) -> int:
+        return len(self.goals_relative_to_load_m) * self.attempts_per_goal
+
     def protocol_line(self) -> str:
-        attempts = len(self.goals_relative_to_load_m) * self.attempts_per_goal
+        attempts = self.attempt_count()
         return f"{attempts} attempts of at most {self.timeout_s:g} s side by side"
 
 
@@ -146,6 +149,9 @@ class DribbleSuiteBase(Spec):
 
     def domain_name(self) -> str:
         return "train" if self.physics is None else self.physics.name
+
+    def attempt_count(self) -> int:
+        return self.episodes
 
 
 class DribbleTrackingSuite(DribbleSuiteBase):
