@@ -1,8 +1,10 @@
 """File I/O every layer shares: atomic writes (write, then rename), checkpoints kept with their previous
-version, and checkpoint loading with weights_only."""
+version, and checkpoint loading with weights_only. Observers hear of each completed write, removal and rename
+(`observed`): hilma.mirror pushes a running job's files to an object store as they are written."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -15,6 +17,34 @@ import numpy as np
 import torch
 
 from hilma.errors import HilmaUserError
+
+# (event, path, new path) after a write is complete on disk: "written" (path), "removed" (path), "renamed"
+# (path -> new path). Called in the writing thread; an observer that raises fails the write's caller.
+Observer = Callable[[str, Path, "Path | None"], None]
+_OBSERVERS: list[Observer] = []
+
+
+@contextlib.contextmanager
+def observed(observer: Observer):
+    """`observer` hears of every write, removal and rename made through this module while the block runs."""
+    _OBSERVERS.append(observer)
+    try:
+        yield
+    finally:
+        _OBSERVERS.remove(observer)
+
+
+def _notify(event: str, path: Path, new: Path | None = None) -> None:
+    for observer in list(_OBSERVERS):
+        observer(event, Path(path), new)
+
+
+def remove_file(path: Path) -> None:
+    """Unlink `path` (if there), and say so to the observers."""
+    path = Path(path)
+    if path.exists():
+        path.unlink(missing_ok=True)
+        _notify("removed", path)
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -30,6 +60,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    _notify("written", path)
 
 
 def atomic_write_json(path: Path, obj: Any) -> None:
@@ -80,6 +111,7 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    _notify("written", path)  # an observer sees `<name>.prev` beside it: the file it replaced
 
 
 def _torch_load(path: Path) -> Any:
@@ -131,6 +163,7 @@ def set_aside(path: Path, tag: str) -> Path:
         n += 1
         dst = path.with_name(f"{stem}-{n}")
     path.rename(dst)
+    _notify("renamed", path, dst)
     return dst
 
 
@@ -154,10 +187,12 @@ def load_latest_checkpoint(path: Path, log: Callable[[str], None] = print) -> An
         if bad:  # the latest was unreadable; resume from the previous one, which becomes the latest
             kept = set_aside(path, "corrupt")
             _atomic_link(prev, path, hard_link=False)  # two files: damage to one leaves the other
+            _notify("written", path)
             log(f"{path}: unreadable checkpoint ({bad[0][1]}), kept as {kept.name}; resumed from the previous "
                 f"one ({prev.name})")
         elif candidate == prev:
             _atomic_link(prev, path, hard_link=False)
+            _notify("written", path)
             log(f"{path}: missing; resumed from the previous checkpoint ({prev.name})")
         return state
     if bad:

@@ -10,7 +10,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 
 from hilma.errors import HilmaUserError
-from hilma.storage import NO_ENV_STATE, atomic_torch_save, load_checkpoint, set_aside
+from hilma.storage import NO_ENV_STATE, atomic_torch_save, load_checkpoint, remove_file, set_aside
 from hilma.tracking import MlflowLogWriter
 from hilma.spec.algorithm import PPOSpec
 
@@ -123,7 +123,7 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
         path = Path(path)
         atomic_torch_save(state, path)
         for old in sorted(path.parent.glob("model_*.pt"), key=checkpoint_iteration)[:-KEEP_CHECKPOINTS]:
-            old.unlink(missing_ok=True)
+            remove_file(old)
         self.logger.save_model(str(path), self.current_learning_iteration)
         if self.on_checkpoint is not None:
             self.on_checkpoint(self.current_learning_iteration + 1)

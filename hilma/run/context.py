@@ -21,6 +21,7 @@ class JobContext:
     run: Run | None
     num_cpus: float = 1.0
     started: float = field(default_factory=time.time)
+    artifact_store: ArtifactStore | None = None  # where results are looked up (None: the root of `dir`)
 
     @property
     def spec(self) -> JobSpec:
@@ -40,6 +41,10 @@ class JobContext:
 
     @property
     def store(self) -> ArtifactStore:
+        """The artifact store inputs are looked up in by hash (with an object store behind it, they are pulled
+        to this node)."""
+        if self.artifact_store is not None:
+            return self.artifact_store
         return ArtifactStore(self.dir.parent.parent)  # job dirs are <root>/jobs/<hash>
 
     @property
