@@ -6,9 +6,13 @@ job ends. Another process that needs the job waits while the holder lives, then 
 takes the lease over. A holder is dead when its lease expired, or, on this machine, when its pid is gone (or is
 another process now: its start time differs).
 
-The record lives behind `LeaseStore` (read / create if absent / replace if unchanged / delete if unchanged),
-so that an object store can hold it later: create = a conditional PUT (If-None-Match: *), replace and delete
-= a PUT / DELETE conditional on the ETag read. `FileLeaseStore` is the local (and NFS) one.
+The record lives behind `LeaseStore` (read / create if absent / replace if unchanged / delete if unchanged):
+`FileLeaseStore` is the local (and NFS) one, `ObjectLeaseStore` the object store's (hilma/objstore.py), where
+create is a PUT with If-None-Match: * (only one of racing creators gets it), and replace and delete are a PUT
+and a DELETE with If-Match: the ETag read (they fail where anyone wrote the lease since). [choice] These plain
+conditional requests rather than a scheme over unconditional ones (a generation counter in the key): S3 has
+them, moto 5.2 (the tests' server) honours them, and before a run hilma tries them on the store it is given
+(ObjectStore.check), so a store that ignores them is one line, never two writers.
 """
 
 from __future__ import annotations
@@ -21,9 +25,12 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
-LEASE_FILE = "lease.json"
+from hilma.store import LEASE_FILE, ArtifactStore
+
+if TYPE_CHECKING:
+    from hilma.objstore import ObjectStore
 # The holder renews every HEARTBEAT_S; a lease not renewed for EXPIRY_S is dead. 6 renewals per expiry: a
 # holder stalled by a slow disk, a big checkpoint write or a locked sqlite store for up to ~50 s keeps its
 # lease, and a waiter on another machine (which cannot look at the holder's pid) takes over a dead holder's
@@ -150,11 +157,11 @@ class LeaseState:
 class LeaseStore(Protocol):
     def read(self) -> LeaseState | None: ...
 
-    def create(self, record: dict[str, Any]) -> bool:
-        """Write `record` if there is no lease; False if there is one."""
+    def create(self, record: dict[str, Any]) -> str | None:
+        """Write `record` if there is no lease: its version; None if there is one."""
 
-    def replace(self, record: dict[str, Any], version: str) -> bool:
-        """Overwrite the lease with `record` if it is still `version`; False if it is not."""
+    def replace(self, record: dict[str, Any], version: str) -> str | None:
+        """Overwrite the lease with `record` if it is still `version`: the new version; None if it is not."""
 
     def delete(self, version: str) -> bool:
         """Remove the lease if it is still `version`; False if it is not (or is gone)."""
@@ -193,22 +200,24 @@ class FileLeaseStore:
             record = {}
         return LeaseState(record if isinstance(record, dict) else {}, text, written_at)
 
-    def create(self, record: dict[str, Any]) -> bool:
-        tmp = self._tmp(_dump(record))
+    def create(self, record: dict[str, Any]) -> str | None:
+        text = _dump(record)
+        tmp = self._tmp(text)
         try:
             os.link(tmp, self.path)
-            return True
+            return text
         except FileExistsError:
-            return False
+            return None
         finally:
             tmp.unlink(missing_ok=True)
 
-    def replace(self, record: dict[str, Any], version: str) -> bool:
+    def replace(self, record: dict[str, Any], version: str) -> str | None:
         cur = self.read()
         if cur is None or cur.version != version:
-            return False
-        os.replace(self._tmp(_dump(record)), self.path)
-        return True
+            return None
+        text = _dump(record)
+        os.replace(self._tmp(text), self.path)
+        return text
 
     def delete(self, version: str) -> bool:
         aside = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex}.gone")
@@ -230,6 +239,45 @@ class FileLeaseStore:
 
 def _dump(record: dict[str, Any]) -> str:
     return json.dumps(record, indent=2, sort_keys=True) + "\n"
+
+
+class ObjectLeaseStore:
+    """A lease as one object (`jobs/HASH/lease.json` in the store), its ETag the version: create, replace and
+    delete are conditional requests (see the module's note); `written_at` is the store's clock."""
+
+    def __init__(self, objects: "ObjectStore", key: str):
+        self.objects, self.key = objects, key
+
+    def read(self) -> LeaseState | None:
+        blob = self.objects.get(self.key)
+        if blob is None:
+            return None
+        try:
+            record = json.loads(blob.data)
+        except ValueError:
+            record = {}
+        return LeaseState(record if isinstance(record, dict) else {}, blob.etag, blob.modified)
+
+    def create(self, record: dict[str, Any]) -> str | None:
+        return self.objects.put(self.key, _dump(record).encode(), if_none_match=True)
+
+    def replace(self, record: dict[str, Any], version: str) -> str | None:
+        return self.objects.put(self.key, _dump(record).encode(), if_match=version)
+
+    def delete(self, version: str) -> bool:
+        return self.objects.delete(self.key, if_match=version)
+
+
+def lease_store(store: ArtifactStore, key: str) -> LeaseStore:
+    """Where the lease `key` (relative to the artifacts root: `jobs/HASH/lease.json`) lives: in the object store
+    behind `store` (every node sees the one record), else a file under its root."""
+    if store.mirror is not None:
+        return ObjectLeaseStore(store.mirror.objects, key)
+    return FileLeaseStore(store.root / key)
+
+
+def job_lease_key(job_hash: str) -> str:
+    return f"jobs/{job_hash}/{LEASE_FILE}"
 
 
 # ---------------------------------------------------------------- the lease
@@ -258,6 +306,11 @@ class Lease:
     def for_job(cls, job_dir: Path, what: str = "") -> "Lease":
         return cls(FileLeaseStore(Path(job_dir) / LEASE_FILE), what)
 
+    @classmethod
+    def for_store_job(cls, store: ArtifactStore, job_hash: str, what: str = "") -> "Lease":
+        """The job's lease where its folder's truth is: the object store behind `store`, or its folder."""
+        return cls(lease_store(store, job_lease_key(job_hash)), what)
+
     @property
     def held(self) -> bool:
         return self._version is not None
@@ -282,9 +335,9 @@ class Lease:
         for _ in range(5):  # each round loses only to another acquirer that just won
             state = self.store.read()
             if state is None:
-                record = self._record()
-                if self.store.create(record):
-                    self._version = _dump(record)
+                version = self.store.create(self._record())
+                if version is not None:
+                    self._version = version
                     return Attempt(True, *(taken_from or (None, None)))
                 continue
             holder = Holder.from_record(state.record, state.written_at)
@@ -304,11 +357,11 @@ class Lease:
         if state is None or state.version != self._version:
             self._version = None
             return False
-        record = self._record(acquired_at=state.record.get("acquired_at"))
-        if not self.store.replace(record, self._version):
+        version = self.store.replace(self._record(acquired_at=state.record.get("acquired_at")), self._version)
+        if version is None:
             self._version = None
             return False
-        self._version = _dump(record)
+        self._version = version
         return True
 
     def release(self) -> None:
