@@ -120,14 +120,15 @@ def log_cached_job(graph: JobGraph, job: Job, res: JobResult, tracking_uri: str,
         return found.info.run_id, False
     curve = read_metrics_file(res.path)
     where = f"pretrained:{res.pretrained}" if res.pretrained else "this artifacts root"
+    folder = res.url or str(res.path)  # in an object store: its URL there (res.path is a staged copy)
     tags = {tracking.KIND_TAG: "job", tracking.CACHED_TAG: "true", "hilma.spec_hash": job.hash,
             "hilma.job_kind": job.kind, "hilma.job": job.name, "hilma.experiment": graph.experiment,
             "hilma.git_commit": res.git_commit or "unknown", "hilma.logged_at_commit": commit,
-            "hilma.smoke": str(job.spec.smoke), "hilma.job_dir": str(res.path),
+            "hilma.smoke": str(job.spec.smoke), "hilma.job_dir": folder,
             "hilma.curve": (f"{METRICS_FILE}: {len(curve)} metric{'s' if len(curve) != 1 else ''}, "
                             f"{sum(len(v) for v in curve.values())} points") if curve else NO_CURVE,
             tracking.NOTE_TAG: (f"Job `{job.name}` ({job.kind}, hash `{job.hash}`) found completed ({where}), not "
-                                f"run again: its folder is `{res.path}`. " + (res.summary or "").strip()
+                                f"run again: its folder is `{folder}`. " + (res.summary or "").strip()
                                 + ("" if curve else f"\n\nTraining curve: {NO_CURVE}."))}
     if res.pretrained:
         tags["hilma.pretrained"] = res.pretrained

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import socket
 import time
 import traceback
 from pathlib import Path
@@ -17,20 +18,22 @@ from hilma.run.capacity import Where, check_capacity, local_machine, ray_machine
 from hilma.run.executors import check_buildable, executor_for
 from hilma.run import cached_runs
 from hilma.run import sweep as sweep_runs
-from hilma.run.lease import EXPIRY_S, LEASE_FILE, FileLeaseStore, Heartbeat, Lease, acquire_waiting
-from hilma.store import CHECKPOINT_DIR, RESULT_FILE, ArtifactStore, JobResult, read_result
+from hilma.mirror import open_store, staging_root
+from hilma.run.lease import EXPIRY_S, Heartbeat, Lease, LeaseStore, acquire_waiting, lease_store
+from hilma.store import RESULT_FILE, ArtifactStore, JobResult
 from hilma.storage import atomic_write_json, read_json
-from hilma.spec.runner import RunnerSpec, threads_for
+from hilma.spec.runner import ArtifactStoreSpec, RunnerSpec, threads_for
 
 
 ERROR_LOG = "error.log"  # a failed attempt's traceback, next to attempts.log
+ATTEMPTS_LOG = "attempts.log"  # one line per attempt: `TIME host=HOST node=RAY_NODE pid=PID`
 MLFLOW_RUN_FILE = "mlflow_run.json"  # the job's one MLflow run: a resumed job goes on logging into it
 
 
-def _job_tags(job: Job, experiment: str, commit: str, job_dir: Path) -> dict[str, str]:
+def _job_tags(job: Job, experiment: str, commit: str, job_url: str) -> dict[str, str]:
     return {tracking.KIND_TAG: "job", "hilma.spec_hash": job.hash, "hilma.job_kind": job.kind, "hilma.job": job.name,
             "hilma.experiment": experiment, "hilma.git_commit": commit, "hilma.smoke": str(job.spec.smoke),
-            "hilma.job_dir": str(job_dir), **sweep_runs.job_tags(job)}
+            "hilma.job_dir": job_url, **sweep_runs.job_tags(job)}
 
 
 class LeaseLost(RuntimeError):
@@ -38,51 +41,71 @@ class LeaseLost(RuntimeError):
     written, the process that took it over writes its own."""
 
 
-def _checkpoint_progress(job_dir: Path) -> str:
+def _checkpoint_progress(store: ArtifactStore, job_hash: str) -> str:
     """What a waiter can say of the job it waits for: its latest checkpoint and how old it is."""
-    ckpt = job_dir / CHECKPOINT_DIR
-    files = [p for p in ckpt.iterdir() if p.is_file() and not p.name.startswith(".")] if ckpt.is_dir() else []
-    if not files:
+    found = store.latest_checkpoint(job_hash)
+    if found is None:
         return "; no checkpoint yet"
-    latest = max(files, key=lambda p: p.stat().st_mtime)
-    return f"; its latest checkpoint: {latest.name}, {time.time() - latest.stat().st_mtime:.0f} s old"
+    return f"; its latest checkpoint: {found[0]}, {found[1]:.0f} s old"
 
 
-def _open_run(job: Job, job_dir: Path, store_root: str, tracking_uri: str, experiment: str,
+def _open_run(job: Job, job_dir: Path, store: ArtifactStore, tracking_uri: str, experiment: str,
               parent_run_id: str | None, commit: str, say) -> "tracking.Run":
     """The job's one MLflow run: the one recorded in its folder (a resumed job), RUNNING again, or a new one,
     recorded there before the job computes anything."""
     record = read_json(job_dir / MLFLOW_RUN_FILE)
-    tags = _job_tags(job, experiment, commit, job_dir)
+    tags = _job_tags(job, experiment, commit, store.job_url(job.hash))
     if isinstance(record, dict) and record.get("tracking_uri") == tracking_uri and record.get("run_id"):
         run = tracking.Run.reopen(tracking_uri, str(record["run_id"]), parent_run_id)
         if run is not None:
             run.set_tags(tags)  # this attempt's commit and experiment
             say(f"continuing its MLflow run {run.run_id}")
             return run
-    run = tracking.Run.create(tracking_uri, experiment, Path(store_root), cached_runs.job_run_name(job), tags,
+    run = tracking.Run.create(tracking_uri, experiment, store.root, cached_runs.job_run_name(job), tags,
                               parent_run_id)
     atomic_write_json(job_dir / MLFLOW_RUN_FILE, {"run_id": run.run_id, "tracking_uri": tracking_uri,
                                                   "experiment": experiment, "created": time.time()})
     return run
 
 
+def job_store(store_root: str, artifact_store: ArtifactStoreSpec | None) -> ArtifactStore:
+    """Where a job works: with an object store, this node's staging folder mirrored to it; else `store_root`
+    (the run's artifacts folder, or the shared folder a profile names)."""
+    if artifact_store is not None and artifact_store.is_object_store:
+        return open_store(artifact_store, staging_root(artifact_store))
+    return ArtifactStore(store_root)
+
+
+def _node_id() -> str:
+    try:
+        import ray
+
+        if ray.is_initialized():
+            return ray.get_runtime_context().get_node_id()
+    except Exception:  # noqa: BLE001 - outside Ray: no node
+        pass
+    return "-"
+
+
 def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, parent_run_id: str | None,
-                num_cpus: float, torch_threads: int, *input_results: JobResult) -> JobResult:
+                num_cpus: float, torch_threads: int, *input_results: JobResult,
+                artifact_store: ArtifactStoreSpec | None = None) -> JobResult:
     """Body of one job (runs inside a Ray worker, or inline). One writer per job: it first takes the job's lease
     (hilma/run/lease.py), waiting while another live process holds it; if that process completed the job
-    meanwhile, its result is this one's."""
-    store = ArtifactStore(store_root)
+    meanwhile, its result is this one's. With an object store (`artifact_store`) it works in this node's staging
+    folder: the store's copy of its folder first (its checkpoints: where it resumes), its inputs pulled by hash,
+    each checkpoint pushed as it is written (hilma/mirror.py)."""
+    store = job_store(store_root, artifact_store)
     job_dir = store.job_dir(job.hash)
     job_dir.mkdir(parents=True, exist_ok=True)
 
     def say(message: str) -> None:
         print(f"[{job.name}] {message}", flush=True)
 
-    lease = Lease.for_job(job_dir, what=f"job {job.name} {job.hash} of experiment {experiment}")
-    got = acquire_waiting(lease, say, progress=lambda: _checkpoint_progress(job_dir))
+    lease = Lease.for_store_job(store, job.hash, what=f"job {job.name} {job.hash} of experiment {experiment}")
+    got = acquire_waiting(lease, say, progress=lambda: _checkpoint_progress(store, job.hash))
     try:
-        done = read_result(job_dir)
+        done = store.completed(job.hash)
         if done is not None:
             if got.waited_on is not None:
                 say(f"completed by {got.waited_on.describe()} while this run waited ({got.waited_s:.0f} s): using "
@@ -92,11 +115,34 @@ def execute_job(job: Job, store_root: str, tracking_uri: str, experiment: str, p
             return done
         if got.holder is not None:
             say(f"took over from {got.holder.describe()} ({got.dead_because}); resuming from its checkpoints")
-        with Heartbeat(lease, say) as beat:
+        store.stage_job(job.hash)
+        inputs = [store.fetch(r) for r in input_results]
+        with Heartbeat(lease, say) as beat, store.syncing(job.hash):
             return _run_job(job, store, job_dir, tracking_uri, experiment, parent_run_id, num_cpus,
-                            torch_threads, input_results, beat, say)
+                            torch_threads, inputs, beat, say)
     finally:
         lease.release()
+
+
+def _record_attempt(store: ArtifactStore, job_dir: Path, say) -> int:
+    """Append this attempt to attempts.log (in the store at once), and say which earlier attempt it follows;
+    its number."""
+    path = job_dir / ATTEMPTS_LOG
+    earlier = path.read_text().splitlines() if path.exists() else []
+    node = _node_id()
+    with open(path, "a") as f:  # one line per attempt: Ray retries show up here
+        f.write(f"{time.time():.3f} host={socket.gethostname()} node={node} pid={os.getpid()}\n")
+    store.push_file(path)
+    if earlier:
+        last = _attempt_fields(earlier[-1])
+        say(f"attempt {len(earlier) + 1} (node {node[:12]}, pid {os.getpid()}): attempt {len(earlier)} (host "
+            f"{last.get('host', '?')}, node {last.get('node', '?')[:12]}, pid {last.get('pid', '?')}) ended "
+            "without a result")
+    return len(earlier) + 1
+
+
+def _attempt_fields(line: str) -> dict[str, str]:
+    return dict(part.split("=", 1) for part in line.split()[1:] if "=" in part)
 
 
 def _run_job(job: Job, store: ArtifactStore, job_dir: Path, tracking_uri: str, experiment: str,
@@ -108,14 +154,13 @@ def _run_job(job: Job, store: ArtifactStore, job_dir: Path, tracking_uri: str, e
 
     torch.set_num_threads(threads_for(torch_threads, num_cpus))
     atomic_write_json(job_dir / "spec.json", job.spec.dump())
-    with open(job_dir / "attempts.log", "a") as f:  # one line per attempt: Ray retries show up here
-        f.write(f"{time.time():.3f} pid={os.getpid()}\n")
+    attempt = _record_attempt(store, job_dir, say)
     commit = tracking.git_commit()
-    run = _open_run(job, job_dir, str(store.root), tracking_uri, experiment, parent_run_id, commit, say)
+    run = _open_run(job, job_dir, store, tracking_uri, experiment, parent_run_id, commit, say)
     run.log_params(cached_runs.job_params(job))
     run.artifact(job_dir / "spec.json")
     ctx = JobContext(job=job, dir=job_dir, inputs=dict(zip(job.input_names, input_results)), run=run,
-                     num_cpus=num_cpus)
+                     num_cpus=num_cpus, artifact_store=store)
     started = time.time()
     try:
         result = executor_for(job)(ctx)
@@ -128,18 +173,20 @@ def _run_job(job: Job, store: ArtifactStore, job_dir: Path, tracking_uri: str, e
         if not isinstance(exc, HilmaUserError):
             with open(job_dir / ERROR_LOG, "a") as f:
                 f.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S%z')} pid={os.getpid()}\n{traceback.format_exc()}")
+            with contextlib.suppress(OSError):  # the store may be what failed
+                store.push_file(job_dir / ERROR_LOG)
         run.end("FAILED")
         raise
     result = JobResult.model_validate({
         **result, "job": job.name, "kind": job.kind, "hash": job.hash, "status": "completed",
         "wall_s": round(time.time() - started, 3), "git_commit": commit,
-        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "mlflow_run_id": run.run_id})
-    store.write_result(result)
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "mlflow_run_id": run.run_id, "attempt": attempt})
+    store.write_result(result)  # with an object store: the folder pushed, result.json last
     run.artifact(job_dir / "result.json")
     for name in [*result.artifacts, "checkpoints"]:
         run.artifact(job_dir / name, name if (job_dir / name).is_dir() else None)
     run.end()
-    return result.model_copy(update={"dir": str(job_dir)})
+    return result.model_copy(update={"dir": str(job_dir), "url": store.job_url(job.hash) if store.mirror else None})
 
 
 # Ray 2.61 binds its gRPC servers (GCS, raylet, workers, agents), agent HTTP and metrics ports to loopback only
@@ -216,9 +263,11 @@ def _machine_cpus() -> int:
         return os.cpu_count() or 1
 
 
-def _publish_tables(results: dict[str, JobResult], exp_dir: Path, parent: "tracking.Run") -> None:
+def _publish_tables(results: dict[str, JobResult], store: ArtifactStore, exp_dir: Path, parent: "tracking.Run") -> None:
     """Copy each evaluation job's table next to the experiment record and onto the parent MLflow run."""
     for name, res in results.items():
+        if res.table and store.mirror is not None:
+            res = store.fetch(res)  # made on another node: its folder from the store
         for fname in ("table.md", "table.csv"):
             src = res.path / fname
             if res.table and src.exists():
@@ -280,7 +329,8 @@ def _set_aside_unreadable_results(jobs: list[Job], store: ArtifactStore, log) ->
     for job in jobs:
         moved = store.set_aside_unreadable_result(job.hash)
         if moved is not None:
-            log(f"{moved.with_name(RESULT_FILE)}: not readable JSON, kept as {moved.name}; job {job.name} counts "
+            name = str(moved).rsplit("/", 1)[-1]
+            log(f"{store.job_url(job.hash)}/{RESULT_FILE}: not readable JSON, kept as {name}; job {job.name} counts "
                 "as not completed and runs again, resuming from its checkpoints")
 
 
@@ -303,9 +353,17 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
               force: bool = False, rerun: tuple[str, ...] = (), log=print, spec_where: Where | None = None,
               runner_where: Where | None = None) -> dict[str, JobResult]:
     """Run every job of `graph` not already completed (by hash), in dependency order, on Ray.
-    spec_where / runner_where: field path -> "FILE:LINE" of the experiment / runner profile, for error lines."""
-    store = ArtifactStore(artifacts)
-    tracking_uri = tracking_uri or runner.tracking_uri or tracking.default_tracking_uri(artifacts)
+    spec_where / runner_where: field path -> "FILE:LINE" of the experiment / runner profile, for error lines.
+    With an object store in the runner profile (`artifact_store`), `artifacts` holds this run's records and its
+    staged copies of the store's job folders."""
+    runner_where = runner_where or (lambda path: f"runner {runner.name}")
+    store = open_store(runner.artifact_store, artifacts)
+    tracking_uri = _tracking_uri(tracking_uri, runner, artifacts, runner_where)
+    if store.mirror is not None:
+        store.mirror.objects.check(runner_where)
+        if runner.address and not tracking.is_server(tracking_uri):
+            log(f"[run] the MLflow store {tracking_uri} is local to this machine: jobs on other machines cannot "
+                "log to it; give the runner profile a tracking_uri (an MLflow server) for a cluster of machines")
     artifacts.mkdir(parents=True, exist_ok=True)
     jobs = graph.topological()
     _set_aside_unreadable_results(jobs, store, log)
@@ -315,7 +373,7 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
         _check_fits(to_run, jobs, runner, graph.experiment, spec_where, runner_where)
 
     commit = tracking.git_commit()
-    root = str(artifacts.resolve())
+    root = store.url
     log(f"[run] opening the MLflow store ({tracking_uri})")
     parent = tracking.Run.create(tracking_uri, graph.experiment, artifacts,
                                  f"{graph.experiment} @{graph.hash[:6]}" + (" smoke" if graph.smoke else ""),
@@ -326,16 +384,27 @@ def run_graph(graph: JobGraph, artifacts: Path, runner: RunnerSpec, tracking_uri
     points = sweep_runs.start_point_runs(graph, tracking_uri, artifacts, parent)  # {} outside a sweep
     exp_dir = store.experiment_dir(graph.experiment)
     # The parent run's lease: another `hilma run` marks a RUNNING parent KILLED only once this lease is dead.
-    driver = Lease(FileLeaseStore(_driver_lease_path(exp_dir, parent.run_id)),
-                   what=f"hilma run of experiment {graph.experiment}")
+    driver = Lease(_driver_lease(store, exp_dir, parent.run_id), what=f"hilma run of experiment {graph.experiment}")
     driver.acquire()
     try:
         with Heartbeat(driver, lambda m: log(f"[run] {m}")):
-            _mark_stale_runs(tracking_uri, jobs, ArtifactStore(root), exp_dir, root, parent.run_id, log)
+            _mark_stale_runs(tracking_uri, jobs, store, exp_dir, root, parent.run_id, log)
             return _run_jobs(graph, jobs, store, root, exp_dir, runner, tracking_uri, parent, points, commit,
                              cached, to_run, skipped, log)
     finally:
         driver.release()
+
+
+def _tracking_uri(given: str | None, runner: RunnerSpec, artifacts: Path, runner_where: Where) -> str:
+    """The MLflow store: --tracking-uri, else the profile's, else sqlite in the artifacts folder. A server that
+    does not answer is one line naming where its URI came from."""
+    uri = given or runner.tracking_uri or tracking.default_tracking_uri(artifacts)
+    if tracking.is_server(uri):
+        problem = tracking.server_problem(uri)
+        if problem is not None:
+            where = "--tracking-uri" if given else f"{runner_where(('tracking_uri',))}: tracking_uri"
+            raise HilmaUserError(f"{where}: {uri}: {problem}")
+    return uri
 
 
 DRIVER_LEASES = "runs"  # <artifacts>/experiments/<name>/runs/<parent run id>.lease.json
@@ -343,6 +412,12 @@ DRIVER_LEASES = "runs"  # <artifacts>/experiments/<name>/runs/<parent run id>.le
 
 def _driver_lease_path(exp_dir: Path, run_id: str) -> Path:
     return exp_dir / DRIVER_LEASES / f"{run_id}.lease.json"
+
+
+def _driver_lease(store: ArtifactStore, exp_dir: Path, run_id: str) -> LeaseStore:
+    """A parent run's lease: beside the job leases (with an object store, in it: a `hilma run` on another machine
+    sharing the store and the tracking server sees it)."""
+    return lease_store(store, f"experiments/{exp_dir.name}/{DRIVER_LEASES}/{run_id}.lease.json")
 
 
 def _mark_stale_runs(tracking_uri: str, jobs: list[Job], store: ArtifactStore, exp_dir: Path, root: str,
@@ -363,18 +438,18 @@ def _mark_stale_runs(tracking_uri: str, jobs: list[Job], store: ArtifactStore, e
         if tags.get("hilma.job_kind") == "experiment":
             if r.info.experiment_id != own_experiment or tags.get("hilma.artifacts", root) != root:
                 continue
-            lease_path = _driver_lease_path(exp_dir, run_id)
-            holder = Lease(FileLeaseStore(lease_path)).holder()
+            lease = Lease(_driver_lease(store, exp_dir, run_id))
+            holder = lease.holder()
             if holder is None and time.time() - r.info.start_time / 1000 < EXPIRY_S:
                 continue  # just created by a run that is writing its lease now
             what = f"parent run {run_id} of experiment {r.info.run_name}"
         elif tags.get("hilma.spec_hash") in by_hash:
             job = by_hash[tags["hilma.spec_hash"]]
-            job_dir = store.job_dir(job.hash)
-            if tags.get("hilma.job_dir", str(job_dir)) != str(job_dir):
+            job_url = store.job_url(job.hash)
+            if tags.get("hilma.job_dir", job_url) != job_url:
                 continue  # a job folder of another artifacts root sharing this tracking store
-            lease_path = job_dir / LEASE_FILE
-            holder = Lease(FileLeaseStore(lease_path)).holder()
+            lease = Lease.for_store_job(store, job.hash)
+            holder = lease.holder()
             what = f"run {run_id} of job {job.name} ({job.hash})"
         elif tags.get(tracking.KIND_TAG) == tracking.EVALUATION:  # logged in one go: left RUNNING by a kill
             try:
@@ -392,7 +467,9 @@ def _mark_stale_runs(tracking_uri: str, jobs: list[Job], store: ArtifactStore, e
             continue  # a live process runs it
         tracking.mark_killed(tracking_uri, run_id, f"stale: {why}")
         if tags.get("hilma.job_kind") == "experiment" and holder is not None:
-            lease_path.unlink(missing_ok=True)
+            state = lease.store.read()
+            if state is not None:
+                lease.store.delete(state.version)
         by = "" if holder is None else f" by {holder.describe()}"
         log(f"[run] MLflow {what} was left RUNNING{by} ({why}): marked KILLED")
 
@@ -414,8 +491,7 @@ def _run_jobs(graph: JobGraph, jobs: list[Job], store: ArtifactStore, root: str,
         parent.artifact(exp_dir / "graph.json")
 
         for name, res in cached.items():
-            where = f"pretrained:{res.pretrained}" if res.pretrained else res.dir
-            log(f"[cache] {name}: hash {res.hash} already completed ({where}); not run again")
+            log(f"[cache] {name}: hash {res.hash} already completed ({res.where}); not run again")
         cached_run_ids = cached_runs.log_cached_jobs(
             graph, cached, tracking_uri, lambda job: sweep_runs.parent_run_id(job, parent, points), commit, log)
         if cached_run_ids:
@@ -423,7 +499,7 @@ def _run_jobs(graph: JobGraph, jobs: list[Job], store: ArtifactStore, root: str,
         for job in skipped:
             log(f"[skip] {job.name}: only needed by cached jobs")
         for job in to_run:  # --rerun / --force of a completed job: keep its old folder, start afresh
-            holder = Lease.for_job(store.job_dir(job.hash)).holder()
+            holder = Lease.for_store_job(store, job.hash).holder()
             if holder is not None and holder.alive() and store.result(job.hash) is not None:
                 raise HilmaUserError(f"--rerun/--force {job.name}: its job {job.hash} is being written by another "
                                      f"process ({holder.describe()}); run again once that one ends")
@@ -435,27 +511,36 @@ def _run_jobs(graph: JobGraph, jobs: list[Job], store: ArtifactStore, root: str,
             log("[run] every job was cached")
             return results
 
-        total_cpus = ray.cluster_resources().get("CPU", 1.0)
+        largest_node = max((n["Resources"].get("CPU", 0.0) for n in ray.nodes() if n.get("Alive")), default=1.0)
         remote = ray.remote(execute_job)
+        # with an object store the workers stage in folders of their own; else they share the store's root
+        object_store = runner.artifact_store if store.mirror is not None else None
+        store_root = str(store.root.resolve())
         refs: dict[str, Any] = {}
         pending: dict[Any, Job] = {}
         for job in to_run:
             res = runner.resources.get(job.kind)
-            cpus = min(res.num_cpus if res else 1.0, total_cpus)  # never ask for more than the cluster has
+            cpus = min(res.num_cpus if res else 1.0, largest_node)  # never ask for more than one node has
+            placement, where = _placement(res.prefer if res else None)
             args = [refs[n] if n in refs else results[n] for n in job.needs]
             ref = remote.options(num_cpus=cpus, max_retries=runner.max_retries, retry_exceptions=False,
-                                 name=f"hilma:{job.name}").remote(
-                job, root, tracking_uri, graph.experiment, sweep_runs.parent_run_id(job, parent, points), cpus,
-                runner.torch_threads, *args)
+                                 name=f"hilma:{job.name}", **placement).remote(
+                job, store_root, tracking_uri, graph.experiment, sweep_runs.parent_run_id(job, parent, points), cpus,
+                runner.torch_threads, *args, artifact_store=object_store)
             refs[job.name] = ref
             pending[ref] = job
-            log(f"[run] {job.name} ({job.kind}) scheduled, hash {job.hash}, {cpus:g} CPU")
-        started = time.time()
+            log(f"[run] {job.name} ({job.kind}) scheduled, hash {job.hash}, {cpus:g} CPU{where}")
+        started, reported = time.time(), time.time()
+        nodes = NodeWatch(ray)
         while pending:
-            done, _ = ray.wait(list(pending), num_returns=1, timeout=30.0)
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_S)
+            for line in nodes.losses(list(pending.values()), store, runner.max_retries):
+                log(line)
             if not done:
-                running = ", ".join(j.name for j in pending.values())
-                log(f"[run] {time.time() - started:6.0f} s  waiting on: {running}")
+                if time.time() - reported >= REPORT_S:
+                    reported = time.time()
+                    running = ", ".join(j.name for j in pending.values())
+                    log(f"[run] {time.time() - started:6.0f} s  waiting on: {running}")
                 continue
             job = pending.pop(done[0])
             try:
@@ -469,7 +554,11 @@ def _run_jobs(graph: JobGraph, jobs: list[Job], store: ArtifactStore, root: str,
                 where = f" (traceback: {log_file})" if log_file.exists() else ""
                 raise HilmaJobError(f"[failed] {job.name}: {type(cause).__name__}: {what}{where}; completed "
                                     "jobs and checkpoints are kept, run again to resume") from None
-            log(f"[done] {job.name} in {results[job.name].wall_s:.1f} s -> {results[job.name].dir}")
+            res = results[job.name]
+            attempt = res.extra("attempt") or 1
+            again = (f" (attempt {attempt}: it resumed from the checkpoints its earlier attempts left in the store)"
+                     if attempt > 1 else "")
+            log(f"[done] {job.name} in {res.wall_s:.1f} s{again} -> {res.where}")
         status = "FINISHED"
     except KeyboardInterrupt:
         status = "KILLED"
@@ -479,8 +568,64 @@ def _run_jobs(graph: JobGraph, jobs: list[Job], store: ArtifactStore, root: str,
         record["finished"] = time.time()
         record["status"] = status
         atomic_write_json(exp_dir / "last_run.json", record)
-        _publish_tables(results, exp_dir, parent)
+        _publish_tables(results, store, exp_dir, parent)
         sweep_runs.finish_sweep(graph, results, exp_dir, parent, points, status, log)
         parent.set_tags({"hilma.cached_jobs": ",".join(cached)})
         parent.end(status)
     return results
+
+
+POLL_S = 5.0  # how often the driver looks at its jobs and the cluster's nodes
+REPORT_S = 30.0  # how often it says which jobs it waits on
+
+
+def _placement(prefer: str | None) -> tuple[dict, str]:
+    """Ray task options for a job kind's soft preference (`resources.KIND.prefer`: a custom resource), and what
+    the scheduling line says of it. [choice] Node affinity with soft=True to the first live node offering the
+    resource (by node id): Ray places the job there while that node lives and fits it, elsewhere otherwise,
+    and a retry after the node died goes to another node. Asking for the resource itself would make it a
+    requirement: a job whose node died would wait for one that offers it."""
+    if prefer is None:
+        return {}, ""
+    import ray
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    offering = [n for n in ray.nodes() if n.get("Alive") and n["Resources"].get(prefer, 0) > 0]
+    if not offering:
+        return {}, f", no live node offers {prefer!r}: anywhere"
+    node = offering[0]["NodeID"]
+    return ({"scheduling_strategy": NodeAffinitySchedulingStrategy(node, soft=True)},
+            f", preferring node {node[:12]} ({prefer})")
+
+
+class NodeWatch:
+    """Says when a Ray node dies, and which pending jobs last ran there (their attempts.log in the store)."""
+
+    def __init__(self, ray):
+        self.ray = ray
+        self.alive: dict[str, dict] = {}
+        self.alive = self._alive()
+
+    def _alive(self) -> dict[str, dict]:
+        try:
+            return {n["NodeID"]: n for n in self.ray.nodes() if n.get("Alive")}
+        except Exception:  # noqa: BLE001 - the GCS busy: look again at the next poll
+            return self.alive
+
+    def losses(self, pending: list[Job], store: ArtifactStore, retries: int) -> list[str]:
+        now = self._alive()
+        lost = [node for node_id, node in self.alive.items() if node_id not in now]
+        self.alive = now
+        lines = []
+        for node in lost:
+            node_id = node["NodeID"]
+            offers = ", ".join(f"{k} {v:g}" for k, v in sorted(node["Resources"].items())
+                               if not k.startswith(("node:", "memory", "object_store_memory")))
+            lines.append(f"[run] lost Ray node {node_id[:12]} ({node.get('NodeManagerAddress', '?')}; {offers})")
+            for job in pending:
+                attempts = (store.read_job_file(job.hash, ATTEMPTS_LOG) or "").splitlines()
+                if attempts and _attempt_fields(attempts[-1]).get("node") == node_id:
+                    lines.append(f"[run] {job.name}: its attempt {len(attempts)} ran on that node; Ray retries it "
+                                 f"elsewhere (at most {retries} retries), resuming from its last checkpoint in "
+                                 f"{store.job_url(job.hash)}")
+        return lines
