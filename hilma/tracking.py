@@ -27,6 +27,27 @@ def artifact_location(artifacts: Path) -> str:
     return str((Path(artifacts).resolve() / "mlruns").as_uri())
 
 
+def is_server(tracking_uri: str) -> bool:
+    """An MLflow tracking server (`mlflow server`), reached over HTTP: it keeps the runs and, started with
+    `--serve-artifacts`, their artifacts (a client on any node uploads through it)."""
+    return tracking_uri.startswith(("http://", "https://"))
+
+
+def server_problem(tracking_uri: str, timeout_s: float = 5.0) -> str | None:
+    """Why an MLflow server does not answer its /health page (None: it does). MLflow's client retries an
+    unreachable server for minutes; this says so at once."""
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(tracking_uri.rstrip("/") + "/health", timeout=timeout_s) as r:
+            return None if r.status == 200 else f"its /health answered HTTP {r.status}"
+    except urllib.error.HTTPError as exc:
+        return f"its /health answered HTTP {exc.code}"
+    except (OSError, ValueError) as exc:
+        return f"cannot reach the MLflow server ({getattr(exc, 'reason', None) or exc})"
+
+
 def git_commit(default: str = "unknown") -> str:
     try:
         root = Path(__file__).resolve().parents[1]  # hilma/tracking.py -> the checkout
@@ -159,8 +180,11 @@ def experiment_id(tracking_uri: str, name: str, artifacts: Path) -> str:
     c = client(tracking_uri)
     exp = c.get_experiment_by_name(name)
     if exp is None:
+        # A server places artifacts itself (proxied: clients on every node upload through it); a local store in
+        # the artifacts folder.
+        location = None if is_server(tracking_uri) else artifact_location(artifacts)
         try:
-            return c.create_experiment(name, artifact_location=artifact_location(artifacts), tags=experiment_tags())
+            return c.create_experiment(name, artifact_location=location, tags=experiment_tags())
         except Exception:  # created concurrently by another process
             exp = c.get_experiment_by_name(name)
     ensure_experiment_tags(c, exp)
@@ -194,6 +218,10 @@ def flatten(d: Any, prefix: str = "") -> dict[str, str]:
 # (last step kept, last time-axis step kept); None: keep nothing. Shared by every Run object of a run in this
 # process (rsl-rl's writer opens its own), and applied before the first new metric is written.
 _PENDING_TRUNCATION: dict[str, tuple[int | None, float | None]] = {}
+# Reopened runs in a store that cannot delete metric points (an MLflow server, a file store): run id -> key ->
+# the last step the killed attempt logged. The resumed attempt sends only points past it, so that each step has
+# one point: a resumed job computes the same values again (exact resume), so what is kept is what it would log.
+_LOGGED_BEFORE: dict[str, dict[str, int]] = {}
 
 
 class Run:
@@ -251,10 +279,21 @@ class Run:
         step, time_s = pending
         deleted = delete_metrics_after(self.tracking_uri, self.run_id, step, time_s)
         if deleted is None:
+            logged = last_steps(self.tracking_uri, self.run_id)
+            _LOGGED_BEFORE[self.run_id] = logged
             where = "from the start" if step is None else f"past step {step}"
-            self.set_tags({"hilma.metrics_overlap_after_step": "-1" if step is None else str(step)})
-            print(f"[tracking] {self.tracking_uri.split(':')[0]} store: metric points cannot be deleted, so run "
-                  f"{self.run_id} keeps the killed attempt's values {where} beside the resumed ones", flush=True)
+            self.set_tags({"hilma.metrics_of_killed_attempt_after_step": "-1" if step is None else str(step)})
+            store = "MLflow server" if is_server(self.tracking_uri) else f"{self.tracking_uri.split(':')[0]} store"
+            print(f"[tracking] {store}: metric points cannot be deleted, so run {self.run_id} keeps the killed "
+                  f"attempt's points {where} and gets the resumed attempt's only past them (up to step "
+                  f"{max(logged.values(), default=-1)})", flush=True)
+
+    def _unlogged(self, batch: list) -> list:
+        """`batch` without the points the killed attempt of a reopened run logged already (see _LOGGED_BEFORE)."""
+        before = _LOGGED_BEFORE.get(self.run_id)
+        if not before:
+            return batch
+        return [m for m in batch if m.step > before.get(m.key, -1)]
 
     @classmethod
     def create(cls, tracking_uri: str, experiment: str, artifacts: Path, name: str,
@@ -295,6 +334,7 @@ class Run:
         self._flushed_at = time.time()
         if self._metrics and self.run_id in _PENDING_TRUNCATION:
             self._truncate()
+        self._metrics = self._unlogged(self._metrics)
         while self._metrics:
             batch, self._metrics = self._metrics[:1000], self._metrics[1000:]
             self.client.log_batch(self.run_id, metrics=batch)
@@ -312,6 +352,7 @@ class Run:
             self._truncate()  # a reopened run that completed without logging keeps nothing of its killed attempt
         else:  # failed before it said where it resumed: the next attempt decides
             _PENDING_TRUNCATION.pop(self.run_id, None)
+        _LOGGED_BEFORE.pop(self.run_id, None)
         self.client.set_terminated(self.run_id, status, end_time=end_time_ms)
 
 
@@ -455,6 +496,13 @@ def metric_history(tracking_uri: str, run_id: str) -> dict[str, list[list[float]
     return out
 
 
+def last_steps(tracking_uri: str, run_id: str) -> dict[str, int]:
+    """Each metric key of a run -> the highest step it has a point at."""
+    c = client(tracking_uri)
+    return {key: max((int(m.step) for m in c.get_metric_history(run_id, key)), default=-1)
+            for key in c.get_run(run_id).data.metrics}
+
+
 def delete_metrics_after(tracking_uri: str, run_id: str, step: int | None, time_s: float | None = None) -> int | None:
     """Delete a run's metric points past a checkpoint: step > `step` (every point if None); for keys on rsl-rl's
     time axis (`*/time`) step > `time_s` (every point if None). The number deleted; None where the store cannot.
@@ -462,7 +510,8 @@ def delete_metrics_after(tracking_uri: str, run_id: str, step: int | None, time_
     MLflow has no API to delete metric points (mlflow/mlflow#2973, open): for a SQL store (sqlite, the default,
     or a database) this deletes the rows of its `metrics` table in the store's own SQLAlchemy session and
     recomputes the run's `latest_metrics` rows of the keys touched (the values search and the run page show),
-    in one transaction. Other stores (a tracking server over REST, a file store) cannot: None."""
+    in one transaction. Other stores (a tracking server over REST, a file store) cannot: None (Run.resumed_at then
+    keeps the killed attempt's points and sends the resumed attempt's only past them)."""
     from sqlalchemy import and_, or_, true
 
     from mlflow.store.tracking.dbmodels.models import SqlLatestMetric, SqlMetric

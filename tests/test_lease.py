@@ -362,7 +362,10 @@ def test_a_reopened_run_that_restarts_from_scratch_keeps_nothing_and_a_failed_on
     assert delete_metrics_after(uri, first.run_id, 0) == 0
 
 
-def test_a_store_that_cannot_delete_metric_points_keeps_both_and_says_so(tmp_path, monkeypatch, capsys):
+def test_a_store_that_cannot_delete_metric_points_keeps_one_point_per_step_and_says_so(tmp_path, monkeypatch,
+                                                                                      capsys):
+    """An MLflow server or a file store has no way to delete points: the killed attempt's points past the
+    checkpoint stay, and the resumed attempt (which computes the same values again) sends only later steps."""
     monkeypatch.setenv("MLFLOW_ALLOW_FILE_STORE", "true")
     uri = (tmp_path / "mlruns").as_uri()
     first = Run.create(uri, "e", tmp_path, "job", {})
@@ -372,11 +375,13 @@ def test_a_store_that_cannot_delete_metric_points_keeps_both_and_says_so(tmp_pat
     assert delete_metrics_after(uri, first.run_id, 0) is None
     run = Run.reopen(uri, first.run_id)
     run.resumed_at(0)
-    run.metric("Loss/value", 3.0, 1)
+    run.metric("Loss/value", 2.0, 1)  # the checkpoint held step 0: step 1 again, then a new one
+    run.metric("Loss/value", 4.0, 2)
     run.end()
-    assert _history(uri, first.run_id, "Loss/value") == [(0, 1.0), (1, 2.0), (1, 3.0)]
-    assert MlflowClient(uri).get_run(first.run_id).data.tags["hilma.metrics_overlap_after_step"] == "0"
-    assert "metric points cannot be deleted" in capsys.readouterr().out
+    assert _history(uri, first.run_id, "Loss/value") == [(0, 1.0), (1, 2.0), (2, 4.0)]
+    assert MlflowClient(uri).get_run(first.run_id).data.tags["hilma.metrics_of_killed_attempt_after_step"] == "0"
+    out = capsys.readouterr().out
+    assert "metric points cannot be deleted" in out and "only past them (up to step 1)" in out
 
 
 # ---------------------------------------------------------------- real `hilma run`s
