@@ -189,7 +189,8 @@ class ObjectStore:
             pages = self.client.get_paginator("list_objects_v2").paginate(
                 Bucket=self.bucket, Prefix=self.prefix + key_prefix, Delimiter="/")
             for page in self._pages(pages):
-                names += [p["Prefix"][len(self.prefix + key_prefix):].rstrip("/") for p in page.get("CommonPrefixes", [])]
+                start = len(self.prefix + key_prefix)
+                names += [p["Prefix"][start:].rstrip("/") for p in page.get("CommonPrefixes", [])]
         except ClientError as exc:
             raise ObjectStoreError(f"list {self.url_of(key_prefix)}: {exc}") from exc
         return names

@@ -11,8 +11,9 @@ The record lives behind `LeaseStore` (read / create if absent / replace if uncha
 create is a PUT with If-None-Match: * (only one of racing creators gets it), and replace and delete are a PUT
 and a DELETE with If-Match: the ETag read (they fail where anyone wrote the lease since). [choice] These plain
 conditional requests rather than a scheme over unconditional ones (a generation counter in the key): S3 has
-them, moto 5.2 (the tests' server) honours them, and before a run hilma tries them on the store it is given
-(ObjectStore.check), so a store that ignores them is one line, never two writers.
+them, applying each atomically, and before a run hilma tries them on the store it is given (ObjectStore.check),
+so a store that ignores them is one line, never two writers. (moto 5.2 honours them but checks and writes in two
+steps: the tests serialize its requests, tests/s3_server.py.)
 """
 
 from __future__ import annotations
