@@ -89,7 +89,9 @@ def test_ls_of_a_root_not_made_yet_is_not_an_error(tmp_path):
 def test_unknown_suite_lists_suites_and_suggests():
     line = _one_line_exit_2(hilma("eval", "--suite", "gazebo", "--policy", "pretrained:navload_base", "--no-track"))
     assert line.startswith("suite 'gazebo' not found in ")
-    assert "(suites: controller-tracking, gazebo-like, gazebo-like-24, gazebo-like-wide, real-like); did you mean gazebo-like?" in line
+    listed = line.split("(suites: ", 1)[1].split(")", 1)[0].split(", ")
+    assert {"controller-tracking", "gazebo-like", "gazebo-like-24", "gazebo-like-wide", "real-like"} <= set(listed)
+    assert listed == sorted(listed) and line.endswith("; did you mean gazebo-like?")
 
 
 @pytest.mark.parametrize("ref, expected", [

@@ -118,6 +118,7 @@ def test_unreadable_result_is_set_aside_and_the_job_runs_again(tmp_path, text):
     assert store.set_aside_unreadable_result("abc123") is None  # a readable one stays
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests
 @pytest.mark.timeout(600)
 def test_corrupt_result_and_checkpoint_of_a_real_job(tmp_path, write):
     spec = write("s.yaml", "name: s\nstages:\n  - {name: stand, kind: stand, duration_s: 1.0, num_envs: 2}\n")

@@ -404,6 +404,7 @@ def _clean(output: str) -> list[str]:
 CONCURRENT_STAND = "name: busy_stand\nseed: 0\nstages:\n  - {name: stand, kind: stand, duration_s: 50.0, num_envs: 32}\n"
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests
 def test_two_concurrent_runs_of_one_spec_train_its_job_once(tmp_path, write):
     spec = write("busy_stand.yaml", CONCURRENT_STAND)
     art = tmp_path / "art"
@@ -463,6 +464,7 @@ def _latest_checkpoint_step(ckpt_dir: Path) -> int:
     return max(steps, default=-1)
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests
 def test_kill_9_mid_training_then_the_same_command_continues_one_mlflow_run(tmp_path):
     spec = SPECS / "controller" / "go1_trot.yaml"
     art = tmp_path / "art"

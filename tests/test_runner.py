@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 
 from conftest import SPECS, hilma
 from hilma.compile import compile_experiment
@@ -157,6 +159,7 @@ def _wait_for_port(port: int, timeout_s: float) -> bool:
     return False
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests
 def test_cluster_runner_against_loopback_head(tmp_path, write):
     ray_bin = Path(sys.executable).with_name("ray")
     port = _free_port()
