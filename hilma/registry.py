@@ -93,7 +93,10 @@ TASKS: dict[str, TaskEntry] = {
                   terms_module="hilma.envs.dribble_terms", evaluation="hilma.eval.dribble:evaluate_dribble",
                   suite_kinds=("dribble_tracking", "dribble_uturn"), learners=("ppo",), jobs="hilma.run.jobs.dribble",
                   plot="hilma.eval.dribble:plot_result", table="hilma.eval.dribble:report_table"),
-        TaskEntry("stepostone", StepOStoneTask, "planner", issue="the StepOStone planner is not built yet"),
+        TaskEntry("stepostone", StepOStoneTask, "planner", env="hilma.envs.stepostone:StepOStoneEnv",
+                  terms_module="hilma.envs.stepostone_terms", evaluation="hilma.eval.stepostone:evaluate_stepostone",
+                  suite_kinds=("stepostone",), learners=("ppo",), jobs="hilma.run.jobs.stepostone",
+                  plot="hilma.eval.stepostone:plot_result", table="hilma.eval.stepostone:report_table"),
     )
 }
 

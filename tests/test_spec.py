@@ -14,7 +14,8 @@ from hilma.spec.experiment import ControllerStage
 from hilma.spec.gait import GaitSpec
 from hilma.spec.hashing import spec_hash
 from hilma.spec.load import load_spec
-from hilma.spec.observation import DepthSpec, ObservationSpec
+from hilma.spec.observation import ObservationSpec
+from hilma.spec.sensors import DepthCameraSpec
 from hilma.spec.randomization import TaskRandomization
 from hilma.spec.residual import ResidualSpec
 from hilma.spec.tasks.locomotion import LocomotionTask
@@ -40,7 +41,7 @@ def test_defaults_are_the_papers_values():
     assert d.critic_hidden == (256, 128) and d.critic_layer_norm
     rl = RLPDSpec()
     assert rl.offline_ratio == 0.7 and rl.online_steps == 1000
-    assert (DepthSpec().width_px, DepthSpec().height_px) == (43, 29)
+    assert (DepthCameraSpec().width, DepthCameraSpec().height) == (43, 29)
     w = StepOStoneTask().rewards
     assert (w["no_leg_contact"].weight, w["no_stepping"].weight) == (0.7, 0.3)
     assert set(NavLoadTask().rewards) == {"move_load", "close_load"}

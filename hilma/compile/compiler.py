@@ -123,11 +123,9 @@ def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tupl
     task = stage.task
     obs_layout = spaces.planner_obs_layout(task, stage.observation)
     obs = {"actor": _space(obs_layout)}
-    if task.kind == "stepostone":
-        d = stage.observation.depth
-        if d is None:
-            raise HilmaUserError(f"stage {stage.name}: a stepostone planner needs observation.depth")
-        obs["depth"] = {"size": d.width_px * d.height_px, "shape": [d.height_px, d.width_px], "blocks": [["depth", 1]]}
+    d = stage.observation.depth
+    if d is not None:
+        obs["depth"] = {"size": d.width * d.height, "shape": [1, d.height, d.width], "blocks": [["depth", 1]]}
     action = spaces.planner_action_layout()
     domain = suites[stage.domain].sim if stage.domain != TRAIN_DOMAIN else exp.sim
     env = EnvGraph(

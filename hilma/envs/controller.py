@@ -75,6 +75,7 @@ class ControllerEnvConfig:
     place_objects: Callable | None = field(default=None, compare=False)  # (env ids, qpos (k, nq), rng) -> None
     leg_floor_contacts: bool = False  # contact sensors thigh/calf-floor (hilma.sim.scene; the baselines' collision)
     per_env_models: bool = False  # one MjModel per env even without dynamics randomization (a task's per-env masses)
+    edit_scene: Callable | None = field(default=None, compare=False)  # (MjSpec) -> None before compiling (stones)
 
     @classmethod
     def for_job(cls, spec: JobSpec, num_envs: int, **overrides) -> "ControllerEnvConfig":
@@ -104,7 +105,7 @@ class ControllerEnv(VecEnv):
         self.rng = np.random.default_rng(cfg.seed)
 
         self.model = build_scene(robot, sim, cfg.objects, actuation="motor" if cfg.explicit_pd else "position",
-                                 leg_floor_contacts=cfg.leg_floor_contacts)
+                                 leg_floor_contacts=cfg.leg_floor_contacts, edit=cfg.edit_scene)
         self.index = robot_index(self.model, robot)
         per_env = cfg.randomization.dynamics.enabled or cfg.per_env_models
         if cfg.explicit_pd:

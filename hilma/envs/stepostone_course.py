@@ -125,3 +125,44 @@ def stone_contact_sensors(names: list[str], robot: RobotSpec) -> tuple[list[str]
     if missing:
         raise ValueError(f"scene has no stone contact sensor(s) {missing}: build it with add_stones")
     return feet, ROBOT_STONE_SENSOR
+
+
+# ---------------------------------------------------------------- Table II's per-stone counts
+
+
+def far_faces(stones: Stones, start_xy: np.ndarray, heading: float) -> np.ndarray:
+    """(K,) how far along the course (from `start_xy` in direction `heading`) each stone's far face lies: its
+    centre plus its box's half extent along the course (a stone turned by yaw_jitter reaches further)."""
+    e = np.array([math.cos(heading), math.sin(heading)])
+    along = (stones.centre_xy - np.asarray(start_xy, dtype=float)) @ e
+    rel = stones.yaw - heading
+    return along + np.abs(np.cos(rel)) * stones.half_size[:, 0] + np.abs(np.sin(rel)) * stones.half_size[:, 1]
+
+
+def passed_now(hind_feet_along: np.ndarray, far_face: np.ndarray) -> np.ndarray:
+    """(N, K) the stones whose far face both hind feet are beyond now: hind_feet_along (N,) is the hind foot
+    least far along the course, far_face (N, K) the stones' (inf: not on the course). A stone passed once stays
+    passed (the caller ORs over the trial)."""
+    return hind_feet_along[:, None] > far_face
+
+
+def stones_in_contact(data: mujoco.MjData, stone_of_geom: np.ndarray) -> np.ndarray:
+    """The stones (indices into the course) any contact in `data` involves; stones are static, so a contact with
+    one is the robot's. stone_of_geom: (ngeom,) the stone index of each geom, -1 for the others."""
+    if data.ncon == 0:
+        return np.zeros(0, dtype=np.int64)
+    pairs = stone_of_geom[data.contact.geom[:data.ncon]]
+    return np.unique(pairs[pairs >= 0])
+
+
+def nearest_stone(points_xy: np.ndarray, stones: Stones) -> np.ndarray:
+    """[choice] (1,) the stone whose footprint is nearest any of `points_xy` (P, 2) (the feet), none on an empty
+    course: a contact the sensors saw (one physics step older than the state) that the current state no longer
+    has belongs to the stone beside the legs."""
+    if not len(stones.yaw):
+        return np.zeros(0, dtype=np.int64)
+    rel = points_xy[:, None, :] - stones.centre_xy[None]  # (P, K, 2)
+    c, s = np.cos(stones.yaw), np.sin(stones.yaw)
+    local = np.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], axis=-1)
+    outside = np.maximum(np.abs(local) - stones.half_size[None, :, :2], 0.0)
+    return np.array([int(np.argmin(np.linalg.norm(outside, axis=-1).min(axis=0)))])

@@ -16,7 +16,7 @@ from hilma.envs.dribble_terms import direction_error, moving
 from hilma.errors import HilmaUserError
 from hilma.eval.plots import save_figure
 from hilma.eval.policy_ref import controller_of, load_controller
-from hilma.eval.stats import rate_fields
+from hilma.eval.stats import rate_fields, results_csv  # noqa: F401 (results_csv: the Dribble job's)
 from hilma.learn.planner_policy import load_planner
 from hilma.progress import Progress
 from hilma.spec.suite import DribbleSuiteBase, DribbleTrackingSuite, DribbleUTurnSuite
@@ -300,17 +300,6 @@ def report_table(results: list[dict[str, Any]]) -> str:
             lines.append("| " + " | ".join(cells) + " |")
         out.append("\n".join(lines) + "\n")
     return "\n".join(out)
-
-
-def results_csv(results: list[dict[str, Any]]) -> str:
-    """One CSV row per (policy, suite): every number of the result (the same keys as its MLflow run's metrics)."""
-    keys = sorted({k for r in results for k, v in r.items()
-                   if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "seed"})
-    lines = [",".join(["method", "suite", "domain", *keys])]
-    for r in results:
-        lines.append(",".join([r["policy"], r["suite"], r["domain"]]
-                              + ["" if r.get(k) is None else f"{r[k]:.6g}" for k in keys]))
-    return "\n".join(lines) + "\n"
 
 
 def plot_result(result: dict[str, Any], path: Path, suite: DribbleSuiteBase) -> None:

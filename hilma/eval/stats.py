@@ -1,8 +1,9 @@
-"""Interval estimates for evaluation figures."""
+"""Interval estimates for evaluation figures, and the CSV of several evaluations' numbers."""
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
 
@@ -28,3 +29,14 @@ def rate_fields(key: str, hits) -> dict[str, float | int]:
     k, n = sum(hits), len(hits)
     lo, hi = wilson_interval(k, n)
     return {key: k / n if n else 0.0, f"{key}_successes": k, f"{key}_ci_low": lo, f"{key}_ci_high": hi}
+
+
+def results_csv(results: list[dict[str, Any]]) -> str:
+    """One CSV row per (policy, suite): every number of the result (the same keys as its MLflow run's metrics)."""
+    keys = sorted({k for r in results for k, v in r.items()
+                   if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "seed"})
+    lines = [",".join(["method", "suite", "domain", *keys])]
+    for r in results:
+        lines.append(",".join([r["policy"], r["suite"], r["domain"]]
+                              + ["" if r.get(k) is None else f"{r[k]:.6g}" for k in keys]))
+    return "\n".join(lines) + "\n"

@@ -48,10 +48,7 @@ def _load_ppo_planner(job_dir: Path, spec: JobSpec, alg: PPOSpec) -> Callable[[n
     from hilma.learn.controller_policy import ACTOR_FILE, load_weights
     from hilma.learn.ppo import build_ppo_actor
 
-    stage = spec.stage
-    obs_dim = spaces.planner_obs_layout(stage.task, stage.observation).size
-    actor = load_weights(build_ppo_actor(alg, obs_dim, spaces.planner_action_layout().size),
-                         Path(job_dir) / ACTOR_FILE, str(job_dir))
+    actor = load_ppo_planner_actor(job_dir, spec, alg)
 
     def act(obs: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
@@ -59,3 +56,18 @@ def _load_ppo_planner(job_dir: Path, spec: JobSpec, alg: PPOSpec) -> Callable[[n
             return actor(TensorDict({"policy": x}, batch_size=[x.shape[0]])).numpy()
 
     return act
+
+
+def load_ppo_planner_actor(job_dir: Path, spec: JobSpec, alg: PPOSpec) -> torch.nn.Module:
+    """A PPO planner's rsl-rl actor (policy/actor.pt) as training built it: an MLPModel, or with a depth camera
+    the recurrent DepthGRUModel (called on a TensorDict with the "depth" group; its GRU state lives in it:
+    `reset(dones)` clears it at episode ends). Deterministic (the Gaussian's mean), in eval mode."""
+    from hilma.learn.controller_policy import ACTOR_FILE, load_weights
+    from hilma.learn.ppo import build_ppo_actor
+
+    stage = spec.stage
+    obs_dim = spaces.planner_obs_layout(stage.task, stage.observation).size
+    depth = stage.observation.depth
+    actor = build_ppo_actor(alg, obs_dim, spaces.planner_action_layout().size,
+                            None if depth is None else (depth.height, depth.width))
+    return load_weights(actor, Path(job_dir) / ACTOR_FILE, str(job_dir)).eval()

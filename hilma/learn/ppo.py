@@ -40,15 +40,34 @@ def train_config(alg: PPOSpec, checkpoint_every: int, privileged_critic: bool, t
     }
 
 
-def build_ppo_actor(alg: PPOSpec, obs_dim: int, num_actions: int):
-    """An untrained rsl-rl MLPModel with exactly the architecture training builds from `alg` (train_config), for
-    loading a trained actor's weights."""
+def with_depth_actor(cfg: dict[str, Any]) -> dict[str, Any]:
+    """train_config's dict with the actor the recurrent depth model (hilma.learn.depth_gru.DepthGRUModel: the
+    "depth" group through the CNN and GRU, concatenated with the state, then the actor's MLP). [choice] The critic
+    stays an MLP on the state (and the privileged blocks): they hold the stones' geometry the image shows."""
+    from hilma.learn.depth_gru import DepthGRUModel
+
+    out = {**cfg, "obs_groups": {**cfg["obs_groups"], "actor": [*cfg["obs_groups"]["actor"], DEPTH_GROUP]}}
+    out["actor"] = {**cfg["actor"], "class_name": DepthGRUModel}
+    return out
+
+
+DEPTH_GROUP = "depth"  # the observation group of a depth image, (B, 1, H, W)
+
+
+def build_ppo_actor(alg: PPOSpec, obs_dim: int, num_actions: int, depth_shape: tuple[int, int] | None = None):
+    """An untrained rsl-rl actor with exactly the architecture training builds from `alg` (train_config, with a
+    depth image of depth_shape (H, W): with_depth_actor), for loading a trained actor's weights."""
     from rsl_rl.utils import resolve_class
     from tensordict import TensorDict
 
-    actor_class, actor_cfg = resolve_class(train_config(alg, 1, False)["actor"])
-    dummy = TensorDict({"policy": torch.zeros(1, obs_dim)}, batch_size=[1])
-    return actor_class(dummy, {"actor": ["policy"]}, "actor", num_actions, **actor_cfg)
+    cfg = train_config(alg, 1, False)
+    groups = {"policy": torch.zeros(1, obs_dim)}
+    if depth_shape is not None:
+        cfg = with_depth_actor(cfg)
+        groups[DEPTH_GROUP] = torch.zeros(1, 1, *depth_shape)
+    actor_class, actor_cfg = resolve_class(cfg["actor"])
+    dummy = TensorDict(groups, batch_size=[1])
+    return actor_class(dummy, {"actor": cfg["obs_groups"]["actor"]}, "actor", num_actions, **actor_cfg)
 
 
 LEGACY_CHECKPOINT = "ppo.pt"  # one file whose "iter" counted iterations done (the shipped go1_trot's)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Callable, Literal
 
 import mujoco
 import numpy as np
@@ -384,10 +384,14 @@ def build_scene_spec(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObje
 
 def build_scene(robot: RobotSpec, sim: SimSpec, objects: Sequence[SceneObject] = (),
                 actuation: Literal["position", "motor"] = "position",
-                leg_floor_contacts: bool = False) -> mujoco.MjModel:
+                leg_floor_contacts: bool = False,
+                edit: Callable[[mujoco.MjSpec], None] | None = None) -> mujoco.MjModel:
     """Compile robot + floor + actuators + sensors + objects; keyframe 'home' = robot.home pose.
-    leg_floor_contacts: also a contact sensor per thigh/calf geom and the floor (the baselines' collision term)."""
+    leg_floor_contacts: also a contact sensor per thigh/calf geom and the floor (the baselines' collision term).
+    edit: what a task adds to the MjSpec before it is compiled (StepOStone's stones and their sensors)."""
     spec = build_scene_spec(robot, sim, objects, actuation, leg_floor_contacts)
+    if edit is not None:
+        edit(spec)
     model = spec.compile()
     spec.add_key(name=HOME_KEY, qpos=home_qpos(model, robot).tolist())
     return spec.compile()

@@ -5,20 +5,8 @@ from __future__ import annotations
 from pydantic import Field
 
 from hilma.spec.base import NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Spec
-from hilma.spec.limits import MAX_HISTORY, MAX_IMAGE_PX
-
-
-class DepthSpec(Spec):
-    """Ego depth by ray casting (mj_multiRay), downsampled size from the paper (43 x 29)."""
-
-    width_px: PositiveInt = Field(default=43, le=MAX_IMAGE_PX)
-    height_px: PositiveInt = Field(default=29, le=MAX_IMAGE_PX)
-    fovy_deg: PositiveFloat = 58.0
-    fovx_deg: PositiveFloat = 87.0
-    near_m: PositiveFloat = 0.1
-    far_m: PositiveFloat = 3.0
-    camera_pos_m: tuple[float, float, float] = (0.28, 0.0, 0.05)
-    camera_pitch_down_deg: float = 40.0
+from hilma.spec.limits import MAX_HISTORY
+from hilma.spec.sensors import DepthCameraSpec
 
 
 class NoiseSpec(Spec):
@@ -42,4 +30,6 @@ class ObservationSpec(Spec):
         description="[choice] The critic also sees simulator state (base velocity, height, feet, contacts).",
     )
     noise: NoiseSpec = NoiseSpec()
-    depth: DepthSpec | None = None
+    depth: DepthCameraSpec | None = Field(
+        default=None, description="An egocentric depth camera (StepOStone): its image is the observation's `depth` "
+        "group. [choice] null for a StepOStone planner is the paper-silent state-only ablation (an MLP planner).")

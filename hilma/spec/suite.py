@@ -1,5 +1,6 @@
 """Evaluation suites: controller tracking, the gazebo-like sim-to-sim NavLoad protocol (Table I), and the Dribble
-protocols (command tracking, the U-turn of Fig. 5) in the training sim or a gazebo-like domain."""
+protocols (command tracking, the U-turn of Fig. 5) and StepOStone's (Table II) in the training sim or a gazebo-like
+domain."""
 
 from __future__ import annotations
 
@@ -216,4 +217,41 @@ class DribbleUTurnSuite(DribbleSuiteBase):
         return f"{self.episodes} U-turns of {self.end_s:g} s side by side"
 
 
-Suite = tagged_union(TrackingSuite, NavLoadSuite, DribbleTrackingSuite, DribbleUTurnSuite)
+class StepOStonePhysics(SimToSimPhysics):
+    """StepOStone's gazebo-like domain: the robot's physics as NavLoad's gazebo-like suite (SimToSimPhysics) and
+    the depth camera's differences from the training sim's exact image: a real depth camera's noise and holes."""
+
+    name: str = Field(default="gazebo-like", description="The domain's name in tables and MLflow runs.")
+    depth_noise_std_m: NonNegFloat = Field(
+        default=0.01, description="[choice] DepthCameraSpec.noise_std_m: 1 cm at 1 m, 4 cm at 2 m (a D435's ~2% "
+        "error at 2 m).")
+    depth_missing_prob: NonNegFloat = Field(
+        default=0.02, le=1.0, description="[choice] DepthCameraSpec.missing_prob: 2% of pixels without a reading "
+        "(they read 0 m, as a D435 reports them).")
+
+
+class StepOStoneSuite(Spec):
+    """Table II's protocol: trials side by side, each a course of its own (the suite's seed and the trial's
+    index), walked at the task's forward speed to the trial's end, the course's end or a fall."""
+
+    kind: Literal["stepostone"] = "stepostone"
+    name: str
+    physics: StepOStonePhysics | None = Field(
+        default=None, description="None = the planner's training sim (its exact depth image); else a gazebo-like "
+        "domain.")
+    trials: Episodes = Field(default=4, description="Table II's 4 trials.")
+    trial_length_s: PositiveFloat = Field(default=20.0, le=MAX_EPISODE_S, description="The paper's 20 s trials.")
+    seed: NonNegInt = 2026
+
+    def domain_name(self) -> str:
+        return "train" if self.physics is None else self.physics.name
+
+    def smoke(self) -> "StepOStoneSuite":
+        """The least that still runs every code path (`--smoke`)."""
+        return self.model_copy(update={"trials": 1, "trial_length_s": 2.0})
+
+    def protocol_line(self) -> str:
+        return f"{self.trials} trials of {self.trial_length_s:g} s side by side"
+
+
+Suite = tagged_union(TrackingSuite, NavLoadSuite, DribbleTrackingSuite, DribbleUTurnSuite, StepOStoneSuite)

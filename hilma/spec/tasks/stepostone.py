@@ -11,6 +11,9 @@ from hilma.spec.reward import RewardTerm, term
 from hilma.spec.tasks.base import TaskWithTerms
 
 
+CRITIC_STONES = 3  # stones ahead the privileged critic sees
+
+
 class StepOStoneTask(TaskWithTerms):
     """Walk over scattered wood blocks without touching them (paper Sec. V, VI-C)."""
 
@@ -42,7 +45,17 @@ class StepOStoneTask(TaskWithTerms):
     )
 
     def observation_blocks(self) -> list[tuple[str, int]]:
-        return [("command", 3)]
+        """After the task-independent block (attitude, angular velocity, phase): the command (forward speed, sin
+        and cos of the course's direction in the robot's heading frame), the base's offset across the course line
+        and its planar velocity in the heading frame. [choice] The velocity is the controller env's own readout of
+        the base (what the robot's state estimator reports); the stones are seen only in the depth group."""
+        return [("command", 3), ("course_offset", 1), ("base_lin_vel", 2)]
+
+    def critic_blocks(self) -> list[tuple[str, int]]:
+        """[choice] The privileged critic sees the next CRITIC_STONES stones ahead of the hind feet (along and
+        across the course from the base, and each one's half extent along it; zeros past the course's end) and
+        the base height: what the depth image shows, exactly."""
+        return [("next_stones", 3 * CRITIC_STONES), ("base_height", 1)]
 
     def world(self) -> str:
         return f"stones:{self.num_stones}"

@@ -1,0 +1,204 @@
+"""StepOStone evaluation (Table II): trials on fixed courses in the training sim or a gazebo-like domain; per trial
+the stones passed, the stones stepped on or hit, % avoided and falls, their average, a table and a top-down plot."""
+
+from __future__ import annotations
+
+import copy
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from hilma.envs.stepostone import StepOStoneDomain, StepOStoneEnv, make_stepostone_env
+from hilma.errors import HilmaUserError
+from hilma.eval.plots import save_figure
+from hilma.eval.policy_ref import controller_of, load_controller
+from hilma.eval.stats import rate_fields, results_csv  # noqa: F401 (results_csv: the StepOStone job's)
+from hilma.learn.planner_policy import load_ppo_planner_actor
+from hilma.progress import Progress
+from hilma.spec.algorithm import PPOSpec
+from hilma.spec.suite import StepOStoneSuite
+from hilma.spec.tasks.stepostone import StepOStoneTask
+from hilma.store import ArtifactStore, JobResult, read_job_spec
+
+PATH_EVERY = 1  # planner steps between the path points a trial's row keeps
+
+
+def course_seeds(suite: StepOStoneSuite) -> list[int]:
+    """One course per trial, fixed by the suite's seed and the trial's index."""
+    return [suite.seed * 1_000 + k for k in range(suite.trials)]
+
+
+# ---------------------------------------------------------------- measures (plain functions of one trial)
+
+
+def trial_counts(hit: np.ndarray, passed: np.ndarray) -> dict[str, Any]:
+    """Table II's columns of one trial from its per-stone flags (K,): stones passed (both hind feet beyond the
+    far face), stones stepped on or hit (each stone once, passed or not), % avoided = 100 (1 - hit / passed)
+    (None with no stone passed)."""
+    n_passed, n_hit = int(np.sum(passed)), int(np.sum(hit))
+    return {"stones_passed": n_passed, "stones_hit": n_hit,
+            "avoided_pct": None if n_passed == 0 else 100.0 * (1.0 - n_hit / n_passed)}
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Table II's average row: the mean of each column over the trials; falls as a count and a rate with its 95%
+    Wilson interval. [choice] Beside them the pooled share of passed stones not hit, with its Wilson interval:
+    the per-stone rate behind % avoided."""
+    n = len(rows)
+    avoided = [r["avoided_pct"] for r in rows if r["avoided_pct"] is not None]
+    pooled = [not h for r in rows for h in r["passed_hit"]]
+    out: dict[str, Any] = {
+        "attempts": n,
+        "stones_passed_mean": float(np.mean([r["stones_passed"] for r in rows])) if rows else None,
+        "stones_hit_mean": float(np.mean([r["stones_hit"] for r in rows])) if rows else None,
+        "avoided_pct_mean": float(np.mean(avoided)) if avoided else None,
+        **rate_fields("passed_not_hit_rate", pooled),
+        **rate_fields("fall_rate", [r["fell"] for r in rows]),
+        "falls": int(sum(r["fell"] for r in rows)), "trials": rows,
+    }
+    out["summary"] = (f"stones passed {_num(out['stones_passed_mean'], '.1f')}, hit {_num(out['stones_hit_mean'], '.1f')}"
+                      f", avoided {_num(out['avoided_pct_mean'], '.0f')}% (mean of {n} trials), {out['falls']}/{n} falls")
+    return out
+
+
+def _num(x: float | None, fmt: str) -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+# ---------------------------------------------------------------- one run of the protocol
+
+
+def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module, suite: StepOStoneSuite,
+                 policy_name: str, video_path: Path | None = None, video_optional: bool = False) -> dict[str, Any]:
+    """Every trial side by side (one env each) to the trial's length, the course's end or a fall; their counts,
+    summarised. `actor`: the planner's rsl-rl actor (recurrent with depth: its GRU state starts at zeros).
+    `video_path`: a video of the first trial (see hilma.eval.dribble.run_protocol for `video_optional`)."""
+    env = make_env(num_envs=suite.trials, course_seeds=course_seeds(suite), count_stones=True,
+                   episode_length_s=suite.trial_length_s, seed=suite.seed)
+    courses = [env.stones_of(i) for i in range(env.num_envs)]
+    first_model = copy.copy(env.ctrl.sim.models[0])  # trial 0's stones, for its video
+    if video_path is not None:
+        env.recorded_qpos = [env.ctrl.sim.qpos[0].copy()]
+    if getattr(actor, "is_recurrent", False):
+        actor.reset()
+    n = env.num_envs
+    active = np.ones(n, dtype=bool)
+    paths: list[list[list[float]]] = [[env.ctrl.sim.qpos[i, :2].round(4).tolist()] for i in range(n)]
+    rows: list[dict | None] = [None] * n
+    recorded = None
+    bar = Progress(env.max_episode_length, f"[eval] {policy_name} on {suite.name}", "planner steps")
+    while active.any():
+        with torch.inference_mode():
+            action = actor(env.get_observations()).numpy()
+        qpos_before = env.ctrl.sim.qpos[:, :2].copy()
+        _, terminated, truncated, info = env.advance(action)
+        for i in np.nonzero(active)[0]:
+            paths[i].append((qpos_before[i] if info["fell"][i] else env.ctrl.sim.qpos[i, :2]).round(4).tolist())
+            if terminated[i] or truncated[i]:
+                hit, passed = info["hit"][i][:len(courses[i].yaw)], info["passed"][i][:len(courses[i].yaw)]
+                rows[i] = {"trial": int(i), **trial_counts(hit, passed), "fell": bool(info["fell"][i]),
+                           "end_of_course": bool(info["end_of_course"][i]), "t_s": float(info["elapsed_s"][i]),
+                           "along_m": float(info["along_m"][i]), "passed_hit": hit[passed].tolist(),
+                           "hit": hit.tolist(), "passed": passed.tolist(), "path": paths[i][::PATH_EVERY],
+                           "stones": {"centre_xy": courses[i].centre_xy.round(4).tolist(),
+                                      "yaw": courses[i].yaw.round(4).tolist(),
+                                      "half_size": courses[i].half_size.round(4).tolist()}}
+                active[i] = False
+                if i == 0 and env.recorded_qpos is not None:
+                    recorded, env.recorded_qpos = env.recorded_qpos, None
+        bar.update(1, f"{int((~active).sum())}/{n} trials finished")
+    bar.close()
+    video = video_error = None
+    if video_path is not None:
+        # The video hook: the existing render entry point as it is, on trial 0's model (its stones). The depth
+        # inset is for the lead once hilma/eval/video.py takes decorations.
+        from hilma.eval.video import write_video
+
+        try:
+            video = str(write_video(first_model, np.asarray(recorded), Path(video_path), policy_dt_s=env.dt_ctrl))
+        except HilmaUserError as exc:
+            if not video_optional:
+                env.close()
+                raise
+            video_error = exc.lines[0]
+    env.close()
+    out = summarize([r for r in rows if r is not None])
+    return {"policy": policy_name, "task": "stepostone", "suite": suite.name, "protocol": suite.kind,
+            "domain": suite.domain_name(), "seed": suite.seed, "trial_length_s": suite.trial_length_s, **out,
+            **({"video": video} if video else {}), **({"video_error": video_error} if video_error else {})}
+
+
+# ---------------------------------------------------------------- tables and plots
+
+
+def report_table(results: list[dict[str, Any]]) -> str:
+    """Markdown Table II: a row per trial and an average row per (policy, suite)."""
+    head = ["method", "suite", "domain", "trial", "stones passed", "stepped on or hit", "% avoided", "fell"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in results:
+        for t in r["trials"]:
+            lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | {t['trial'] + 1} | {t['stones_passed']} | "
+                         f"{t['stones_hit']} | {_num(t['avoided_pct'], '.0f')} | {'yes' if t['fell'] else 'no'} |")
+        lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | **average** | "
+                     f"{_num(r['stones_passed_mean'], '.1f')} | {_num(r['stones_hit_mean'], '.1f')} | "
+                     f"{_num(r['avoided_pct_mean'], '.0f')} | {r['falls']}/{r['attempts']} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_result(result: dict[str, Any], path: Path, suite: StepOStoneSuite) -> None:
+    """Top-down view of each trial (up to 4): its stones (red: stepped on or hit, grey: passed, light: ahead)
+    and the base's path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    trials = result["trials"][:4]
+    fig, axes = plt.subplots(len(trials) or 1, 1, figsize=(12, 1.9 * max(len(trials), 1) + 0.8), squeeze=False)
+    for ax, t in zip(axes[:, 0], trials):
+        s = t["stones"]
+        for k, (c, yaw, half) in enumerate(zip(s["centre_xy"], s["yaw"], s["half_size"])):
+            rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+            corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * half[:2] @ rot.T + c
+            colour = "tab:red" if t["hit"][k] else ("0.45" if t["passed"][k] else "0.8")
+            ax.add_patch(Polygon(corners, closed=True, color=colour))
+        p = np.asarray(t["path"]).reshape(-1, 2)
+        ax.plot(p[:, 0], p[:, 1], color="tab:blue", lw=1.5)
+        ax.plot(p[-1:, 0], p[-1:, 1], "x" if t["fell"] else "o", color="tab:blue")
+        ax.set_aspect("equal")
+        ax.set_ylim(-0.6, 0.6)
+        ax.set_xlim(-0.2, max(float(p[:, 0].max()) + 0.5, 2.0))
+        ax.set_title(f"trial {t['trial'] + 1}: {t['stones_passed']} passed, {t['stones_hit']} hit"
+                     + (", fell" if t["fell"] else ""), fontsize=9)
+    axes[-1, 0].set_xlabel("along the course (m)")
+    fig.suptitle(f"{result['policy']} on {result['suite']} ({result['domain']}): {result.get('summary', '')}",
+                 fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    save_figure(fig, path)
+
+
+# ---------------------------------------------------------------- one planner on one suite
+
+
+def evaluate_stepostone(planner: JobResult, store: ArtifactStore, suite: StepOStoneSuite, domain: str, name: str,
+                        video_path: Path | None = None, video_optional: bool = False) -> dict[str, Any]:
+    """Table II's protocol for one planner in the suite's domain (its physics, or the planner's training sim)."""
+    t0 = time.time()
+    spec = read_job_spec(planner.path)
+    task = spec.stage.task
+    if not isinstance(task, StepOStoneTask) or not isinstance(spec.stage.algorithm, PPOSpec):
+        raise HilmaUserError(f"{name}: a {task.kind} planner, not a stepostone PPO one: suite {suite.name} "
+                             "evaluates stepostone planners")
+    actor = load_ppo_planner_actor(planner.path, spec, spec.stage.algorithm)
+    make_env = partial(make_stepostone_env, spec, load_controller(controller_of(planner, store)),
+                       StepOStoneDomain.of_suite(suite, spec), task, spec.stage.observation)
+    out = run_protocol(make_env, actor, suite, name, video_path, video_optional)
+    out["domain"] = domain
+    out["wall_s"] = round(time.time() - t0, 2)
+    out["depth"] = spec.stage.observation.depth is not None
+    return out
