@@ -116,9 +116,9 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
 
     A checkpoint holds all that decides the rest of training, so that a killed and resumed job ends bit-identical
     to one run straight through: rsl-rl's (networks, optimizer with its adaptive learning rate), the torch RNG,
-    the env's state (`env.state_dict()`: `learn` then starts from `env.get_observations()` of that very state)
-    and the logger's episode buffers (the logged metrics). rsl-rl's rollout storage is emptied by every update,
-    so it holds nothing across iterations."""
+    the env's state (`env.state_dict()`: `learn` then starts from `env.get_observations()` of that very state),
+    a recurrent model's hidden state, and the logger's episode buffers (the logged metrics). rsl-rl's rollout
+    storage is emptied by every update, so it holds nothing across iterations."""
 
     on_checkpoint = None
     time_offset_s = 0.0  # seconds trained before this process (rsl-rl's time axis restarts at 0 in each)
@@ -139,6 +139,25 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
         lg.cur_episode_length.copy_(state["cur_episode_length"])
         lg.tot_timesteps, lg.tot_time = int(state["tot_timesteps"]), float(state["tot_time"])
 
+    def _recurrent_models(self) -> dict[str, Any]:
+        return {name: m for name, m in (("actor", self.alg.actor), ("critic", self.alg.critic))
+                if getattr(m, "is_recurrent", False)}
+
+    def _memory_state(self) -> dict:
+        """A recurrent model's hidden state (a GRU's tensor, an LSTM's pair): the next rollout goes on from it."""
+        out = {}
+        for name, model in self._recurrent_models().items():
+            h = model.get_hidden_state()
+            if h is not None:
+                out[name] = [t.detach().clone() for t in (h if isinstance(h, tuple) else (h,))]
+        return out
+
+    def _load_memory_state(self, memory: dict) -> None:
+        for name, model in self._recurrent_models().items():
+            if name in memory:
+                h = [t.clone() for t in memory[name]]
+                model.reset(hidden_state=tuple(h) if len(h) > 1 else h[0])
+
     def save(self, path: str, infos: dict | None = None) -> None:
         state = self.alg.save()
         state["iter"] = self.current_learning_iteration  # rsl-rl's: the iteration just finished (0-based)
@@ -147,6 +166,9 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
         if hasattr(self.env, "state_dict"):
             state["env_state"] = self.env.state_dict()
         state["logger_state"] = self._logger_state()
+        memory = self._memory_state()
+        if memory:
+            state["memory"] = memory
         state["logged_time_s"] = self.time_offset_s + float(self.logger.tot_time)  # where `*/time` keys are
         if isinstance(self.logger.writer, MlflowLogWriter):
             self.logger.writer.flush()  # what the checkpoint holds is logged before it exists
@@ -186,6 +208,7 @@ class HilmaOnPolicyRunner(OnPolicyRunner):
         self.current_learning_iteration = int(state.get("iterations_done", state["iter"]))
         if "torch_rng" in state:
             torch.set_rng_state(state["torch_rng"])
+        self._load_memory_state(state.get("memory", {}))
         # The `*/time` axis logged so far: what the restored logger's own clock (tot_time) does not cover.
         self.time_offset_s = max(0.0, float(state.get("logged_time_s", 0.0)) - float(self.logger.tot_time))
         if isinstance(self.cfg.get("logger"), dict):  # the writer rsl-rl builds in learn() goes on from there
