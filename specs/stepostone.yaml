@@ -27,7 +27,7 @@ stages:
     # step (~0.25 s): a 5 s horizon, ~2 m of course at 0.4 m/s.
     algorithm: {kind: ppo, gamma: 0.95, actor_hidden: [64, 32], critic_hidden: [128, 64, 32]}
     # [choice] Sized from the throughput probe (BENCHMARKS.md, "StepOStone planner throughput").
-    budget: {num_envs: 128, iterations: 600, checkpoint_every: 50}
+    budget: {num_envs: 128, iterations: 500, checkpoint_every: 50}
   - name: stepostone_state_only
     # The ablation row: the same planner without the depth camera (state only, an MLP [64, 32]).
     kind: train_planner
@@ -38,7 +38,7 @@ stages:
       dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
                  push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
     algorithm: {kind: ppo, gamma: 0.95, actor_hidden: [64, 32], critic_hidden: [128, 64, 32]}
-    budget: {num_envs: 128, iterations: 600, checkpoint_every: 50}
+    budget: {num_envs: 128, iterations: 500, checkpoint_every: 50}
   - name: evaluate
     kind: evaluate
     policies: [stepostone_planner, stepostone_state_only]

@@ -58,7 +58,7 @@ def test_unbuilt_job_kind_fails_before_running(tmp_path, write):
 def test_unbuilt_planner_task_fails_before_running(tmp_path, write):
     spec = write("s.yaml", "name: stepostone\nstages:\n  - {name: c, kind: train_controller, eval_suite: null}\n"
                            "  - {name: p, kind: train_planner, controller: c, task: {kind: stepostone},"
-                           " observation: {depth: {}}, algorithm: {kind: ppo}}\n")
-    out = hilma("run", spec, "--artifacts", tmp_path / "art")
-    assert out.returncode == 2 and "job 'p' (kind train_planner): not implemented yet: stepostone planners" in out.stderr
+                           " observation: {depth: {}}, algorithm: {kind: droq}}\n")
+    out = hilma("run", spec, "--artifacts", tmp_path / "art", timeout=120)
+    assert out.returncode == 2 and "not implemented yet: droq for stepostone (built: ppo)" in out.stderr
     assert not (tmp_path / "art" / "jobs").exists()

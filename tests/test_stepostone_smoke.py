@@ -34,7 +34,7 @@ def test_stepostone_smoke_run(tmp_path):
         assert contract["recurrent"] is depth and ("depth" in contract["inputs"]) is depth
     evaluate = art / "jobs" / jobs["evaluate"]
     table = (evaluate / "table.md").read_text()
-    assert "| stones passed | stepped on or hit | % avoided | fell |" in table
+    assert "| stones passed | stepped on or hit | % hit | % avoided | robot fell |" in table
     results = json.loads((evaluate / "results.json").read_text())["results"]
     assert [(r["policy"], r["suite"], r["domain"]) for r in results] == [
         (p, s, "gazebo-like" if s.endswith("gazebo-like") else "train") for p in PLANNERS for s in SUITES]
@@ -49,7 +49,7 @@ def test_stepostone_smoke_run(tmp_path):
              and r.data.tags["mlflow.parentRunId"] == ev_job.info.run_id]
     assert sorted((r.data.params["method"], r.data.params["suite"]) for r in evals) == sorted(
         (p, s) for p in PLANNERS for s in SUITES)
-    assert {"stones_passed_mean", "stones_hit_mean", "fall_rate_ci_low"} <= set(evals[0].data.metrics)
+    assert {"stones_passed_mean", "stones_hit_mean", "fall_rate_ci_low", "passed_not_hit_rate"} <= set(evals[0].data.metrics)
 
     planner = art / "jobs" / jobs["stepostone_planner"]
     ev = hilma("eval", "--suite", "stepostone", "--policy", str(planner), "--artifacts", art, "--smoke", "--json",

@@ -35,33 +35,42 @@ def course_seeds(suite: StepOStoneSuite) -> list[int]:
 # ---------------------------------------------------------------- measures (plain functions of one trial)
 
 
+def _pct(part: int, whole: int) -> float | None:
+    return None if whole == 0 else 100.0 * part / whole
+
+
 def trial_counts(hit: np.ndarray, passed: np.ndarray) -> dict[str, Any]:
     """Table II's columns of one trial from its per-stone flags (K,): stones passed (both hind feet beyond the
-    far face), stones stepped on or hit (each stone once, passed or not), % avoided = 100 (1 - hit / passed)
-    (None with no stone passed)."""
+    far face), stones stepped on or hit (each stone once, passed or not: the paper's "stones fell", knocked over
+    by the robot), % hit = 100 hit / passed (the paper's "% fell") and % avoided = 100 - % hit (None with no
+    stone passed)."""
     n_passed, n_hit = int(np.sum(passed)), int(np.sum(hit))
-    return {"stones_passed": n_passed, "stones_hit": n_hit,
-            "avoided_pct": None if n_passed == 0 else 100.0 * (1.0 - n_hit / n_passed)}
+    hit_pct = _pct(n_hit, n_passed)
+    return {"stones_passed": n_passed, "stones_hit": n_hit, "hit_pct": hit_pct,
+            "avoided_pct": None if hit_pct is None else 100.0 - hit_pct}
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Table II's average row: the mean of each column over the trials; falls as a count and a rate with its 95%
-    Wilson interval. [choice] Beside them the pooled share of passed stones not hit, with its Wilson interval:
-    the per-stone rate behind % avoided."""
+    """Table II's average row: stones passed and hit per trial (means), % avoided = 100 (1 - total hit / total
+    passed) as the paper's 87.5% (= 1 - 10/80 over its four trials); robot falls as a count and a rate with its
+    95% Wilson interval. [choice] Beside them the pooled share of passed stones not hit, with its Wilson interval
+    (the per-stone rate behind % avoided), and the mean of the trials' own % avoided."""
     n = len(rows)
     avoided = [r["avoided_pct"] for r in rows if r["avoided_pct"] is not None]
     pooled = [not h for r in rows for h in r["passed_hit"]]
+    hit_pct = _pct(sum(r["stones_hit"] for r in rows), sum(r["stones_passed"] for r in rows))
     out: dict[str, Any] = {
         "attempts": n,
         "stones_passed_mean": float(np.mean([r["stones_passed"] for r in rows])) if rows else None,
         "stones_hit_mean": float(np.mean([r["stones_hit"] for r in rows])) if rows else None,
-        "avoided_pct_mean": float(np.mean(avoided)) if avoided else None,
+        "hit_pct": hit_pct, "avoided_pct": None if hit_pct is None else 100.0 - hit_pct,
+        "avoided_pct_trial_mean": float(np.mean(avoided)) if avoided else None,
         **rate_fields("passed_not_hit_rate", pooled),
         **rate_fields("fall_rate", [r["fell"] for r in rows]),
         "falls": int(sum(r["fell"] for r in rows)), "trials": rows,
     }
     out["summary"] = (f"stones passed {_num(out['stones_passed_mean'], '.1f')}, hit {_num(out['stones_hit_mean'], '.1f')}"
-                      f", avoided {_num(out['avoided_pct_mean'], '.0f')}% (mean of {n} trials), {out['falls']}/{n} falls")
+                      f" per trial, {_num(out['avoided_pct'], '.1f')}% avoided over {n} trials, {out['falls']}/{n} robot falls")
     return out
 
 
@@ -136,16 +145,19 @@ def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module,
 
 
 def report_table(results: list[dict[str, Any]]) -> str:
-    """Markdown Table II: a row per trial and an average row per (policy, suite)."""
-    head = ["method", "suite", "domain", "trial", "stones passed", "stepped on or hit", "% avoided", "fell"]
+    """Markdown Table II (the paper's columns, and the robot's falls): a row per trial and an average row per
+    (policy, suite)."""
+    head = ["method", "suite", "domain", "trial", "stones passed", "stepped on or hit", "% hit", "% avoided",
+            "robot fell"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
         for t in r["trials"]:
             lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | {t['trial'] + 1} | {t['stones_passed']} | "
-                         f"{t['stones_hit']} | {_num(t['avoided_pct'], '.0f')} | {'yes' if t['fell'] else 'no'} |")
+                         f"{t['stones_hit']} | {_num(t['hit_pct'], '.1f')} | {_num(t['avoided_pct'], '.1f')} | "
+                         f"{'yes' if t['fell'] else 'no'} |")
         lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | **average** | "
                      f"{_num(r['stones_passed_mean'], '.1f')} | {_num(r['stones_hit_mean'], '.1f')} | "
-                     f"{_num(r['avoided_pct_mean'], '.0f')} | {r['falls']}/{r['attempts']} |")
+                     f"{_num(r['hit_pct'], '.1f')} | {_num(r['avoided_pct'], '.1f')} | {r['falls']}/{r['attempts']} |")
     return "\n".join(lines) + "\n"
 
 
