@@ -54,6 +54,9 @@ def smoke_experiment(exp: Experiment) -> Experiment:
 # ---------------------------------------------------------------- per-job graphs
 
 
+DEPTH_LATENT = 64  # the depth encoder's and its GRU's width (hilma.learn.depth_gru.DepthGRUModel's defaults)
+
+
 def _mlp(inputs: int, hidden, outputs: int, activations) -> dict[str, Any]:
     acts = list(activations) if not isinstance(activations, str) else [activations] * len(hidden)
     return {"layers": [inputs, *hidden, outputs], "activations": acts}
@@ -143,6 +146,11 @@ def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tupl
             obs["privileged"] = _space(critic)
         nets = {"actor": _mlp(obs_layout.size, alg.actor_hidden, action.size, alg.activation),
                 "critic": _mlp(obs_layout.size + critic.size, alg.critic_hidden, 1, alg.activation)}
+        if d is not None:  # the recurrent depth model (hilma.learn.depth_gru): CNN + GRU beside the state
+            nets = {"depth_encoder": {"layers": [f"1x{d.height}x{d.width}", "conv5x5x32", "maxpool2", "conv3x3x64",
+                                                 DEPTH_LATENT, f"gru{DEPTH_LATENT}"], "activations": ["relu", "relu"]},
+                    "actor": _mlp(obs_layout.size + DEPTH_LATENT, alg.actor_hidden, action.size, alg.activation),
+                    "critic": nets["critic"]}
     else:
         nets = {"actor": _mlp(obs_layout.size, alg.actor_hidden, 2 * action.size, alg.actor_activations)}
         for q in range(alg.num_qs):
