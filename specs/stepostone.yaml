@@ -26,10 +26,14 @@ stages:
     # The paper's head MLP [64, 32] ELU after the GRU (hilma/learn/depth_gru.py); [choice] gamma 0.95 per planner
     # step (~0.25 s): a 5 s horizon, ~2 m of course at 0.4 m/s.
     algorithm: {kind: ppo, gamma: 0.95, actor_hidden: [64, 32], critic_hidden: [128, 64, 32]}
-    # [choice] Sized from the throughput probe (BENCHMARKS.md, "StepOStone planner throughput").
+    # [choice] 128 envs x 24 planner steps x 500 iterations = 1.54M planner steps (~19,000 episodes of 20 s). The
+    # PPO update of the CNN + GRU is most of an iteration: ~43 s each measured beside other trainings (load 8-12),
+    # so ~6 h there and an estimated ~2-3 h on a quiet 2-core machine (BENCHMARKS.md, "StepOStone planner
+    # throughput"). A longer budget continues this job's last checkpoint, as a controller's does.
     budget: {num_envs: 128, iterations: 500, checkpoint_every: 50}
   - name: stepostone_state_only
-    # The ablation row: the same planner without the depth camera (state only, an MLP [64, 32]).
+    # The ablation row: the same planner without the depth camera (state only, an MLP [64, 32]); the env alone runs
+    # ~3x faster without the images and the update has no CNN: ~1 h at the measured load.
     kind: train_planner
     controller: controller
     task: {kind: stepostone}
