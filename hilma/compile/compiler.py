@@ -57,6 +57,16 @@ def smoke_experiment(exp: Experiment) -> Experiment:
 DEPTH_LATENT = 64  # the depth encoder's and its GRU's width (hilma.learn.depth_gru.DepthGRUModel's defaults)
 
 
+def _depth_encoder(height: int, width: int) -> dict[str, Any]:
+    """hilma.learn.depth_gru's encoder and GRU as `hilma compile` shows them, with their parameter count (for the
+    capacity check): conv 5x5 x32, max-pool 2, conv 3x3 x64 (no padding), linear, GRU."""
+    flat = 64 * ((height - 4) // 2 - 2) * ((width - 4) // 2 - 2)
+    params = (25 * 32 + 32) + (9 * 32 * 64 + 64) + (flat * DEPTH_LATENT + DEPTH_LATENT) + 3 * (
+        2 * DEPTH_LATENT * DEPTH_LATENT + 2 * DEPTH_LATENT)
+    return {"layers": [], "params": params, "shows": f"1x{height}x{width} -> conv5x5x32 -> maxpool2 -> conv3x3x64 "
+            f"-> {flat} -> {DEPTH_LATENT} -> gru{DEPTH_LATENT} (relu, relu)"}
+
+
 def _mlp(inputs: int, hidden, outputs: int, activations) -> dict[str, Any]:
     acts = list(activations) if not isinstance(activations, str) else [activations] * len(hidden)
     return {"layers": [inputs, *hidden, outputs], "activations": acts}
@@ -147,8 +157,7 @@ def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tupl
         nets = {"actor": _mlp(obs_layout.size, alg.actor_hidden, action.size, alg.activation),
                 "critic": _mlp(obs_layout.size + critic.size, alg.critic_hidden, 1, alg.activation)}
         if d is not None:  # the recurrent depth model (hilma.learn.depth_gru): CNN + GRU beside the state
-            nets = {"depth_encoder": {"layers": [f"1x{d.height}x{d.width}", "conv5x5x32", "maxpool2", "conv3x3x64",
-                                                 DEPTH_LATENT, f"gru{DEPTH_LATENT}"], "activations": ["relu", "relu"]},
+            nets = {"depth_encoder": _depth_encoder(d.height, d.width),
                     "actor": _mlp(obs_layout.size + DEPTH_LATENT, alg.actor_hidden, action.size, alg.activation),
                     "critic": nets["critic"]}
     else:

@@ -35,12 +35,16 @@ class LearnerGraph:
     """Networks (with layer sizes) and the algorithm of a job."""
 
     algorithm: str
-    networks: dict[str, dict[str, Any]]  # name -> {"layers": [in, h1, ..., out], "activations": [...]}
+    # name -> {"layers": [in, h1, ..., out], "activations": [...]}, or {"layers": [], "params": N, "shows": line}
+    networks: dict[str, dict[str, Any]]
     hyperparameters: dict[str, Any]
 
     def describe(self) -> list[str]:
         lines = [f"algorithm: {self.algorithm}"]
         for name, net in self.networks.items():
+            if "shows" in net:  # not an MLP: its own line (the depth encoder)
+                lines.append(f"{name}: {net['shows']}")
+                continue
             acts = net.get("activations")
             lines.append(f"{name}: {' -> '.join(map(str, net['layers']))}" + (f" ({', '.join(acts)})" if acts else ""))
         return lines

@@ -16,7 +16,7 @@ from hilma.envs.stepostone import StepOStoneDomain, StepOStoneEnv, make_steposto
 from hilma.errors import HilmaUserError
 from hilma.eval.plots import save_figure
 from hilma.eval.policy_ref import controller_of, load_controller
-from hilma.eval.stats import rate_fields, results_csv  # noqa: F401 (results_csv: the StepOStone job's)
+from hilma.eval.stats import rate_fields
 from hilma.learn.planner_policy import load_ppo_planner_actor
 from hilma.progress import Progress
 from hilma.spec.algorithm import PPOSpec

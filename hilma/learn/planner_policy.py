@@ -45,9 +45,6 @@ def _load_ppo_planner(job_dir: Path, spec: JobSpec, alg: PPOSpec) -> Callable[[n
     """A PPO planner's actor (policy/actor.pt, as train_and_export writes it): the Gaussian's mean."""
     from tensordict import TensorDict
 
-    from hilma.learn.controller_policy import ACTOR_FILE, load_weights
-    from hilma.learn.ppo import build_ppo_actor
-
     actor = load_ppo_planner_actor(job_dir, spec, alg)
 
     def act(obs: np.ndarray) -> np.ndarray:

@@ -87,7 +87,7 @@ def _network_bytes(job: Job) -> int:
     params = 0
     for net in job.learner.networks.values():
         layers = net["layers"]
-        params += sum(a * b + b for a, b in zip(layers, layers[1:]))
+        params += net.get("params") or sum(a * b + b for a, b in zip(layers, layers[1:]))
     return params * FLOAT_BYTES * OPTIMIZER_COPIES
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from hilma.spec.base import NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Spec
+from hilma.spec.base import NonNegFloat, NonNegInt, Spec
 from hilma.spec.limits import MAX_HISTORY
 from hilma.spec.sensors import DepthCameraSpec
 

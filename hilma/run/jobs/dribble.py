@@ -10,7 +10,8 @@ import torch
 from hilma.compile import spaces
 from hilma.envs.dribble import DribbleDomain, make_dribble_env
 from hilma.errors import HilmaUserError
-from hilma.eval.dribble import evaluate_dribble, plot_result, report_table, results_csv
+from hilma.eval.dribble import evaluate_dribble, plot_result, report_table
+from hilma.eval.stats import results_csv
 from hilma.eval.policy_ref import load_controller, policy_identity
 from hilma.learn.ppo import train_config
 from hilma.run.context import JobContext

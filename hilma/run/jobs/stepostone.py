@@ -12,7 +12,8 @@ from hilma.compile import spaces
 from hilma.envs.stepostone import StepOStoneDomain, make_stepostone_env
 from hilma.errors import HilmaUserError
 from hilma.eval.policy_ref import load_controller, policy_identity
-from hilma.eval.stepostone import evaluate_stepostone, plot_result, report_table, results_csv
+from hilma.eval.stats import results_csv
+from hilma.eval.stepostone import evaluate_stepostone, plot_result, report_table
 from hilma.learn.ppo import train_config, with_depth_actor
 from hilma.run.context import JobContext
 from hilma.run.jobs.ppo_loop import runner_and_checkpoint, train_and_export
