@@ -153,22 +153,23 @@ def test_stones_passed_and_hit_on_a_synthetic_trajectory():
     for x in hind:
         passed |= passed_now(np.array([x]), far)
     assert passed.tolist() == [[True, True, False]]
-    hit = np.array([False, True, True])  # the second and third stones were touched (the third not yet passed)
+    hit = np.array([False, True, True])  # the second and third stones were touched (the third not passed: met)
     row = trial_counts(hit, passed[0])
-    assert row == {"stones_passed": 2, "stones_hit": 2, "hit_pct": 100.0, "avoided_pct": 0.0}
+    assert row == {"stones_passed": 2, "stones_hit": 2, "stones_met": 3, "hit_pct": pytest.approx(200 / 3),
+                   "avoided_pct": pytest.approx(100 / 3)}
     assert trial_counts(np.array([False, True, False]), passed[0])["avoided_pct"] == pytest.approx(50.0)
     assert trial_counts(np.zeros(3, bool), np.zeros(3, bool))["avoided_pct"] is None
-    rows = [{**trial_counts(np.array([False, True, False]), passed[0]), "fell": False, "passed_hit": [False, True],
+    rows = [{**trial_counts(np.array([False, True, False]), passed[0]), "fell": False, "met_hit": [False, True],
              "trial": 0},
-            {**trial_counts(np.zeros(3, bool), passed[0]), "fell": True, "passed_hit": [False, False], "trial": 1}]
+            {**trial_counts(np.zeros(3, bool), passed[0]), "fell": True, "met_hit": [False, False], "trial": 1}]
     out = summarize(rows)
     assert out["stones_passed_mean"] == 2.0 and out["stones_hit_mean"] == 0.5 and out["avoided_pct"] == 75.0
-    assert out["falls"] == 1 and out["passed_not_hit_rate_successes"] == 3 and out["passed_not_hit_rate_ci_low"] < 0.75
+    assert out["falls"] == 1 and out["met_not_hit_rate_successes"] == 3 and out["met_not_hit_rate_ci_low"] < 0.75
     table = report_table([{**out, "policy": "p", "suite": "stepostone", "domain": "train"}])
     assert "| p | stepostone | train | **average** | 2.0 | 0.5 | 25.0 | 75.0 | 1/2 |" in table
     # Table II's own trials: 22 / 20 / 19 / 19 passed, 2 / 3 / 2 / 3 hit -> 87.5% avoided (1 - 10 / 80)
-    paper = [{"stones_passed": p, "stones_hit": h, "avoided_pct": 100 - 100 * h / p, "fell": False,
-              "passed_hit": [True] * h + [False] * (p - h), "trial": k}
+    paper = [{"stones_passed": p, "stones_hit": h, "stones_met": p, "avoided_pct": 100 - 100 * h / p,
+              "fell": False, "met_hit": [True] * h + [False] * (p - h), "trial": k}
              for k, (p, h) in enumerate([(22, 2), (20, 3), (19, 2), (19, 3)])]
     assert summarize(paper)["avoided_pct"] == pytest.approx(87.5)
 

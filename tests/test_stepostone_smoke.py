@@ -49,7 +49,7 @@ def test_stepostone_smoke_run(tmp_path):
              and r.data.tags["mlflow.parentRunId"] == ev_job.info.run_id]
     assert sorted((r.data.params["method"], r.data.params["suite"]) for r in evals) == sorted(
         (p, s) for p in PLANNERS for s in SUITES)
-    assert {"stones_passed_mean", "stones_hit_mean", "fall_rate_ci_low", "passed_not_hit_rate"} <= set(evals[0].data.metrics)
+    assert {"stones_passed_mean", "stones_hit_mean", "fall_rate_ci_low", "met_not_hit_rate"} <= set(evals[0].data.metrics)
 
     planner = art / "jobs" / jobs["stepostone_planner"]
     ev = hilma("eval", "--suite", "stepostone", "--policy", str(planner), "--artifacts", art, "--smoke", "--json",

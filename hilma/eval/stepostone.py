@@ -39,33 +39,40 @@ def _pct(part: int, whole: int) -> float | None:
     return None if whole == 0 else 100.0 * part / whole
 
 
+def met(hit: np.ndarray, passed: np.ndarray) -> np.ndarray:
+    """[choice] The stones a trial met: passed, or hit (a stone the robot is stuck at or fell on was met and not
+    avoided). % avoided is over these, so it stays in [0, 100]; where every hit stone was also passed (the paper's
+    trials walked through) it is the paper's 1 - hit / passed."""
+    return np.asarray(passed, dtype=bool) | np.asarray(hit, dtype=bool)
+
+
 def trial_counts(hit: np.ndarray, passed: np.ndarray) -> dict[str, Any]:
     """Table II's columns of one trial from its per-stone flags (K,): stones passed (both hind feet beyond the
-    far face), stones stepped on or hit (each stone once, passed or not: the paper's "stones fell", knocked over
-    by the robot), % hit = 100 hit / passed (the paper's "% fell") and % avoided = 100 - % hit (None with no
-    stone passed)."""
-    n_passed, n_hit = int(np.sum(passed)), int(np.sum(hit))
-    hit_pct = _pct(n_hit, n_passed)
-    return {"stones_passed": n_passed, "stones_hit": n_hit, "hit_pct": hit_pct,
+    far face), stones stepped on or hit (each stone once: the paper's "stones fell", knocked over by the robot),
+    % hit = 100 hit / met (the paper's "% fell", over the stones passed) and % avoided = 100 - % hit (None when no
+    stone was met)."""
+    n_passed, n_hit, n_met = int(np.sum(passed)), int(np.sum(hit)), int(np.sum(met(hit, passed)))
+    hit_pct = _pct(n_hit, n_met)
+    return {"stones_passed": n_passed, "stones_hit": n_hit, "stones_met": n_met, "hit_pct": hit_pct,
             "avoided_pct": None if hit_pct is None else 100.0 - hit_pct}
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Table II's average row: stones passed and hit per trial (means), % avoided = 100 (1 - total hit / total
-    passed) as the paper's 87.5% (= 1 - 10/80 over its four trials); robot falls as a count and a rate with its
-    95% Wilson interval. [choice] Beside them the pooled share of passed stones not hit, with its Wilson interval
+    met) as the paper's 87.5% (= 1 - 10/80 over its four trials); robot falls as a count and a rate with its
+    95% Wilson interval. [choice] Beside them the pooled share of met stones not hit, with its Wilson interval
     (the per-stone rate behind % avoided), and the mean of the trials' own % avoided."""
     n = len(rows)
     avoided = [r["avoided_pct"] for r in rows if r["avoided_pct"] is not None]
-    pooled = [not h for r in rows for h in r["passed_hit"]]
-    hit_pct = _pct(sum(r["stones_hit"] for r in rows), sum(r["stones_passed"] for r in rows))
+    pooled = [not h for r in rows for h in r["met_hit"]]
+    hit_pct = _pct(sum(r["stones_hit"] for r in rows), sum(r["stones_met"] for r in rows))
     out: dict[str, Any] = {
         "attempts": n,
         "stones_passed_mean": float(np.mean([r["stones_passed"] for r in rows])) if rows else None,
         "stones_hit_mean": float(np.mean([r["stones_hit"] for r in rows])) if rows else None,
         "hit_pct": hit_pct, "avoided_pct": None if hit_pct is None else 100.0 - hit_pct,
         "avoided_pct_trial_mean": float(np.mean(avoided)) if avoided else None,
-        **rate_fields("passed_not_hit_rate", pooled),
+        **rate_fields("met_not_hit_rate", pooled),
         **rate_fields("fall_rate", [r["fell"] for r in rows]),
         "falls": int(sum(r["fell"] for r in rows)), "trials": rows,
     }
@@ -111,7 +118,7 @@ def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module,
                 hit, passed = info["hit"][i][:len(courses[i].yaw)], info["passed"][i][:len(courses[i].yaw)]
                 rows[i] = {"trial": int(i), **trial_counts(hit, passed), "fell": bool(info["fell"][i]),
                            "end_of_course": bool(info["end_of_course"][i]), "t_s": float(info["elapsed_s"][i]),
-                           "along_m": float(info["along_m"][i]), "passed_hit": hit[passed].tolist(),
+                           "along_m": float(info["along_m"][i]), "met_hit": hit[met(hit, passed)].tolist(),
                            "hit": hit.tolist(), "passed": passed.tolist(), "path": paths[i][::PATH_EVERY],
                            "stones": {"centre_xy": courses[i].centre_xy.round(4).tolist(),
                                       "yaw": courses[i].yaw.round(4).tolist(),
