@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 from conftest import SPECS, hilma
 from hilma.tracking import default_tracking_uri
@@ -41,6 +42,8 @@ def test_stepostone_smoke_run(tmp_path):
     for r in results:
         assert (evaluate / "plots" / f"{r['policy']}_{r['suite']}.png").stat().st_size > 10_000
         assert r["attempts"] == len(r["trials"]) == 1 and {"stones_passed", "stones_hit"} <= set(r["trials"][0])
+        # a video of trial 1 with the depth inset (the state-only planner's without), or the line saying why not
+        assert (Path(r["video"]).stat().st_size > 1000) if "video" in r else "rendering" in r["video_error"]
 
     client = MlflowClient(default_tracking_uri(art))
     runs = client.search_runs([client.get_experiment_by_name("stepostone").experiment_id])

@@ -16,6 +16,7 @@ from hilma.compile import spaces
 from hilma.envs import dribble_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
+from hilma.envs.recording import AttemptRecorder
 from hilma.envs.planner_step import GoalMap, common_observation, run_swing_phase
 from hilma.learn.controller_policy import ControllerPolicy
 from hilma.sim.drag import PlanarDrag
@@ -156,7 +157,7 @@ class DribbleEnv:
         self.max_ball_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
         self._sums = np.zeros((len(task.rewards), n))
-        self.recorded_qpos: list[np.ndarray] | None = None  # set to [] to record env 0 at the controller rate
+        self.recorder: AttemptRecorder | None = None  # set by an evaluation that makes a video
         self.trace: list[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None  # [] to record (robot, ball, live)
         self.extras: dict = {}
         self._ready = True
@@ -354,8 +355,8 @@ class DribbleEnv:
         self.command_age_s += self.dt_ctrl
         dist = np.linalg.norm(ball - robot, axis=1)
         self.max_ball_dist = np.where(live, np.maximum(self.max_ball_dist, dist), self.max_ball_dist)
-        if self.recorded_qpos is not None:
-            self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
+        if self.recorder is not None:
+            self.recorder.record(self.ctrl.sim.qpos, live, self.command)
         if self.trace is not None:
             self.trace.append((robot, ball, live.copy()))
 

@@ -16,6 +16,7 @@ from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.envs.planner_step import GoalMap, common_observation, run_swing_phase
 from hilma.learn.controller_policy import ControllerPolicy
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
+from hilma.envs.recording import AttemptRecorder
 from hilma.sim.scene import SceneObject
 from hilma.spec.experiment import PLANNER_RANDOMIZATION, TRAIN_DOMAIN
 from hilma.spec.job import JobSpec
@@ -198,7 +199,7 @@ class NavLoadEnv:
         self.prev_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
         self.attempt = AttemptMeasures(n, self.success_radius, self.rest_speed, self.dt_ctrl)
-        self.recorded_qpos: list[np.ndarray] | None = None  # set to [] to record env 0 at the controller rate
+        self.recorder: AttemptRecorder | None = None  # set by an evaluation that makes a video
         self.reset()
 
     # ------------------------------------------------------------------ episodes
@@ -322,8 +323,8 @@ class NavLoadEnv:
     # ------------------------------------------------------------------ step
 
     def _after_ctrl_step(self, live: np.ndarray) -> None:
-        if self.recorded_qpos is not None:
-            self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
+        if self.recorder is not None:
+            self.recorder.record(self.ctrl.sim.qpos, live)
         self.elapsed_s += self.dt_ctrl
         self.attempt.track(live, self.load_xy(), self.goal, self.load_speed(), self.elapsed_s)
 

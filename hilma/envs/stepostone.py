@@ -19,6 +19,7 @@ from hilma.compile import spaces
 from hilma.envs import stepostone_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.envs.frames import quat_to_rpy
+from hilma.envs.recording import AttemptRecorder
 from hilma.envs.planner_step import GoalMap, common_observation, run_swing_phase
 from hilma.envs.stepostone_course import (Stones, add_stones, draw_course, far_faces, nearest_stone, passed_now,
                                           place_stones, stone_contact, stone_contact_sensors, stone_geoms,
@@ -150,7 +151,7 @@ class StepOStoneEnv:
         self.step_stepped = np.zeros(n, dtype=bool)
         self.contact_steps = np.zeros(n)  # planner steps with any stone contact, this episode
         self._sums = np.zeros((len(task.rewards), n))
-        self.recorded_qpos: list[np.ndarray] | None = None  # set to [] to record env 0 at the controller rate
+        self.recorder: AttemptRecorder | None = None  # set by an evaluation that makes a video
         self.extras: dict = {}
         self._ready = True
         self.reset()
@@ -298,8 +299,8 @@ class StepOStoneEnv:
             for i in np.nonzero(touched | stepped)[0]:
                 self.hit[i, self._stones_hit(i)] = True
         self.elapsed_s += self.dt_ctrl
-        if self.recorded_qpos is not None:
-            self.recorded_qpos.append(self.ctrl.sim.qpos[0].copy())
+        if self.recorder is not None:
+            self.recorder.record(self.ctrl.sim.qpos, live)
 
     def _stones_hit(self, i: int) -> np.ndarray:
         """The stones env i's robot is in contact with now: from data.contact at its current state, or, where the

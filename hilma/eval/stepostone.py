@@ -12,11 +12,13 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
+from hilma.envs.recording import AttemptRecorder
 from hilma.envs.stepostone import StepOStoneDomain, StepOStoneEnv, make_stepostone_env
 from hilma.errors import HilmaUserError
 from hilma.eval.plots import save_figure
 from hilma.eval.policy_ref import controller_of, load_controller
 from hilma.eval.stats import rate_fields
+from hilma.eval.video.clip import VideoRequest
 from hilma.learn.planner_policy import load_ppo_planner_actor
 from hilma.progress import Progress
 from hilma.spec.algorithm import PPOSpec
@@ -89,27 +91,33 @@ def _num(x: float | None, fmt: str) -> str:
 
 
 def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module, suite: StepOStoneSuite,
-                 policy_name: str, video_path: Path | None = None, video_optional: bool = False) -> dict[str, Any]:
+                 policy_name: str, video: VideoRequest | None = None, video_optional: bool = False) -> dict[str, Any]:
     """Every trial side by side (one env each) to the trial's length, the course's end or a fall; their counts,
     summarised. `actor`: the planner's rsl-rl actor (recurrent with depth: its GRU state starts at zeros).
-    `video_path`: a video of the first trial (see hilma.eval.dribble.run_protocol for `video_optional`)."""
+    `video`: the trial it asks for, with the planner's depth image inset (hilma.eval.stepostone_video); [choice]
+    one trial per video (every trial's course is a model of its own): "every attempt" films the first. Where
+    offscreen rendering is unavailable that is a one-line HilmaUserError, or with `video_optional` a
+    `video_error` line in the result."""
     env = make_env(num_envs=suite.trials, course_seeds=course_seeds(suite), count_stones=True,
                    episode_length_s=suite.trial_length_s, seed=suite.seed)
     courses = [env.stones_of(i) for i in range(env.num_envs)]
-    first_model = copy.copy(env.ctrl.sim.models[0])  # trial 0's stones, for its video
-    if video_path is not None:
-        env.recorded_qpos = [env.ctrl.sim.qpos[0].copy()]
+    filmed = video.attempt_indices(suite.trials)[0] if video is not None else None
+    film_model = copy.copy(env.ctrl.sim.models[filmed]) if filmed is not None else None  # its stones
+    recorder = env.recorder = AttemptRecorder(env.ctrl.sim.qpos, [filmed]) if filmed is not None else None
+    depth_frames: list[tuple[int, np.ndarray]] = []  # (recorded row, image) at each planner step of the filmed trial
     if getattr(actor, "is_recurrent", False):
         actor.reset()
     n = env.num_envs
     active = np.ones(n, dtype=bool)
     paths: list[list[list[float]]] = [[env.ctrl.sim.qpos[i, :2].round(4).tolist()] for i in range(n)]
     rows: list[dict | None] = [None] * n
-    recorded = None
     bar = Progress(env.max_episode_length, f"[eval] {policy_name} on {suite.name}", "planner steps")
     while active.any():
+        obs = env.get_observations()
+        if recorder is not None and filmed in recorder.open and "depth" in obs.keys():
+            depth_frames.append((len(recorder.rows[filmed]) - 1, obs["depth"][filmed, 0].numpy().copy()))
         with torch.inference_mode():
-            action = actor(env.get_observations()).numpy()
+            action = actor(obs).numpy()
         qpos_before = env.ctrl.sim.qpos[:, :2].copy()
         _, terminated, truncated, info = env.advance(action)
         for i in np.nonzero(active)[0]:
@@ -124,18 +132,21 @@ def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module,
                                       "yaw": courses[i].yaw.round(4).tolist(),
                                       "half_size": courses[i].half_size.round(4).tolist()}}
                 active[i] = False
-                if i == 0 and env.recorded_qpos is not None:
-                    recorded, env.recorded_qpos = env.recorded_qpos, None
+                if recorder is not None:
+                    recorder.end(i)
         bar.update(1, f"{int((~active).sum())}/{n} trials finished")
     bar.close()
-    video = video_error = None
-    if video_path is not None:
-        # The video hook: the existing render entry point as it is, on trial 0's model (its stones). The depth
-        # inset is for the lead once hilma/eval/video.py takes decorations.
-        from hilma.eval.video import write_video
+    video_file = video_error = None
+    if recorder is not None:
+        from hilma.eval.stepostone_video import FilmedTrial, write_stepostone_video
 
+        row = rows[filmed]
+        outcome = (f"{row['stones_passed']} stones passed, {row['stones_hit']} hit"
+                   + (", fell" if row["fell"] else "")) if row is not None else ""
+        film = FilmedTrial(index=filmed, qpos=recorder.qpos(filmed), depth=depth_frames, outcome=outcome)
         try:
-            video = str(write_video(first_model, np.asarray(recorded), Path(video_path), policy_dt_s=env.dt_ctrl))
+            video_file = str(write_stepostone_video(film_model, film, suite.trials, policy_name, suite.name,
+                                                    video.path, dt_s=env.dt_ctrl).path)
         except HilmaUserError as exc:
             if not video_optional:
                 env.close()
@@ -145,7 +156,8 @@ def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module,
     out = summarize([r for r in rows if r is not None])
     return {"policy": policy_name, "task": "stepostone", "suite": suite.name, "protocol": suite.kind,
             "domain": suite.domain_name(), "seed": suite.seed, "trial_length_s": suite.trial_length_s, **out,
-            **({"video": video} if video else {}), **({"video_error": video_error} if video_error else {})}
+            **({"video": video_file} if video_file else {}),
+            **({"video_error": video_error} if video_error else {})}
 
 
 # ---------------------------------------------------------------- tables and plots
@@ -205,7 +217,7 @@ def plot_result(result: dict[str, Any], path: Path, suite: StepOStoneSuite) -> N
 
 
 def evaluate_stepostone(planner: JobResult, store: ArtifactStore, suite: StepOStoneSuite, domain: str, name: str,
-                        video_path: Path | None = None, video_optional: bool = False) -> dict[str, Any]:
+                        video: VideoRequest | None = None, video_optional: bool = False) -> dict[str, Any]:
     """Table II's protocol for one planner in the suite's domain (its physics, or the planner's training sim)."""
     t0 = time.time()
     spec = read_job_spec(planner.path)
@@ -216,7 +228,7 @@ def evaluate_stepostone(planner: JobResult, store: ArtifactStore, suite: StepOSt
     actor = load_ppo_planner_actor(planner.path, spec, spec.stage.algorithm)
     make_env = partial(make_stepostone_env, spec, load_controller(controller_of(planner, store)),
                        StepOStoneDomain.of_suite(suite, spec), task, spec.stage.observation)
-    out = run_protocol(make_env, actor, suite, name, video_path, video_optional)
+    out = run_protocol(make_env, actor, suite, name, video, video_optional)
     out["domain"] = domain
     out["wall_s"] = round(time.time() - t0, 2)
     out["depth"] = spec.stage.observation.depth is not None

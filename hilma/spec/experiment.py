@@ -191,6 +191,13 @@ class EvaluateStage(StageBase):
     train_protocol: str | None = added_field(
         None, description="The suite whose protocol (attempts, goals, timeout, radii) the training sim ('train' in "
         "domains) is evaluated with, in the training sim's own physics; None = the first NavLoad suite used.")
+    video: Literal["none", "first", "all"] = added_field(
+        "none",
+        description="A video per (policy, domain) as a job artifact (videos/POLICY_DOMAIN.mp4, also in its MLflow "
+        "run): `first` = the suite's first attempt, `all` = every attempt in order, each with the goal drawn and "
+        "a text line. [choice] none by default: rendering on a machine without a GPU costs about as much as the "
+        "evaluation itself (BENCHMARKS.md, \"Evaluation videos\").",
+    )
 
 
 Stage = tagged_union(StandStage, ControllerStage, PlannerStage, CollectStage, MotionDatasetStage, BaselineStage,

@@ -107,8 +107,11 @@ class NavLoadSuite(SimToSimPhysics):
         return self.model_copy(update={"goals_relative_to_load_m": self.goals_relative_to_load_m[:1],
                                        "attempts_per_goal": 1, "timeout_s": 3.0})
 
+    def attempt_count(self) -> int:
+        return len(self.goals_relative_to_load_m) * self.attempts_per_goal
+
     def protocol_line(self) -> str:
-        attempts = len(self.goals_relative_to_load_m) * self.attempts_per_goal
+        attempts = self.attempt_count()
         return f"{attempts} attempts of at most {self.timeout_s:g} s side by side"
 
 
@@ -147,6 +150,9 @@ class DribbleSuiteBase(Spec):
 
     def domain_name(self) -> str:
         return "train" if self.physics is None else self.physics.name
+
+    def attempt_count(self) -> int:
+        return self.episodes
 
 
 class DribbleTrackingSuite(DribbleSuiteBase):
@@ -252,6 +258,9 @@ class StepOStoneSuite(Spec):
 
     def protocol_line(self) -> str:
         return f"{self.trials} trials of {self.trial_length_s:g} s side by side"
+
+    def attempt_count(self) -> int:
+        return self.trials
 
 
 Suite = tagged_union(TrackingSuite, NavLoadSuite, DribbleTrackingSuite, DribbleUTurnSuite, StepOStoneSuite)

@@ -13,6 +13,7 @@ from hilma.errors import HilmaUserError
 from hilma.eval.dribble import evaluate_dribble, plot_result, report_table
 from hilma.eval.stats import results_csv
 from hilma.eval.policy_ref import load_controller, policy_identity
+from hilma.eval.video.clip import VideoRequest
 from hilma.learn.ppo import train_config
 from hilma.run.context import JobContext
 from hilma.run.jobs.ppo_loop import runner_and_checkpoint, train_and_export
@@ -110,9 +111,10 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
         inp = ctx.inputs[name]
         identity = policy_identity(name, inp.hash, read_job_spec(inp.path, name))
         for suite in suites:
-            # A video of each U-turn's first episode (the existing render entry point, no decorations yet); where
-            # offscreen rendering is unavailable the job says so in one line and goes on.
-            video = ctx.dir / "videos" / f"{name}_{suite.name}.mp4" if isinstance(suite, DribbleUTurnSuite) else None
+            # A video of each U-turn's first episode (hilma.eval.dribble_video); where offscreen rendering is
+            # unavailable the job says so in one line and goes on.
+            video = (VideoRequest(ctx.dir / "videos" / f"{name}_{suite.name}.mp4", 1)
+                     if isinstance(suite, DribbleUTurnSuite) else None)
             res = evaluate_dribble(inp, ctx.store, suite, suite.domain_name(), name, video, video_optional=True)
             ctx.log(f"{name} on {suite.name} ({suite.domain_name()}): {res['summary']}")
             if res.get("video_error"):

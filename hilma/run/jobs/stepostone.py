@@ -14,6 +14,7 @@ from hilma.errors import HilmaUserError
 from hilma.eval.policy_ref import load_controller, policy_identity
 from hilma.eval.stats import results_csv
 from hilma.eval.stepostone import evaluate_stepostone, plot_result, report_table
+from hilma.eval.video.clip import VideoRequest
 from hilma.learn.ppo import train_config, with_depth_actor
 from hilma.run.context import JobContext
 from hilma.run.jobs.ppo_loop import runner_and_checkpoint, train_and_export
@@ -119,8 +120,9 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
         inp = ctx.inputs[name]
         identity = policy_identity(name, inp.hash, read_job_spec(inp.path, name))
         for suite in suites:
-            # The video hook: the first trial with the existing render entry point (no depth inset yet).
-            video = ctx.dir / "videos" / f"{name}_{suite.name}.mp4"
+            # A video of each suite's first trial with the depth image inset (hilma.eval.stepostone_video); where
+            # offscreen rendering is unavailable the job says so in one line and goes on.
+            video = VideoRequest(ctx.dir / "videos" / f"{name}_{suite.name}.mp4", 1)
             res = evaluate_stepostone(inp, ctx.store, suite, suite.domain_name(), name, video, video_optional=True)
             ctx.log(f"{name} on {suite.name} ({suite.domain_name()}): {res['summary']}")
             if res.get("video_error"):
