@@ -61,10 +61,14 @@ class StepOStoneDecorations(Decorations):
 
 def write_stepostone_video(model: mujoco.MjModel, trial: FilmedTrial, total: int, method: str, suite: str,
                            path: Path, *, dt_s: float) -> RenderedVideo:
-    """`model`: the trial's own model (its stones)."""
+    """`model`: a copy of the trial's own model (its stones); its visual statistics are set here."""
     from hilma.eval.video import FPS, HEIGHT, WIDTH
 
     xy = trial.qpos[:, :2]
+    # The parked stones (PARKED_XY, a kilometre away) make the compiled model's extent ~1 km, and the renderer's
+    # clipping planes scale with it: nothing near the robot would be drawn. The rendered scene is the course's.
+    model.stat.extent = 2.0
+    model.stat.center[:2] = xy.mean(axis=0)
     floor = floor_grid(tuple(xy.min(axis=0) - 3.0), tuple(xy.max(axis=0) + 3.0), 0.5)
     deco = StepOStoneDecorations(title=f"{method}  on {suite}   trial {trial.index + 1}/{total}", trial=trial,
                                  dt_s=dt_s, floor=floor)
