@@ -316,17 +316,6 @@ def report_table(results: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
-def results_csv(results: list[dict[str, Any]]) -> str:
-    """One CSV row per (policy, suite): every number of the result (the same keys as its MLflow run's metrics)."""
-    keys = sorted({k for r in results for k, v in r.items()
-                   if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "seed"})
-    lines = [",".join(["method", "suite", "domain", *keys])]
-    for r in results:
-        lines.append(",".join([r["policy"], r["suite"], r["domain"]]
-                              + ["" if r.get(k) is None else f"{r[k]:.6g}" for k in keys]))
-    return "\n".join(lines) + "\n"
-
-
 def plot_result(result: dict[str, Any], path: Path, suite: DribbleSuiteBase) -> None:
     """Fig. 5-style figure of one evaluation: top-down robot and ball paths (the U-turn's coloured by heading
     segment, with the width bar along the second segment's direction) beside the ball's direction against the
