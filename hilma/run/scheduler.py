@@ -634,8 +634,10 @@ class NodeWatch:
             lines.append(f"[run] lost Ray node {node_id[:12]} ({node.get('NodeManagerAddress', '?')}; {offers})")
             for job in pending:
                 attempts = (store.read_job_file(job.hash, ATTEMPTS_LOG) or "").splitlines()
-                if attempts and _attempt_fields(attempts[-1]).get("node") == node_id:
-                    lines.append(f"[run] {job.name}: its attempt {len(attempts)} ran on that node; Ray retries it "
+                # by the time the loss is seen, Ray may have started the next attempt: look at every attempt
+                on_node = [k + 1 for k, line in enumerate(attempts) if _attempt_fields(line).get("node") == node_id]
+                if on_node:
+                    lines.append(f"[run] {job.name}: its attempt {on_node[-1]} ran on that node; Ray retries it "
                                  f"elsewhere (at most {retries} retries), resuming from its last checkpoint in "
                                  f"{store.job_url(job.hash)}")
         return lines
