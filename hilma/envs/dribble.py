@@ -10,14 +10,13 @@ from typing import Callable
 
 import numpy as np
 import torch
-from tensordict import TensorDict
 
 from hilma.compile import spaces
 from hilma.envs import dribble_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
 from hilma.envs.recording import AttemptRecorder
-from hilma.envs.planner_step import GoalMap, common_observation, run_swing_phase
+from hilma.envs.planner_step import GoalMap, PPOPlannerEnv, common_observation, run_swing_phase
 from hilma.learn.controller_policy import ControllerPolicy
 from hilma.sim.drag import PlanarDrag
 from hilma.sim.scene import SceneObject
@@ -94,7 +93,7 @@ class DribbleEpisode:
 Schedule = tuple[tuple[float, float, float], ...]
 
 
-class DribbleEnv:
+class DribbleEnv(PPOPlannerEnv):
     """Batched Dribble planner env. Actions in [-1, 1]^17 map linearly onto the residual and command ranges.
 
     `training`: DribbleBot's perturbations (kicks, re-placements, a stale ball observation, the drag drawn again
@@ -163,33 +162,7 @@ class DribbleEnv:
         self._ready = True
         self.reset()
 
-    # ------------------------------------------------------------------ rsl-rl's VecEnv interface
-
-    @property
-    def episode_length_buf(self) -> torch.Tensor:
-        """(N,) planner steps since each env's episode began (a torch view of the env's own counter)."""
-        return self._steps_view
-
-    @episode_length_buf.setter
-    def episode_length_buf(self, value) -> None:
-        # rsl-rl assigns random lengths at the start of training (init_at_random_ep_len).
-        self.steps[:] = torch.as_tensor(value).detach().cpu().numpy()
-
-    def get_observations(self) -> TensorDict:
-        groups = {"policy": torch.from_numpy(self.observe())}
-        if self.observation.privileged_critic:
-            groups["privileged"] = torch.from_numpy(self.critic_observation())
-        return TensorDict(groups, batch_size=[self.num_envs])
-
-    def step(self, actions: torch.Tensor):
-        """rsl-rl's step: (observations, rewards, dones, extras with time_outs and the episode log)."""
-        reward, terminated, truncated, info = self.advance(actions.detach().cpu().numpy())
-        done = terminated | truncated
-        self.extras = {"time_outs": torch.from_numpy(truncated), "log": info["log"]}
-        return (self.get_observations(), torch.from_numpy(reward.astype(np.float32)),
-                torch.from_numpy(done.astype(np.int64)), self.extras)
-
-    # ------------------------------------------------------------------ episodes
+    # ------------------------------------------------------------------ episodes (rsl-rl's VecEnv: PPOPlannerEnv)
 
     def _draw_episode(self) -> DribbleEpisode:
         t, d = self.task, self.domain
@@ -424,9 +397,7 @@ class DribbleEnv:
         ids = np.nonzero(done)[0]
         if not len(ids):
             return {}
-        dur = np.maximum(self.elapsed_s[ids], self.dt_ctrl)
-        log = {f"Episode_Reward/{name}": torch.tensor(float(np.mean(self._sums[k, ids] / dur)))
-               for k, name in enumerate(self.task.rewards)}
+        log = self.reward_rates(ids)
         log["Episode_Dribble/fell"] = torch.tensor(float(fell[ids].mean()))
         log["Episode_Dribble/ball_lost"] = torch.tensor(float(lost[ids].mean()))
         log["Episode_Dribble/final_robot_ball_dist"] = torch.tensor(float(dist[ids].mean()))

@@ -7,6 +7,7 @@ from typing import Callable
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 
 from hilma.envs.controller import ControllerEnv
 
@@ -66,3 +67,44 @@ def common_observation(ctrl: ControllerEnv, rpy: np.ndarray, phase: bool) -> lis
     if phase:
         parts.append(np.stack([np.sin(ctrl.phi), np.cos(ctrl.phi)], axis=1))
     return parts
+
+
+class PPOPlannerEnv:
+    """rsl-rl's VecEnv interface of a PPO planner env (Dribble, StepOStone), over the env's own `advance(action)`
+    -> (reward, terminated, truncated, info with "log"), its `observe()` (the "policy" group), `extra_groups()`
+    (more groups, e.g. a depth image) and `critic_observation()` (the "privileged" group, if the spec asks).
+    `steps` (N,) counts planner steps; `_steps_view` is its torch view (rsl-rl's episode_length_buf)."""
+
+    def extra_groups(self) -> dict[str, np.ndarray]:
+        return {}
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """(N,) planner steps since each env's episode began (a torch view of the env's own counter)."""
+        return self._steps_view
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value) -> None:
+        # rsl-rl assigns random lengths at the start of training (init_at_random_ep_len).
+        self.steps[:] = torch.as_tensor(value).detach().cpu().numpy()
+
+    def get_observations(self) -> TensorDict:
+        groups = {"policy": self.observe(), **self.extra_groups()}
+        if self.observation.privileged_critic:
+            groups["privileged"] = self.critic_observation()
+        return TensorDict({k: torch.from_numpy(v) for k, v in groups.items()}, batch_size=[self.num_envs])
+
+    def step(self, actions: torch.Tensor):
+        """rsl-rl's step: (observations, rewards, dones, extras with time_outs and the episode log)."""
+        reward, terminated, truncated, info = self.advance(actions.detach().cpu().numpy())
+        done = terminated | truncated
+        self.extras = {"time_outs": torch.from_numpy(truncated), "log": info["log"]}
+        return (self.get_observations(), torch.from_numpy(reward.astype(np.float32)),
+                torch.from_numpy(done.astype(np.int64)), self.extras)
+
+    def reward_rates(self, ids: np.ndarray) -> dict[str, torch.Tensor]:
+        """Per-term reward per second of the episodes `ids` ending now (rsl-rl's extras["log"]), from `_sums`
+        (terms x envs, summed over each episode)."""
+        dur = np.maximum(self.elapsed_s[ids], self.dt_ctrl)
+        return {f"Episode_Reward/{name}": torch.tensor(float(np.mean(self._sums[k, ids] / dur)))
+                for k, name in enumerate(self.task.rewards)}

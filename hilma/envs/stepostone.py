@@ -13,14 +13,13 @@ from typing import Callable
 import mujoco
 import numpy as np
 import torch
-from tensordict import TensorDict
 
 from hilma.compile import spaces
 from hilma.envs import stepostone_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.envs.frames import quat_to_rpy
 from hilma.envs.recording import AttemptRecorder
-from hilma.envs.planner_step import GoalMap, common_observation, run_swing_phase
+from hilma.envs.planner_step import GoalMap, PPOPlannerEnv, common_observation, run_swing_phase
 from hilma.envs.stepostone_course import (Stones, add_stones, draw_course, far_faces, nearest_stone, passed_now,
                                           place_stones, stone_contact, stone_contact_sensors, stone_geoms,
                                           stones_in_contact)
@@ -80,7 +79,7 @@ class StepOStoneDomain:
         return spec.model_copy(update={"noise_std_m": self.depth_noise_std_m, "missing_prob": self.depth_missing_prob})
 
 
-class StepOStoneEnv:
+class StepOStoneEnv(PPOPlannerEnv):
     """Batched StepOStone planner env. Actions in [-1, 1]^17 map linearly onto the residual and command ranges.
 
     Each episode draws a course (draw_course) into its env's own MjModel: at random in training, or from the
@@ -156,33 +155,10 @@ class StepOStoneEnv:
         self._ready = True
         self.reset()
 
-    # ------------------------------------------------------------------ rsl-rl's VecEnv interface
+    # ------------------------------------------------------------------ rsl-rl's VecEnv interface (PPOPlannerEnv)
 
-    @property
-    def episode_length_buf(self) -> torch.Tensor:
-        """(N,) planner steps since each env's episode began (a torch view of the env's own counter)."""
-        return self._steps_view
-
-    @episode_length_buf.setter
-    def episode_length_buf(self, value) -> None:
-        # rsl-rl assigns random lengths at the start of training (init_at_random_ep_len).
-        self.steps[:] = torch.as_tensor(value).detach().cpu().numpy()
-
-    def get_observations(self) -> TensorDict:
-        groups = {"policy": torch.from_numpy(self.observe())}
-        if self.cameras:
-            groups["depth"] = torch.from_numpy(self.depth_images())
-        if self.observation.privileged_critic:
-            groups["privileged"] = torch.from_numpy(self.critic_observation())
-        return TensorDict(groups, batch_size=[self.num_envs])
-
-    def step(self, actions: torch.Tensor):
-        """rsl-rl's step: (observations, rewards, dones, extras with time_outs and the episode log)."""
-        reward, terminated, truncated, info = self.advance(actions.detach().cpu().numpy())
-        done = terminated | truncated
-        self.extras = {"time_outs": torch.from_numpy(truncated), "log": info["log"]}
-        return (self.get_observations(), torch.from_numpy(reward.astype(np.float32)),
-                torch.from_numpy(done.astype(np.int64)), self.extras)
+    def extra_groups(self) -> dict[str, np.ndarray]:
+        return {"depth": self.depth_images()} if self.cameras else {}
 
     # ------------------------------------------------------------------ episodes
 
@@ -351,9 +327,7 @@ class StepOStoneEnv:
         ids = np.nonzero(done)[0]
         if not len(ids):
             return {}
-        dur = np.maximum(self.elapsed_s[ids], self.dt_ctrl)
-        log = {f"Episode_Reward/{name}": torch.tensor(float(np.mean(self._sums[k, ids] / dur)))
-               for k, name in enumerate(self.task.rewards)}
+        log = self.reward_rates(ids)
         log["Episode_StepOStone/fell"] = torch.tensor(float(fell[ids].mean()))
         log["Episode_StepOStone/end_of_course"] = torch.tensor(float(end_of_course[ids].mean()))
         log["Episode_StepOStone/stones_passed"] = torch.tensor(float(self.passed[ids].sum(axis=1).mean()))
