@@ -338,7 +338,35 @@ def ship(job: str = typer.Argument(..., help="A job hash under ARTIFACTS/jobs, o
     """Ship a completed job as pretrained:NAME (weights, spec, hash, reports)."""
     from hilma.run.ship import ship as do_ship
 
-    typer.echo(f"shipped to {do_ship(job, name, artifacts, spec, to, note)}")
+    from hilma.run.park import forget_parked
+    from hilma.store import read_result
+
+    shipped = do_ship(job, name, artifacts, spec, to, note)
+    typer.echo(f"shipped to {shipped}")
+    done = read_result(shipped)
+    gone = forget_parked(done.hash) if done is not None else None
+    if gone is not None:
+        typer.echo(f"removed its parked copy {gone} (the job is complete)")
+
+
+@app.command()
+def park(jobs: Optional[list[str]] = typer.Argument(None, help="Job hashes under ARTIFACTS/jobs (default: every "
+                                                                 "job with a checkpoint and no result)."),
+         artifacts: Path = typer.Option(DEFAULT_ARTIFACTS),
+         to: Optional[Path] = typer.Option(None, help="Parked root (default: artifacts/parked).")) -> None:
+    """Park unfinished jobs in the repository (checkpoint, spec, progress, metric history) so that a `hilma run`
+    on another machine resumes them: commit artifacts/parked/ with the code."""
+    from hilma.run.park import park as do_park, unfinished_jobs
+    from hilma.store import ArtifactStore
+
+    store = ArtifactStore(_artifacts_root(artifacts, write=False))
+    hashes = list(jobs or unfinished_jobs(store))
+    if not hashes:
+        typer.echo(f"no unfinished job with a checkpoint under {store.root / 'jobs'}: nothing to park")
+        return
+    for job_hash in hashes:
+        typer.echo(do_park(store, job_hash, to).line())
+    typer.echo("commit the parked folders; `hilma run` of the same spec on any machine resumes from them")
 
 
 @bench_app.command("env")

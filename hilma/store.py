@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from hilma.mirror import StoreMirror
 
 PRETRAINED_ROOT = PROJECT_ROOT / "artifacts" / "pretrained"  # shipped policies, committed with the code
+PARKED_ROOT = PROJECT_ROOT / "artifacts" / "parked"  # unfinished jobs' resumable state, committed (hilma/run/park.py)
 RESULT_FILE = "result.json"
 SPEC_FILE = "spec.json"
 CHECKPOINT_DIR = "checkpoints"
@@ -284,6 +285,11 @@ class ArtifactStore:
 def pretrained_root() -> Path:
     """Where pretrained:NAME lives; HILMA_PRETRAINED_ROOT moves it (tests, private model zoos)."""
     return Path(os.environ.get("HILMA_PRETRAINED_ROOT", PRETRAINED_ROOT))
+
+
+def parked_root() -> Path:
+    """Where `hilma park` puts unfinished jobs; HILMA_PARKED_ROOT moves it (tests)."""
+    return Path(os.environ.get("HILMA_PARKED_ROOT", PARKED_ROOT))
 
 
 def pretrained_dirs() -> list[Path]:

@@ -265,6 +265,13 @@ class Run:
         _PENDING_TRUNCATION[run_id] = (None, None)
         return run
 
+    def adopted_history(self) -> None:
+        """The points logged so far are an earlier attempt's (a parked job's history, hilma/run/park.py): from
+        here on the run is treated as reopened, so that `resumed_at` drops those past the checkpoint."""
+        self.flush()
+        self.reopened = True
+        _PENDING_TRUNCATION[self.run_id] = (None, None)
+
     def resumed_at(self, step: int | None, time_s: float | None = None) -> None:
         """The job resumed from a checkpoint holding everything logged up to `step` (None: from scratch) and, on
         rsl-rl's time axis, up to `time_s` seconds trained: what a killed attempt logged past them goes."""

@@ -16,7 +16,7 @@ from hilma.errors import HilmaJobError, HilmaUserError, choices
 from hilma import tracking
 from hilma.run.capacity import Where, check_capacity, local_machine, ray_machine
 from hilma.run.executors import check_buildable, executor_for
-from hilma.run import cached_runs
+from hilma.run import cached_runs, park
 from hilma.run import sweep as sweep_runs
 from hilma.mirror import open_store, staging_root
 from hilma.run.lease import EXPIRY_S, Heartbeat, Lease, LeaseStore, acquire_waiting, lease_store
@@ -60,11 +60,13 @@ def _open_run(job: Job, job_dir: Path, store: ArtifactStore, tracking_uri: str, 
         if run is not None:
             run.set_tags(tags)  # this attempt's commit and experiment
             say(f"continuing its MLflow run {run.run_id}")
+            park.adopt_parked_metrics(run, job_dir, say)
             return run
     run = tracking.Run.create(tracking_uri, experiment, store.root, cached_runs.job_run_name(job), tags,
                               parent_run_id)
     atomic_write_json(job_dir / MLFLOW_RUN_FILE, {"run_id": run.run_id, "tracking_uri": tracking_uri,
                                                   "experiment": experiment, "created": time.time()})
+    park.adopt_parked_metrics(run, job_dir, say)
     return run
 
 
@@ -154,6 +156,7 @@ def _run_job(job: Job, store: ArtifactStore, job_dir: Path, tracking_uri: str, e
 
     torch.set_num_threads(threads_for(torch_threads, num_cpus))
     atomic_write_json(job_dir / "spec.json", job.spec.dump())
+    park.unpark(job_dir, job.hash, say)  # a job parked on another machine goes on from its parked checkpoint
     attempt = _record_attempt(store, job_dir, say)
     commit = tracking.git_commit()
     run = _open_run(job, job_dir, store, tracking_uri, experiment, parent_run_id, commit, say)
