@@ -48,9 +48,17 @@ stages:
     budget: {num_envs: 256, iterations: 10000, checkpoint_every: 50}
   - name: table1
     kind: evaluate
-    policies: [base_planner, reward_shaping, amp, motion_tracking]
-    # Table I's 8 attempts (gazebo-like), the same physics with 24 attempts, and the training sim with
-    # gazebo-like-24's protocol (24 attempts, 6 per goal direction): the training-sim success every method must
-    # reach (the paper trains each "until it converges and achieves comparable success rates").
-    domains: [train, gazebo-like, gazebo-like-24]
+    policies: [base_planner, reward_shaping, amp, motion_tracking, rlpd_planner]
+    # Sim-to-sim rows, every method zero-shot: Table I's 8 attempts (gazebo-like), the same physics with 24
+    # attempts, and the training sim with gazebo-like-24's protocol (24 attempts, 6 per goal direction): the
+    # training-sim success every method must reach (the paper trains each "until it converges and achieves
+    # comparable success rates"). Target-domain rows (the paper's real-world ones): real-like, where RLPD trained,
+    # with the base zero-shot beside it.
+    domains: [train, gazebo-like, gazebo-like-24, real-like]
+    policy_domains:
+      reward_shaping: [train, gazebo-like, gazebo-like-24]
+      amp: [train, gazebo-like, gazebo-like-24]
+      motion_tracking: [train, gazebo-like, gazebo-like-24]
+      rlpd_planner: [real-like]
     train_protocol: gazebo-like-24
+    layout: table1

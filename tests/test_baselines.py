@@ -442,8 +442,8 @@ def test_table1_spec_budgets_and_cached_hilma_jobs():
         b = exp.stage(name).budget
         assert b.num_envs * exp.stage(name).algorithm.num_steps_per_env * b.iterations >= hilma_samples
     t = exp.stage("table1")
-    assert t.policies == ("base_planner", "reward_shaping", "amp", "motion_tracking")
-    assert t.domains == ("train", "gazebo-like", "gazebo-like-24")
+    assert t.policies == ("base_planner", "reward_shaping", "amp", "motion_tracking", "rlpd_planner")
+    assert t.domains == ("train", "gazebo-like", "gazebo-like-24", "real-like")
 
 
 def test_evaluate_dispatch_rejects_other_kinds():
@@ -465,8 +465,13 @@ def test_table1_smoke_run(tmp_path):
     jobs = {j["name"]: j["hash"] for j in graph["jobs"]}
     table = (art / "jobs" / jobs["table1"] / "table.csv").read_text().splitlines()
     assert table[0] == ("method,train_success,train_avg_time_s,gazebo-like_success,gazebo-like_avg_time_s,"
-                        "gazebo-like-24_success,gazebo-like-24_avg_time_s")
-    assert [row.split(",")[0] for row in table[1:]] == ["base_planner", "reward_shaping", "amp", "motion_tracking"]
+                        "gazebo-like-24_success,gazebo-like-24_avg_time_s,real-like_success,real-like_avg_time_s")
+    assert [row.split(",")[0] for row in table[1:]] == ["base_planner", "reward_shaping", "amp", "motion_tracking",
+                                                        "rlpd_planner"]
+    md = (art / "jobs" / jobs["table1"] / "table.md").read_text()
+    sim, target = md.split("### Target domain `real-like`")
+    assert sim.startswith("### Sim-to-sim") and sim.count("| AMP (`amp`) | gazebo-like") == 2  # 8 and 24 attempts
+    assert "| HiLMa-Res + RLPD (`rlpd_planner`) | real-like |" in target and "rlpd_planner" not in sim
     motions = json.loads((art / "jobs" / jobs["motion_dataset"] / "result.json").read_text())
     assert motions["motions_sha256"] and (art / "jobs" / jobs["motion_dataset"] / "motions.npz").exists()
     for name in ("reward_shaping", "amp", "motion_tracking"):

@@ -17,7 +17,7 @@ from hilma.envs.recording import AttemptRecorder
 from hilma.errors import HilmaUserError
 from hilma.eval.plots import save_figure
 from hilma.eval.policy_ref import controller_of, load_controller
-from hilma.eval.stats import rate_fields
+from hilma.eval.stats import rate_cell, rate_fields
 from hilma.eval.video.clip import VideoRequest
 from hilma.learn.planner_policy import load_planner
 from hilma.progress import Progress
@@ -273,11 +273,6 @@ def summarize_uturn(suite: DribbleUTurnSuite, rows: list[dict[str, Any]]) -> dic
 # ---------------------------------------------------------------- tables and plots
 
 
-def _rate(r: dict[str, Any], key: str) -> str:
-    return (f"{r[f'{key}_successes']}/{r['attempts']} ({100 * r[key]:.0f}%, "
-            f"{100 * r[f'{key}_ci_low']:.0f}-{100 * r[f'{key}_ci_high']:.0f})")
-
-
 def _num(x: float | None, fmt: str) -> str:
     return "-" if x is None else format(x, fmt)
 
@@ -292,8 +287,8 @@ def report_table(results: list[dict[str, Any]]) -> str:
         for r in tracking:
             lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | {_num(r['ball_vel_rmse_m_s'], '.3f')} | "
                          f"{_num(r['direction_error_deg'], '.1f')} | {_num(r['robot_ball_dist_mean_m'], '.2f')} / "
-                         f"{_num(r['robot_ball_dist_max_m'], '.2f')} | {_rate(r, 'ball_lost_rate')} | "
-                         f"{_rate(r, 'fall_rate')} |")
+                         f"{_num(r['robot_ball_dist_max_m'], '.2f')} | {rate_cell(r, 'ball_lost_rate')} | "
+                         f"{rate_cell(r, 'fall_rate')} |")
         out.append("\n".join(lines) + "\n")
     uturn = [r for r in results if r["protocol"] == "dribble_uturn"]
     if uturn:
@@ -305,12 +300,12 @@ def report_table(results: list[dict[str, Any]]) -> str:
                 + ["direction", "latency", "ball kept", "falls"])
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in uturn:
-            cells = [r["policy"], r["suite"], r["domain"], _rate(r, "uturn_pass_rate"), _rate(r, "width_pass_rate"),
+            cells = [r["policy"], r["suite"], r["domain"], rate_cell(r, "uturn_pass_rate"), rate_cell(r, "width_pass_rate"),
                      f"{_num(r['width_mean_m'], '.2f')} / {_num(r['width_max_m'], '.2f')}",
                      _num(r.get("paths_width_max_m"), ".2f")]
             cells += [_num(r.get(k), ".1f") for k in segs] + [_num(r.get(k), ".2f") for k in turns]
-            cells += [_rate(r, "direction_pass_rate"), _rate(r, "latency_pass_rate"), _rate(r, "ball_kept_rate"),
-                      _rate(r, "fall_rate")]
+            cells += [rate_cell(r, "direction_pass_rate"), rate_cell(r, "latency_pass_rate"), rate_cell(r, "ball_kept_rate"),
+                      rate_cell(r, "fall_rate")]
             lines.append("| " + " | ".join(cells) + " |")
         out.append("\n".join(lines) + "\n")
     return "\n".join(out)

@@ -12,7 +12,7 @@ import numpy as np
 from hilma.envs.navload import Episode, NavLoadDomain, NavLoadEnv, make_navload_env
 from hilma.envs.recording import AttemptRecorder
 from hilma.eval.policy_ref import controller_of, load_controller
-from hilma.eval.stats import rate_fields
+from hilma.eval.stats import rate_cell, rate_fields
 from hilma.eval.video.clip import VideoRequest
 from hilma.learn.planner_policy import load_planner
 from hilma.progress import Progress
@@ -176,13 +176,6 @@ def results_table(results: list[dict[str, Any]]) -> tuple[str, str]:
     return "\n".join(lines) + "\n", "\n".join(csv) + "\n"
 
 
-def _rate(r: dict[str, Any], key: str) -> str:
-    if key not in r:
-        return "-"
-    return (f"{r[f'{key}_successes']}/{r['attempts']} ({100 * r[key]:.0f}%, "
-            f"{100 * r[f'{key}_ci_low']:.0f}-{100 * r[f'{key}_ci_high']:.0f})")
-
-
 def precision_table(results: list[dict[str, Any]]) -> str:
     """Markdown: per policy and domain, success at every radius (k/n, rate, 95% Wilson interval), the load's
     final distance to the goal, its path, falls."""
@@ -195,7 +188,7 @@ def precision_table(results: list[dict[str, Any]]) -> str:
         dist = ("-" if r.get("final_dist_median_m") is None else
                 f"{r['final_dist_median_m']:.2f} / {r['final_dist_p90_m']:.2f}")
         path = "-" if r.get("path_len_mean_m") is None else f"{r['path_len_mean_m']:.2f}"
-        cells = [r["policy"], r["domain"], _rate(r, "success_rate")] + [_rate(r, radius_key(x)) for x in radii] \
+        cells = [r["policy"], r["domain"], rate_cell(r, "success_rate")] + [rate_cell(r, radius_key(x)) for x in radii] \
             + [dist, path, str(r.get("falls", "-"))]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -31,6 +31,14 @@ def rate_fields(key: str, hits) -> dict[str, float | int]:
     return {key: k / n if n else 0.0, f"{key}_successes": k, f"{key}_ci_low": lo, f"{key}_ci_high": hi}
 
 
+def rate_cell(r: dict[str, Any], key: str) -> str:
+    """A rate of a result as a table cell: `k/n (rate%, low-high)` with its 95% Wilson interval; `-` if absent."""
+    if key not in r:
+        return "-"
+    return (f"{r[f'{key}_successes']}/{r['attempts']} ({100 * r[key]:.0f}%, "
+            f"{100 * r[f'{key}_ci_low']:.0f}-{100 * r[f'{key}_ci_high']:.0f})")
+
+
 def results_csv(results: list[dict[str, Any]]) -> str:
     """One CSV row per (policy, suite): every number of the result (the same keys as its MLflow run's metrics)."""
     keys = sorted({k for r in results for k, v in r.items()

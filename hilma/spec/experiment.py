@@ -191,6 +191,17 @@ class EvaluateStage(StageBase):
     train_protocol: str | None = added_field(
         None, description="The suite whose protocol (attempts, goals, timeout, radii) the training sim ('train' in "
         "domains) is evaluated with, in the training sim's own physics; None = the first NavLoad suite used.")
+    policy_domains: dict[str, tuple[str, ...]] = added_field(
+        {},
+        description="Per policy, the domains it is evaluated on where they are not `domains` (each one of "
+        "`domains`): Table I evaluates RLPD in its target domain only.",
+    )
+    layout: Literal["by_domain", "table1"] = added_field(
+        "by_domain",
+        description="The table written: `by_domain` = one row per policy, a success / time pair per domain; "
+        "`table1` = Table I as the paper lays it out (sim-to-sim rows, then the rows of the domain RLPD trained "
+        "in; one row per method and domain, the training-sim success and the paper's figures beside).",
+    )
     video: Literal["none", "first", "all"] = added_field(
         "none",
         description="A video per (policy, domain) as a job artifact (videos/POLICY_DOMAIN.mp4, also in its MLflow "
@@ -198,6 +209,20 @@ class EvaluateStage(StageBase):
         "a text line. [choice] none by default: rendering on a machine without a GPU costs about as much as the "
         "evaluation itself (BENCHMARKS.md, \"Evaluation videos\").",
     )
+
+    @model_validator(mode="after")
+    def _policy_domains(self):
+        for policy, domains in self.policy_domains.items():
+            if policy not in self.policies:
+                raise FieldPathError(("policy_domains", policy), f"not one of policies ({', '.join(self.policies)})")
+            for domain in domains:
+                if domain not in self.domains:
+                    raise FieldPathError(("policy_domains", policy), f"{domain!r} is not one of domains "
+                                         f"({', '.join(self.domains)})")
+        return self
+
+    def domains_of(self, policy: str) -> tuple[str, ...]:
+        return self.policy_domains.get(policy, self.domains)
 
 
 Stage = tagged_union(StandStage, ControllerStage, PlannerStage, CollectStage, MotionDatasetStage, BaselineStage,

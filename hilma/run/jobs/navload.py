@@ -17,6 +17,7 @@ from hilma.errors import HilmaUserError
 from hilma.eval.baseline import evaluate_navload_policy
 from hilma.eval.navload import plot_paths, precision_table, radius_key, results_table
 from hilma.eval.policy_ref import controller_of, load_controller, policy_identity
+from hilma.eval.table1 import table1_markdown
 from hilma.eval.video.clip import VideoRequest
 from hilma.learn.augment import mirrored_sampler
 from hilma.learn.droq import DroQ
@@ -331,8 +332,10 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
     results = []
     for name in stage.policies:
         inp = ctx.inputs[name]
-        identity = policy_identity(name, inp.hash, read_job_spec(inp.path, name))
-        for domain in stage.domains:
+        spec = read_job_spec(inp.path, name)
+        identity = policy_identity(name, inp.hash, spec)
+        trained_in = getattr(spec.stage, "domain", TRAIN_DOMAIN)  # RLPD's target domain; baselines: the training sim
+        for domain in stage.domains_of(name):
             suite, protocol = _protocol_suite(ctx, domain)
             video = _video_request(stage.video, ctx.dir / "videos" / f"{name}_{domain}.mp4")
             res = evaluate_navload_policy(inp, ctx.store, suite, domain, name, video)  # a planner or a baseline
@@ -342,13 +345,15 @@ def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
                     f"{max(suite.precision_radii_m):g} m, avg time {avg}")
             png = ctx.dir / "plots" / f"{name}_{domain}.png"
             plot_paths(res, png, suite.success_radius_m)
-            res.update(identity=identity, suite=protocol)
+            res.update(identity=identity, suite=protocol, trained_in=trained_in)
             # one child run of this job's run per (policy, suite): hilma eval's scheme (hilma.tracking)
             files = [(png, "plots")] + ([(Path(res["video"]), "video")] if res.get("video") else [])
             ctx.log_evaluation({k: v for k, v in res.items() if k != "identity"}, identity, suite=protocol,
                                domain=domain, files=files)
             results.append(res)
     md, csv = results_table(results)
+    if stage.layout == "table1":
+        md = table1_markdown(results)
     md += "\n" + precision_table(results)
     atomic_write_bytes(ctx.dir / "table.md", md.encode())
     atomic_write_bytes(ctx.dir / "table.csv", csv.encode())
