@@ -196,6 +196,9 @@ class ArtifactStore:
             return "pretrained" if res.pretrained else "completed"
         if self.latest_checkpoint(job_hash) is not None:
             return "partial (checkpoint)"
+        parked = read_json(parked_root() / job_hash / "parked.json")  # hilma/run/park.py
+        if isinstance(parked, dict):
+            return f"parked ({', '.join(map(str, parked.get('checkpoints', [])))}; a run resumes from it)"
         return "pending"
 
     def set_aside(self, job_hash: str) -> Path | str | None:

@@ -83,6 +83,7 @@ def test_a_job_without_checkpoints_is_seeded_and_its_run_keeps_the_history_to_th
     _job(tmp_path / "old", "cccc00000000", steps=6)
     park(ArtifactStore(tmp_path / "old"), "cccc00000000")
     said: list[str] = []
+    assert ArtifactStore(tmp_path / "new").status("cccc00000000") == "parked (model_3.pt; a run resumes from it)"
     new_dir = tmp_path / "new" / "jobs" / "cccc00000000"
     assert unpark(new_dir, "cccc00000000", said.append)
     assert sorted(p.name for p in (new_dir / "checkpoints").iterdir()) == ["model_3.pt"]
