@@ -130,6 +130,10 @@ def test_reward_terms():
     np.testing.assert_allclose(terms.move_load(s), [0.1, -0.2])
     np.testing.assert_allclose(terms.close_load(s, sigma_per_m=1.0), [1.0, np.exp(-2.0)])
     assert terms.success(np.array([0.59, 0.61]), 0.6).tolist() == [True, False]
+    np.testing.assert_allclose(terms.rest_at_goal(s, sigma_m=0.2), [0.0, 0.0])  # no episode ends at rest
+    ends = terms.NavLoadState(load_goal_dist=np.array([0.0, 0.2, 0.0]), prev_load_goal_dist=np.zeros(3),
+                              robot_load_dist=np.zeros(3), ended_at_rest=np.array([True, True, False]))
+    np.testing.assert_allclose(terms.rest_at_goal(ends, sigma_m=0.2), [1.0, np.exp(-1.0), 0.0])
 
 
 def test_gazebo_like_domain_differs_from_training_in_the_compiled_models():

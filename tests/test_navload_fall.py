@@ -1,6 +1,6 @@
 """NavLoad falls over the shipped controller (pretrained:go1_trot): a robot written into a fallen state ends its
 planner episode as terminated with info["fell"], gets no reward and no success, restarts, and leaves the other
-envs of the batch alone."""
+envs of the batch alone. And a training episode with end_at_rest ends as an evaluation attempt does."""
 
 from __future__ import annotations
 
@@ -175,3 +175,26 @@ def test_a_fall_counts_as_no_success_in_the_protocol(factory, monkeypatch):
     assert len(TippedAtStart.seen) > 1  # attempt 1 ran on until its load was at rest
     assert result["success_rate"] == 0.5 and result["falls"] == 1
     assert result["avg_time_s"] == rows[1]["time_s"]  # the fallen attempt's time is not averaged in
+
+
+def test_end_at_rest_ends_training_episodes_as_attempts_end_and_pays_where_the_load_rests(factory):
+    from pydantic import ValidationError
+
+    from hilma.spec.reward import term
+    from hilma.spec.tasks.navload import NavLoadTask
+
+    near = Episode(robot_xy_yaw=(0.0, 0.0, 0.0), load_xy=(1.0, 0.0), goal_xy=(1.1, 0.0))  # in the disc, at rest
+    far = Episode(robot_xy_yaw=(0.0, 0.0, 0.0), load_xy=(1.0, 0.0), goal_xy=(1.0, 3.0))
+    task = NavLoadTask(end_at_rest=True, rewards={"rest_at_goal": term(2.0, sigma_m=0.2)})
+    env = factory(task=task, num_envs=2, episodes=[near, far, far])
+    for _ in range(8):  # 1 s at rest is about 3 planner steps of one swing (0.3 s)
+        _, reward, terminated, truncated, info = env.step(np.zeros((2, 17)))
+        if terminated.any():
+            break
+    assert list(terminated) == [True, False] and not truncated.any()
+    assert info["at_rest"][0] and info["entered"][0]
+    d = info["load_goal_dist"][0]
+    np.testing.assert_allclose(info["reward_terms"]["rest_at_goal"], [2.0 * np.exp(-(d / 0.2) ** 2), 0.0])
+    assert 0.05 < d < 0.15
+    with pytest.raises(ValidationError, match="set end_at_rest: true"):
+        NavLoadTask(rewards={"rest_at_goal": term(1.0, sigma_m=0.2)})

@@ -167,7 +167,7 @@ class NavLoadEnv:
         self.next_episode = 0
         # The evaluation protocol's attempts end (terminated) once the load, having entered the success disc, has
         # been at rest (speed < rest_speed_m_s for rest_s); training episodes run to their length.
-        self.end_at_rest, self.rest_speed, self.rest_s = end_at_rest, rest_speed_m_s, rest_s
+        self.end_at_rest, self.rest_speed, self.rest_s = end_at_rest or task.end_at_rest, rest_speed_m_s, rest_s
         self.success_radius = success_radius_m if success_radius_m is not None else task.success_radius_m
         if randomization is None:  # a fixed domain: evaluation, collection, or a target domain
             randomization = PLANNER_RANDOMIZATION
@@ -334,8 +334,9 @@ class NavLoadEnv:
         fell = run_swing_phase(self.ctrl, self.policy, pairs, cmd, self.max_ctrl_steps, self._after_ctrl_step)
         self.steps += 1
         dist = self.load_goal_dist()
+        ended_at_rest = ~fell & self.end_at_rest & self.attempt.entered & self.attempt.at_rest(self.rest_s)
         state = terms.NavLoadState(load_goal_dist=dist, prev_load_goal_dist=self.prev_dist,
-                                   robot_load_dist=self.robot_load_dist())
+                                   robot_load_dist=self.robot_load_dist(), ended_at_rest=ended_at_rest)
         reward = np.zeros(self.num_envs)
         parts = {}
         for name, term in self.task.rewards.items():
@@ -343,7 +344,7 @@ class NavLoadEnv:
             reward += parts[name]
         reward[fell] = 0.0  # the controller reset these envs mid-step: the distances jumped
         success = terms.success(dist, self.success_radius)
-        terminated = fell | (self.end_at_rest & self.attempt.entered & self.attempt.at_rest(self.rest_s))
+        terminated = fell | ended_at_rest
         truncated = ~terminated & ((self.steps >= self.max_planner_steps) | (success & self.task.end_on_success))
         self.prev_dist = dist.copy()  # _start() rewrites prev_dist of reset envs in place
         info = {"success": success, "fell": fell, "elapsed_s": self.elapsed_s.copy(), "reward_terms": parts,

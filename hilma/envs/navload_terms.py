@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -12,6 +12,8 @@ class NavLoadState:
     load_goal_dist: np.ndarray  # (N,) d_k: load centre to goal, metres
     prev_load_goal_dist: np.ndarray  # (N,) d_{k-1}
     robot_load_dist: np.ndarray  # (N,) robot base to load centre, planar
+    # (N,) bool: the episode ends this step with the load at rest after entering the success disc (end_at_rest)
+    ended_at_rest: np.ndarray | None = field(default=None, kw_only=True)
 
 
 def move_load(s: NavLoadState) -> np.ndarray:
@@ -30,7 +32,15 @@ def near_goal(s: NavLoadState, sigma_m: float) -> np.ndarray:
     return np.exp(-np.square(s.load_goal_dist / sigma_m))
 
 
-REWARD_TERMS = {f.__name__: f for f in (move_load, close_load, near_goal)}
+def rest_at_goal(s: NavLoadState, sigma_m: float) -> np.ndarray:
+    """exp(-(d_k / sigma)^2) once, at the step an episode ends with the load at rest (NavLoadTask.end_at_rest):
+    where the load is left counts, as it does for an evaluation attempt."""
+    if s.ended_at_rest is None:
+        return np.zeros_like(s.load_goal_dist)
+    return np.where(s.ended_at_rest, np.exp(-np.square(s.load_goal_dist / sigma_m)), 0.0)
+
+
+REWARD_TERMS = {f.__name__: f for f in (move_load, close_load, near_goal, rest_at_goal)}
 
 
 def success(load_goal_dist: np.ndarray, radius_m: float) -> np.ndarray:

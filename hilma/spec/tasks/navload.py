@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from hilma.spec.base import PositiveFloat, Range, added_field, rng
+from hilma.spec.base import FieldPathError, PositiveFloat, Range, added_field, rng
 from hilma.spec.reward import RewardTerm, term
 from hilma.spec.tasks.base import TaskWithTerms
 
@@ -38,6 +38,14 @@ class NavLoadTask(TaskWithTerms):
         "as an attempt on a real robot would). The end is a truncation: the task goes on past it, so learners "
         "bootstrap its value. False: episodes run to episode_length_s whatever the load does.",
     )
+    end_at_rest: bool = added_field(
+        False,
+        description="[choice] End training episodes as evaluation attempts end: terminated once the load, having "
+        "entered the success disc, has been at rest (below 0.02 m/s for 1 s). A planner that pauses beside the "
+        "load then loses the progress it would have made after the pause, so its return pays for pushing on to the "
+        "centre without stopping; where it leaves the load is paid by the `rest_at_goal` term. False: episodes run "
+        "to episode_length_s (the load may rest and be pushed again, which an attempt does not allow).",
+    )
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "move_load": term(10.0),  # d_{k-1} - d_k, metres per planner step
@@ -47,6 +55,13 @@ class NavLoadTask(TaskWithTerms):
             "close_load": term(0.5, sigma_per_m=1.0),
         }
     )
+
+    @model_validator(mode="after")
+    def _rest_at_goal_needs_an_end_at_rest(self):
+        if "rest_at_goal" in self.rewards and self.rewards["rest_at_goal"].weight != 0 and not self.end_at_rest:
+            raise FieldPathError(("rewards", "rest_at_goal"), "paid when an episode ends at rest: set end_at_rest: "
+                                 "true")
+        return self
 
     def observation_blocks(self) -> list[tuple[str, int]]:
         # Global frame, no history (Sec. V-A3): robot pose (x, y, sin yaw, cos yaw), load xy, goal xy.
