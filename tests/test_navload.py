@@ -134,6 +134,10 @@ def test_reward_terms():
     ends = terms.NavLoadState(load_goal_dist=np.array([0.0, 0.2, 0.0]), prev_load_goal_dist=np.zeros(3),
                               robot_load_dist=np.zeros(3), ended_at_rest=np.array([True, True, False]))
     np.testing.assert_allclose(terms.rest_at_goal(ends, sigma_m=0.2), [1.0, np.exp(-1.0), 0.0])
+    moved = terms.NavLoadState(load_goal_dist=np.zeros(2), prev_load_goal_dist=np.zeros(2),
+                               robot_load_dist=np.array([0.5, 1.0]), prev_robot_load_dist=np.array([1.0, 1.0]))
+    np.testing.assert_allclose(terms.approach_load(moved, sigma_per_m=1.0), [np.exp(-0.5) - np.exp(-1.0), 0.0])
+    assert terms.approach_load(s, sigma_per_m=1.0).tolist() == [0.0, 0.0]  # no previous distance: nothing
 
 
 def test_gazebo_like_domain_differs_from_training_in_the_compiled_models():

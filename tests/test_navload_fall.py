@@ -198,3 +198,36 @@ def test_end_at_rest_ends_training_episodes_as_attempts_end_and_pays_where_the_l
     assert 0.05 < d < 0.15
     with pytest.raises(ValidationError, match="set end_at_rest: true"):
         NavLoadTask(rewards={"rest_at_goal": term(1.0, sigma_m=0.2)})
+
+
+def test_an_end_at_rest_env_resumes_exactly_from_its_state(factory):
+    """The attempt measures that end an end_at_rest episode are part of the env's state, so a planner job resumed
+    from a checkpoint ends its episodes where the one run straight through does."""
+    from hilma.spec.reward import term
+    from hilma.spec.tasks.navload import NavLoadTask
+
+    # the robot 3 m behind the load: the load rests in the disc from the start and ends the episode after 1 s
+    near = Episode(robot_xy_yaw=(-2.0, 0.0, 0.0), load_xy=(1.0, 0.0), goal_xy=(1.1, 0.0))
+    task = NavLoadTask(end_at_rest=True, rewards={"rest_at_goal": term(2.0, sigma_m=0.2),
+                                                 "approach_load": term(1.0, sigma_per_m=1.0)})
+    actions = np.random.default_rng(0).uniform(-1, 1, (8, 2, 17))
+
+    def run(env, steps):
+        out = []
+        for a in steps:
+            _, reward, terminated, _, info = env.step(a)
+            out.append((reward.copy(), terminated.copy(), info["final_dist"].copy()))
+        return out
+
+    straight = factory(task=task, num_envs=2, episodes=[near])
+    run(straight, actions[:2])
+    saved = straight.state_dict()
+    tail = run(straight, actions[2:])
+    resumed = factory(task=task, num_envs=2, episodes=[near])  # at its start: no time at rest yet
+    resumed.load_state_dict(saved)
+    again = run(resumed, actions[2:])
+    assert any(t.any() for _, t, _ in tail)  # some episode ended at rest in the part compared
+    for (r1, t1, d1), (r2, t2, d2) in zip(tail, again):
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(t1, t2)
+        np.testing.assert_array_equal(d1, d2)

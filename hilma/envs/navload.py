@@ -96,6 +96,8 @@ class AttemptMeasures:
     rest, and whether and when it entered the success disc. Both NavLoad protocol envs (planner, baseline) keep
     theirs here."""
 
+    STATE = ("final_dist", "path_len", "rest_time", "entered", "entry_time", "last_xy")  # what a checkpoint keeps
+
     def __init__(self, num_envs: int, success_radius_m: float, rest_speed_m_s: float, dt_s: float):
         n = num_envs
         self.success_radius, self.rest_speed, self.dt = success_radius_m, rest_speed_m_s, dt_s
@@ -197,6 +199,7 @@ class NavLoadEnv:
         self.steps = np.zeros(n, dtype=np.int64)
         self.elapsed_s = np.zeros(n)
         self.prev_dist = np.zeros(n)
+        self.prev_robot_load_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
         self.attempt = AttemptMeasures(n, self.success_radius, self.rest_speed, self.dt_ctrl)
         self.recorder: AttemptRecorder | None = None  # set by an evaluation that makes a video
@@ -246,6 +249,7 @@ class NavLoadEnv:
         self.steps[ids] = 0
         self.elapsed_s[ids] = 0.0
         self.prev_dist[ids] = self.load_goal_dist()[ids]
+        self.prev_robot_load_dist[ids] = self.robot_load_dist()[ids]
         self.attempt.start(ids, self.load_xy(), self.prev_dist)
 
     def load_speed(self) -> np.ndarray:
@@ -255,11 +259,16 @@ class NavLoadEnv:
     # ------------------------------------------------------------------ checkpoints
 
     STATE_ARRAYS = ("goal", "steps", "elapsed_s", "prev_dist", "episode_ids")
+    # Kept since end_at_rest (episodes that end on the attempt's measures): a checkpoint from before lacks them and
+    # resumes with the distances recomputed and the attempts' measures restarted.
+    LATER_ARRAYS = ("prev_robot_load_dist",)
 
     def state_dict(self) -> dict:
         """This env's own state (goals, step counts, times, distances, episode ids, the next fixed episode, the
         rng of its starts and noise) and its controller env's (ControllerEnv.state_dict), as tensors."""
-        return {"num_envs": self.num_envs, "arrays": {k: array_state(getattr(self, k)) for k in self.STATE_ARRAYS},
+        return {"num_envs": self.num_envs,
+                "arrays": {k: array_state(getattr(self, k)) for k in self.STATE_ARRAYS + self.LATER_ARRAYS},
+                "attempt": {k: array_state(getattr(self.attempt, k)) for k in AttemptMeasures.STATE},
                 "next_episode": self.next_episode, "rng": rng_state(self.rng), "controller": self.ctrl.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
@@ -267,14 +276,22 @@ class NavLoadEnv:
         if int(state["num_envs"]) != self.num_envs:
             raise ValueError(f"a NavLoad env state of {int(state['num_envs'])} envs does not fit this env of "
                              f"{self.num_envs} envs")
-        arrays = {k: state_array(state["arrays"][k]) for k in self.STATE_ARRAYS}
+        arrays = {k: state_array(state["arrays"][k]) for k in self.STATE_ARRAYS + self.LATER_ARRAYS
+                  if k in state["arrays"]}
+        attempt = {k: state_array(v) for k, v in (state.get("attempt") or {}).items() if k in AttemptMeasures.STATE}
         next_episode, rng = int(state["next_episode"]), state["rng"]
-        for k, v in arrays.items():
-            if v.shape != getattr(self, k).shape:
-                raise ValueError(f"NavLoad env state {k!r}: shape {v.shape}, this env has {getattr(self, k).shape}")
+        for owner, items in ((self, arrays), (self.attempt, attempt)):
+            for k, v in items.items():
+                if v.shape != getattr(owner, k).shape:
+                    raise ValueError(f"NavLoad env state {k!r}: shape {v.shape}, this env has "
+                                     f"{getattr(owner, k).shape}")
         self.ctrl.load_state_dict(state["controller"])
         for k, v in arrays.items():
             setattr(self, k, v)
+        for k, v in attempt.items():
+            setattr(self.attempt, k, v)
+        if "prev_robot_load_dist" not in arrays:
+            self.prev_robot_load_dist = self.robot_load_dist()
         self.next_episode = next_episode
         set_rng_state(self.rng, rng)
 
@@ -335,8 +352,10 @@ class NavLoadEnv:
         self.steps += 1
         dist = self.load_goal_dist()
         ended_at_rest = ~fell & self.end_at_rest & self.attempt.entered & self.attempt.at_rest(self.rest_s)
+        robot_load = self.robot_load_dist()
         state = terms.NavLoadState(load_goal_dist=dist, prev_load_goal_dist=self.prev_dist,
-                                   robot_load_dist=self.robot_load_dist(), ended_at_rest=ended_at_rest)
+                                   robot_load_dist=robot_load, prev_robot_load_dist=self.prev_robot_load_dist,
+                                   ended_at_rest=ended_at_rest)
         reward = np.zeros(self.num_envs)
         parts = {}
         for name, term in self.task.rewards.items():
@@ -347,6 +366,7 @@ class NavLoadEnv:
         terminated = fell | ended_at_rest
         truncated = ~terminated & ((self.steps >= self.max_planner_steps) | (success & self.task.end_on_success))
         self.prev_dist = dist.copy()  # _start() rewrites prev_dist of reset envs in place
+        self.prev_robot_load_dist = robot_load.copy()
         info = {"success": success, "fell": fell, "elapsed_s": self.elapsed_s.copy(), "reward_terms": parts,
                 "load_goal_dist": dist, **self.attempt.info(self.rest_s)}
         done = terminated | truncated

@@ -12,6 +12,7 @@ class NavLoadState:
     load_goal_dist: np.ndarray  # (N,) d_k: load centre to goal, metres
     prev_load_goal_dist: np.ndarray  # (N,) d_{k-1}
     robot_load_dist: np.ndarray  # (N,) robot base to load centre, planar
+    prev_robot_load_dist: np.ndarray | None = field(default=None, kw_only=True)  # (N,) the same a step before
     # (N,) bool: the episode ends this step with the load at rest after entering the success disc (end_at_rest)
     ended_at_rest: np.ndarray | None = field(default=None, kw_only=True)
 
@@ -24,6 +25,14 @@ def move_load(s: NavLoadState) -> np.ndarray:
 def close_load(s: NavLoadState, sigma_per_m: float) -> np.ndarray:
     """r_close = exp(-sigma_load * d_load): stay near the load."""
     return np.exp(-sigma_per_m * s.robot_load_dist)
+
+
+def approach_load(s: NavLoadState, sigma_per_m: float) -> np.ndarray:
+    """exp(-sigma d_load,k) - exp(-sigma d_load,k-1): close_load as a potential difference (Ng et al. 1999), the
+    same pull toward the load with no reward for staying, so ending an episode (end_at_rest) forgoes nothing."""
+    if s.prev_robot_load_dist is None:
+        return np.zeros_like(s.robot_load_dist)
+    return np.exp(-sigma_per_m * s.robot_load_dist) - np.exp(-sigma_per_m * s.prev_robot_load_dist)
 
 
 def near_goal(s: NavLoadState, sigma_m: float) -> np.ndarray:
@@ -40,7 +49,7 @@ def rest_at_goal(s: NavLoadState, sigma_m: float) -> np.ndarray:
     return np.where(s.ended_at_rest, np.exp(-np.square(s.load_goal_dist / sigma_m)), 0.0)
 
 
-REWARD_TERMS = {f.__name__: f for f in (move_load, close_load, near_goal, rest_at_goal)}
+REWARD_TERMS = {f.__name__: f for f in (move_load, close_load, approach_load, near_goal, rest_at_goal)}
 
 
 def success(load_goal_dist: np.ndarray, radius_m: float) -> np.ndarray:
