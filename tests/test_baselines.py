@@ -461,6 +461,8 @@ def test_table1_smoke_run(tmp_path):
     t0 = time.time()
     out = hilma("run", SPECS / "table1.yaml", "--smoke", "--artifacts", art, timeout=1200)
     assert out.returncode == 0, out.stderr[-3000:]
+    for name in ("reward_shaping", "amp", "motion_tracking"):  # each job's checkpoint line reaches the console
+        assert f"[{name}] it 2/2  " in out.stdout, out.stdout[-3000:]
     graph = json.loads((art / "experiments" / "table1" / "graph.json").read_text())
     jobs = {j["name"]: j["hash"] for j in graph["jobs"]}
     table = (art / "jobs" / jobs["table1"] / "table.csv").read_text().splitlines()

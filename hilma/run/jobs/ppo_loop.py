@@ -6,6 +6,7 @@ Dribble planner)."""
 from __future__ import annotations
 
 import contextlib
+import sys
 import time
 from pathlib import Path
 from typing import Callable
@@ -100,6 +101,7 @@ def learn_to_budget(ctx: JobContext, runner: HilmaOnPolicyRunner, total: int, sa
     """Train from the runner's current iteration to `total`; returns what stopped it ("iterations" or
     "max_wall_s"). `stats_line(last metrics, iterations done)` is the job's own figures for its log line."""
     clock = {"t": time.time(), "it": runner.current_learning_iteration}
+    job_out = sys.stdout  # rsl-rl's console output goes to rsl_rl.log below; the job's own lines go to both
 
     def on_checkpoint(done: int) -> None:  # every save_interval iterations (rsl-rl's own cadence) and at the end
         now = time.time()
@@ -108,8 +110,11 @@ def learn_to_budget(ctx: JobContext, runner: HilmaOnPolicyRunner, total: int, sa
         last = runner.logger.writer.last if runner.logger.writer is not None else {}
         rate = max(done - clock["it"], 0) * samples_per_it / max(now - clock["t"], 1e-9)
         clock.update(t=now, it=done)
-        ctx.log(f"it {done}/{total}  {stats_line(last, done)}  "
+        line = (f"it {done}/{total}  {stats_line(last, done)}  "
                 f"{rate:,.0f} samples/s  ETA {(total - done) * samples_per_it / max(rate, 1e-9) / 60:.1f} min")
+        ctx.log(line)  # into rsl_rl.log, beside rsl-rl's iteration it follows
+        with contextlib.redirect_stdout(job_out):
+            ctx.log(line)  # and where `hilma run` shows it
         if max_wall_s and progress["wall_s"] >= max_wall_s and done < total:
             raise StopTraining
 
