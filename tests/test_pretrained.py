@@ -15,7 +15,8 @@ from hilma.spec.catalog import load_experiment
 PRETRAINED = ROOT / "artifacts" / "pretrained"
 SHIPPED = {"go1_trot": ("controller/go1_trot.yaml", "controller"),
            "navload_base": ("navload_rlpd.yaml", "base_planner"),
-           "navload_rlpd": ("navload_rlpd.yaml", "rlpd_planner")}
+           "navload_rlpd": ("navload_rlpd.yaml", "rlpd_planner"),
+           "dribble": ("dribble.yaml", "dribble_planner")}
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))
