@@ -459,6 +459,23 @@ def _max_step(db: Path, key: str) -> int:
     return -1 if row[0] is None else int(row[0])
 
 
+def kill_hilma_run(proc: subprocess.Popen, job_dir: Path) -> tuple[int, str]:
+    """SIGKILL a `hilma run` (started with start_new_session): its process group (driver, Ray), and the Ray worker
+    running the job (Ray starts workers in a group of their own: it would go on training until it notices that Ray
+    is gone); waits for the worker to be gone. Returns (the worker's pid or -1, the run's output)."""
+    os.killpg(proc.pid, signal.SIGKILL)
+    attempts = job_dir / "attempts.log"
+    worker = int(attempts.read_text().split("pid=")[1].split()[0]) if attempts.exists() else -1
+    with contextlib.suppress(ProcessLookupError):
+        if worker > 0:
+            os.kill(worker, signal.SIGKILL)
+    output = proc.communicate()[0]
+    if worker > 0:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            psutil.Process(worker).wait(timeout=30)
+    return worker, output
+
+
 def _latest_checkpoint_step(ckpt_dir: Path) -> int:
     steps = [int(p.stem.split("_")[1]) for p in ckpt_dir.glob("model_*.pt")] if ckpt_dir.is_dir() else []
     return max(steps, default=-1)
@@ -481,18 +498,8 @@ def test_kill_9_mid_training_then_the_same_command_continues_one_mlflow_run(tmp_
                 break
             time.sleep(0.05)
     finally:
-        # the whole `hilma run`: its process group (driver, Ray), and the Ray worker running the job (Ray starts
-        # workers in a group of their own: it would go on training until it notices that Ray is gone)
-        os.killpg(proc.pid, signal.SIGKILL)
-        attempts = job_dir / "attempts.log"
-        worker = int(attempts.read_text().split("pid=")[1].split()[0]) if attempts.exists() else -1
-        with contextlib.suppress(ProcessLookupError):
-            if worker > 0:
-                os.kill(worker, signal.SIGKILL)
-        killed_output = proc.communicate()[0]
+        worker, killed_output = kill_hilma_run(proc, job_dir)
     assert worker > 0, killed_output[-3000:]
-    with contextlib.suppress(psutil.NoSuchProcess):
-        psutil.Process(worker).wait(timeout=30)
     assert not (job_dir / "result.json").exists(), killed_output[-3000:]
     ck = _latest_checkpoint_step(job_dir / "checkpoints")
     logged = _max_step(db, "Loss/value")

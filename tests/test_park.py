@@ -5,15 +5,11 @@ removed (a new machine), and `hilma run` of the same spec resumes from the parke
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 import shutil
-import signal
 import time
 from pathlib import Path
 
-import psutil
 import pytest
 import torch
 from mlflow.tracking import MlflowClient
@@ -26,7 +22,8 @@ from hilma.spec.catalog import load_experiment
 from hilma.store import ArtifactStore
 from hilma.storage import atomic_torch_save
 from hilma.tracking import Run, default_tracking_uri
-from test_lease import EVERY_ITERATION, KILL_DRILL, _clean, _hilma_popen, _latest_checkpoint_step, _max_step
+from test_lease import (EVERY_ITERATION, KILL_DRILL, _clean, _hilma_popen, _latest_checkpoint_step, _max_step,
+                        kill_hilma_run)
 
 
 @pytest.fixture
@@ -117,15 +114,7 @@ def test_a_parked_job_resumes_on_a_new_machine_into_one_mlflow_run(tmp_path, par
         while time.time() < deadline and proc.poll() is None and _latest_checkpoint_step(job_dir / "checkpoints") < 5:
             time.sleep(0.05)
     finally:
-        os.killpg(proc.pid, signal.SIGKILL)
-        attempts = job_dir / "attempts.log"
-        worker = int(attempts.read_text().split("pid=")[1].split()[0]) if attempts.exists() else -1
-        with contextlib.suppress(ProcessLookupError):
-            if worker > 0:
-                os.kill(worker, signal.SIGKILL)
-        killed_output = proc.communicate()[0]
-    with contextlib.suppress(psutil.NoSuchProcess):
-        psutil.Process(worker).wait(timeout=30)
+        _, killed_output = kill_hilma_run(proc, job_dir)
     assert not (job_dir / "result.json").exists(), killed_output[-3000:]
     ck = _latest_checkpoint_step(job_dir / "checkpoints")
     assert 5 <= ck < 29 and _max_step(db, "Loss/value") >= ck
