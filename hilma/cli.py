@@ -181,8 +181,10 @@ def run(spec: Path, overrides: Optional[list[str]] = SetOpt, sweeps: Optional[li
                             only=tuple(only or ()),
                             spec_where=locator(spec, overrides or []),
                             runner_where=locator(runner_path(runner), default=f"runner {profile.name}"))
-    except KeyboardInterrupt:
-        raise typer.Exit(130)
+    except KeyboardInterrupt:  # Ctrl-C, SIGTERM or SIGHUP: 128 + the signal, as a shell says
+        from hilma.run.scheduler import stop_signal
+
+        raise typer.Exit(128 + stop_signal())
     for name, res in results.items():
         if res.summary:
             typer.echo(f"{name}: {res.summary}")

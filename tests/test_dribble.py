@@ -220,7 +220,10 @@ def test_reward_terms_on_hand_built_states():
     np.testing.assert_allclose(dt.close_ball(s, sigma_per_m=2.0), np.exp([0.0, -1.0, -2.0]))
     slow = _state(ball_vel_xy=np.array([[0.0, 0.0], [0.3, 0.4], [1.0, 0.0]]))
     np.testing.assert_allclose(dt.ball_speed(slow, sigma_m2_s2=0.5), np.exp([-0.5, 0.0, -0.5]))
-    assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards)
+    # the velocity vector's error: 0 along the command, |(0.5, 0) - (0, 0.5)|^2 = 0.5 at 90 deg, 1.0 against
+    np.testing.assert_allclose(dt.ball_velocity(s, sigma_m2_s2=0.25), np.exp([0.0, -2.0, -4.0]))
+    np.testing.assert_allclose(dt.ball_velocity(slow, sigma_m2_s2=0.25), np.exp([-1.0, -0.8, -1.0]))
+    assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards) | {"ball_velocity"}
 
 
 def test_reward_term_typo_is_a_spec_error(write):

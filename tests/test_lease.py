@@ -534,3 +534,36 @@ def test_kill_9_mid_training_then_the_same_command_continues_one_mlflow_run(tmp_
     parents = [r for r in c.search_runs(exps) if r.data.tags.get("hilma.job_kind") == "experiment"]
     assert sorted(r.info.status for r in parents) == ["FINISHED", "KILLED"]
     assert runs[0].data.tags["mlflow.parentRunId"] == [r for r in parents if r.info.status == "FINISHED"][0].info.run_id
+
+
+@pytest.mark.slow  # run by .ci/run after the default tests
+def test_sigterm_stops_a_run_in_one_line_and_the_next_run_resumes(tmp_path):
+    """`kill PID` (SIGTERM) to a `hilma run`: the interrupted-run line, the experiment's MLflow run KILLED, exit 143,
+    no traceback (Ray's own handler made it a sys.exit with Ray's shutdown errors); the job resumes after."""
+    spec = SPECS / "controller" / "go1_trot.yaml"
+    art = tmp_path / "art"
+    exp, suites = load_experiment(spec, [a for a in KILL_DRILL if a != "--set"])
+    job_dir = art / "jobs" / compile_experiment(exp, suites).job("controller").hash
+    proc = _hilma_popen("run", spec, *KILL_DRILL, "--artifacts", art, start_new_session=True)
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline and proc.poll() is None and _latest_checkpoint_step(job_dir / "checkpoints") < 0:
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGTERM)  # the driver only, as `kill PID` does
+        out = proc.communicate(timeout=120)[0]
+    finally:
+        if proc.poll() is None:
+            kill_hilma_run(proc, job_dir)
+    assert proc.returncode == 128 + signal.SIGTERM, out[-3000:]
+    lines = _clean(out)
+    assert "[run] interrupted: completed jobs and checkpoints are kept; run again to resume" in lines, out[-3000:]
+    assert "Traceback" not in out, out[-3000:]
+    c = MlflowClient(default_tracking_uri(art))
+    parents = [r for r in c.search_runs([e.experiment_id for e in c.search_experiments()])
+               if r.data.tags.get("hilma.job_kind") == "experiment"]
+    assert [r.info.status for r in parents] == ["KILLED"]
+    ck = _latest_checkpoint_step(job_dir / "checkpoints")
+    again = _hilma_popen("run", spec, *KILL_DRILL, "--artifacts", art)
+    out = again.communicate(timeout=500)[0]
+    assert again.returncode == 0, out[-3000:]
+    assert f"[controller] resuming from model_{ck}.pt at iteration {ck + 1}" in _clean(out), out[-3000:]

@@ -38,6 +38,14 @@ def ball_speed(s: DribbleState, sigma_m2_s2: float) -> np.ndarray:
     return np.exp(-np.square(s.command_speed - np.linalg.norm(s.ball_vel_xy, axis=1)) / sigma_m2_s2)
 
 
+def ball_velocity(s: DribbleState, sigma_m2_s2: float) -> np.ndarray:
+    """exp(-|v_cmd - v_ball|^2 / sigma): DribbleBot's ball_vel, the velocity vector's error, so that a direction
+    miss costs in proportion to the commanded speed (ball_angle's 1 - (err/pi)^2 is nearly flat near 0: a 30 deg
+    miss costs it 3%)."""
+    cmd = s.command_speed[:, None] * np.stack([np.cos(s.command_angle), np.sin(s.command_angle)], axis=1)
+    return np.exp(-np.sum(np.square(cmd - s.ball_vel_xy), axis=1) / sigma_m2_s2)
+
+
 def ball_angle(s: DribbleState) -> np.ndarray:
     """1 - (wrap(theta_cmd - angle(v_ball)) / pi)^2: DribbleBot's ball_vel_angle (1 along the command, 0 against)."""
     return 1.0 - np.square(direction_error(s.ball_vel_xy, s.command_angle) / np.pi)
@@ -48,4 +56,4 @@ def close_ball(s: DribbleState, sigma_per_m: float) -> np.ndarray:
     return np.exp(-sigma_per_m * s.robot_ball_dist)
 
 
-REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_angle, close_ball)}
+REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_velocity, ball_angle, close_ball)}

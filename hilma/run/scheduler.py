@@ -255,6 +255,36 @@ def _init_ray(runner: RunnerSpec) -> None:
             ray.init(address="local", num_cpus=runner.num_cpus, include_dashboard=False, log_to_driver=True,
                      object_store_memory=runner.object_store_memory_mb * 1024 * 1024)
         print(f"[run] Ray started in {time.time() - t0:.1f} s", flush=True)
+    _stop_on_sigterm()
+
+
+_STOP_SIGNAL = [2]  # the signal that interrupted this process's run (SIGINT unless _stop_on_sigterm's saw another)
+
+
+def stop_signal() -> int:
+    """The signal that interrupted `hilma run` (its exit code is 128 + it, as a shell's)."""
+    return _STOP_SIGNAL[0]
+
+
+def _stop_on_sigterm() -> None:
+    """SIGTERM (or SIGHUP) to `hilma run` stops it as Ctrl-C does: the experiment's run marked KILLED, one line,
+    completed jobs and checkpoints kept. Ray's driver turns SIGTERM into sys.exit, which skipped that path and
+    printed Ray's shutdown errors: replace its handler (after ray.init, which installs it). A signal the parent
+    ignores (SIGHUP under nohup) stays ignored. The interrupt Ray's wait raises is its own (the signal number is
+    kept aside)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def on_signal(signum, _frame):
+        _STOP_SIGNAL[0] = signum
+        raise KeyboardInterrupt
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, on_signal)
 
 
 def _machine_cpus() -> int:
