@@ -148,6 +148,8 @@ def test_task_weights_per_second_as_the_planner():
     assert bt.task_weight_scale("move_load", 0.02, 0.25) == 1.0  # telescopes: same sum at any rate
     assert bt.task_weight_scale("close_load", 0.02, 0.25) == pytest.approx(0.08)
     assert bt.task_weight_scale("near_goal", 0.02, 0.25) == pytest.approx(0.08)
+    assert bt.task_weight_scale("approach_load", 0.02, 0.25) == 1.0  # a potential difference telescopes
+    assert bt.task_weight_scale("rest_at_goal", 0.02, 0.25) == 1.0  # paid once an episode
 
 
 def test_default_reward_sets_and_spec_checks():
@@ -367,6 +369,81 @@ def test_env_reward_is_the_weighted_terms():
         assert robot_load.min() > 0.5  # NavLoad's starts: the robot 1 m behind the load
     finally:
         env.close()
+
+
+NO_LOCO = RewardShapingSpec(rewards={k: {"weight": 0.0} for k in RewardShapingSpec().rewards})
+
+
+def test_env_pays_approach_load_unscaled_from_the_last_step():
+    task = NavLoadTask(rewards={"move_load": {"weight": 0.0}, "close_load": {"weight": 0.0},
+                                "approach_load": {"weight": 5.0, "params": {"sigma_per_m": 1.0}}})
+    env = make_baseline_env(baseline_spec(NO_LOCO, task=task), num_envs=3)
+    try:
+        for _ in range(3):
+            before = env.robot_load_dist()
+            _, reward, done, _ = env.step(torch.full((3, 12), 0.3))
+            assert not done.any()
+            np.testing.assert_allclose(reward.numpy(), 5.0 * (np.exp(-env.robot_load_dist()) - np.exp(-before)),
+                                       rtol=1e-5, atol=1e-7)
+        assert np.abs(reward.numpy()).max() > 0  # the robots moved
+    finally:
+        env.close()
+
+
+def test_training_env_ends_at_rest_in_the_disc_and_pays_rest_at_goal():
+    """end_at_rest in training, as NavLoadEnv's: the load starts on the goal of env 0, so once it has rested 1 s
+    that episode ends (terminated, not a timeout) and rest_at_goal pays there once; env 1's goal is far."""
+    task = NavLoadTask(end_at_rest=True, rewards={"move_load": {"weight": 0.0}, "close_load": {"weight": 0.0},
+                                                  "rest_at_goal": {"weight": 10.0, "params": {"sigma_m": 0.2}}})
+    eps = [Episode((0.0, 0.0, 0.0), (1.0, 0.0), (1.0, 0.0)), Episode((0.0, 0.0, 0.0), (1.0, 0.0), (3.0, 0.0))]
+    env = make_baseline_env(baseline_spec(NO_LOCO, task=task), num_envs=2, episodes=eps)
+    try:
+        rewards, ends = [], []
+        for k in range(75):
+            _, reward, done, extras = env.step(torch.zeros((2, 12)))
+            rewards.append(reward.numpy().copy())
+            if done.any():
+                ends.append((k, done.numpy().copy(), extras["time_outs"].numpy().copy(), extras["log"]))
+        rewards = np.array(rewards)
+        assert len(ends) == 1, ends
+        k, done, time_outs, log = ends[0]
+        assert done.tolist() == [1, 0] and not time_outs.any()
+        assert 1.0 <= (k + 1) * env.dt < 1.1  # at rest for REST_S from the first step
+        assert rewards[k, 0] == pytest.approx(10.0, abs=0.2) and np.count_nonzero(rewards[:, 0]) == 1
+        assert np.all(rewards[:, 1] == 0)
+        assert float(log["Episode_Termination/at_rest_in_disc"]) == 1.0
+    finally:
+        env.close()
+
+
+def test_baseline_env_state_resumes_exactly():
+    """A checkpointed baseline env goes on as the original: goals, distances, contact memory, reward sums, the
+    attempts and the episode starts' stream come back (an env of another seed, restored, steps identically)."""
+    task = NavLoadTask(end_at_rest=True, episode_length_s=1.0,  # 50 steps: episodes end after the restore
+                       rewards={"rest_at_goal": {"weight": 10.0, "params": {"sigma_m": 0.2}},
+                                "approach_load": {"weight": 5.0, "params": {"sigma_per_m": 1.0}}})
+    rng = np.random.default_rng(0)
+    a = make_baseline_env(baseline_spec(RewardShapingSpec(), task=task), num_envs=4)
+    b = make_baseline_env(baseline_spec(RewardShapingSpec(), task=task, seed=5), num_envs=4)
+    try:
+        assert not np.array_equal(a.goal, b.goal)
+        for _ in range(30):
+            a.step(torch.as_tensor(rng.normal(size=(4, 12)), dtype=torch.float32))
+        b.load_state_dict(a.state_dict())
+        ends = 0
+        for _ in range(40):
+            act = torch.as_tensor(rng.normal(size=(4, 12)), dtype=torch.float32)
+            oa, ra, da, ea = a.step(act)
+            ob, rb, db, eb = b.step(act)
+            for key in ("policy", "privileged"):
+                assert torch.equal(oa[key], ob[key])
+            assert torch.equal(ra, rb) and torch.equal(da, db)
+            assert {k: float(v) for k, v in ea["log"].items()} == {k: float(v) for k, v in eb["log"].items()}
+            ends += int(da.sum())
+        assert ends > 0  # episodes ended and the next starts came from the same stream
+        np.testing.assert_array_equal(a.goal, b.goal)
+    finally:
+        a.close(), b.close()
 
 
 def test_leg_contact_sensors_see_a_leg_on_the_floor():

@@ -22,7 +22,8 @@ from hilma.compile import spaces
 from hilma.envs import baseline_terms as bterms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig, columns
 from hilma.envs.frames import rotate_yaw, wrap_angle
-from hilma.envs.navload import LOAD, AttemptMeasures, Episode, NavLoadDomain, NavLoadEnv, place_episode
+from hilma.envs.navload import (LOAD, REST_S, REST_SPEED_M_S, AttemptMeasures, Episode, NavLoadDomain, NavLoadEnv,
+                                place_episode)
 from hilma.envs.recording import AttemptRecorder
 from hilma.gait.bezier import pair_params_to_legs
 from hilma.gait.kinematics import foot_positions_base
@@ -33,6 +34,7 @@ from hilma.spec.job import JobSpec
 from hilma.spec.randomization import RandomizationSpec
 from hilma.spec.tasks.locomotion import LocomotionTask
 from hilma.spec.tasks.navload import NavLoadTask
+from hilma.storage import array_state, rng_state, set_rng_state, state_array
 
 
 class _Episodes:
@@ -56,9 +58,13 @@ class BaselineNavLoadEnv(ControllerEnv):
     """N Go1s, each with a load and a goal; one policy step = one controller step (sim.policy_dt_s)."""
 
     def __init__(self, *, spec: JobSpec, domain: NavLoadDomain, num_envs: int, randomization: RandomizationSpec,
-                 episodes: list[Episode] | None = None, episode_length_s: float | None = None):
+                 episodes: list[Episode] | None = None, episode_length_s: float | None = None,
+                 end_at_rest: bool | None = None):
+        """end_at_rest: episodes end (terminated) once the load, having entered the success disc, has been at rest,
+        as NavLoadEnv's; None = the task's (NavLoadTask.end_at_rest). BaselineProtocolEnv ends its attempts itself."""
         stage = spec.stage
         self.task: NavLoadTask = stage.task
+        self.end_at_rest = self.task.end_at_rest if end_at_rest is None else end_at_rest
         self.alg = stage.algorithm
         self.domain = domain
         self.reference = isinstance(self.alg, MotionTrackingSpec)  # observes (and tracks) the CPG reference
@@ -97,6 +103,8 @@ class BaselineNavLoadEnv(ControllerEnv):
         self._sums = np.zeros((len(names), n))
         self.episode_sums = dict(zip(names, self._sums))
         self.prev_dist = np.zeros(n)
+        self.prev_robot_load_dist = np.zeros(n)
+        self.attempt = AttemptMeasures(n, self.task.success_radius_m, REST_SPEED_M_S, self.dt)
         self.last_dq = np.zeros((n, self.nj))
         self.air_time = np.zeros((n, 4))
         self.last_contacts = np.zeros((n, 4), dtype=bool)
@@ -137,6 +145,8 @@ class BaselineNavLoadEnv(ControllerEnv):
         super()._reset(ids)
         if self._ready and len(ids):
             self.prev_dist[ids] = self.load_goal_dist()[ids]
+            self.prev_robot_load_dist[ids] = self.robot_load_dist()[ids]
+            self.attempt.start(ids, self.load_xy(), self.prev_dist)
             self.last_dq[ids] = self.dq[ids]
             self.air_time[ids] = 0.0
             self.last_contacts[ids] = False
@@ -154,6 +164,9 @@ class BaselineNavLoadEnv(ControllerEnv):
 
     def load_goal_dist(self) -> np.ndarray:
         return np.linalg.norm(self.load_xy() - self.goal, axis=1)
+
+    def robot_load_dist(self) -> np.ndarray:
+        return np.linalg.norm(self.load_xy() - self.base_xy, axis=1)
 
     def _observed_load(self) -> np.ndarray:
         """The domain's UWB-like load position (noisier near the robot), as NavLoadEnv observes it."""
@@ -216,8 +229,8 @@ class BaselineNavLoadEnv(ControllerEnv):
             ang_vel_body=self.ang_vel, lin_vel_yaw=self.lin_vel_yaw, base_height=self.base_z,
             command=self.command, yaw_error=wrap_angle(self.desired_yaw - self.rpy[:, 2]), action=a,
             last_action=self.last_action, torque=torque, trunk_contact=self.trunk_contact,
-            load_goal_dist=dist, prev_load_goal_dist=self.prev_dist,
-            robot_load_dist=np.linalg.norm(self.load_xy() - self.base_xy, axis=1),
+            load_goal_dist=dist, prev_load_goal_dist=self.prev_dist, robot_load_dist=self.robot_load_dist(),
+            prev_robot_load_dist=self.prev_robot_load_dist,
             joint_pos=self.q, joint_vel=self.dq, joint_acc=(self.dq - self.last_dq) / self.dt,
             default_joint_pos=self.default_q, joint_range=self.joint_range,
             projected_gravity=bterms.projected_gravity(self.rpy), feet_first_contact=first,
@@ -236,7 +249,14 @@ class BaselineNavLoadEnv(ControllerEnv):
         self._update_targets_fp()
         self.desired_yaw = wrap_angle(self.desired_yaw + self.command[:, 2] * self.dt)
         dist = self.load_goal_dist()
+        self.attempt.track(np.ones(self.num_envs, dtype=bool), self.load_xy(), self.goal, self.load_speed(),
+                           self._episode_length * self.dt)
         state = self._state(a, dist)
+        terminated, term_counts = self._terminations(state)
+        if self.end_at_rest:  # before the task terms: rest_at_goal pays at this end
+            state.ended_at_rest = ~terminated & self.attempt.entered & self.attempt.at_rest(REST_S)
+            term_counts["at_rest_in_disc"] = float(state.ended_at_rest.sum())
+            terminated = terminated | state.ended_at_rest
 
         n = self.num_envs
         rows = self._sums  # (terms, N): this step's weighted terms are added below
@@ -252,13 +272,13 @@ class BaselineNavLoadEnv(ControllerEnv):
             step_rows[k] = w * fn(state, **params)
             k += 1
         reward = loco + step_rows[len(self._terms):].sum(axis=0)
-        terminated, term_counts = self._terminations(state)
         bad = self._guard_nonfinite(reward, bad)
         step_rows[:, bad] = 0.0
         rows += step_rows
         done, time_out = self._end_step(terminated, bad, a)
         amp_next = self.amp_state() if self.amp else None
         self.prev_dist = dist
+        self.prev_robot_load_dist = state.robot_load_dist
         self.last_dq = self.dq.copy()
 
         ids = np.nonzero(done)[0]
@@ -281,6 +301,51 @@ class BaselineNavLoadEnv(ControllerEnv):
                                   torch.from_numpy(amp_next.astype(np.float32)))
         return (self._observations(), torch.from_numpy(reward.astype(np.float32)),
                 torch.from_numpy(done.astype(np.int64)), self.extras)
+
+    # ------------------------------------------------------------------ checkpoints
+
+    # The baseline's own arrays that decide its future, beside ControllerEnv's. `_sums` is restored in place
+    # (episode_sums holds views of its rows).
+    NAVLOAD_ARRAYS = ("goal", "episode_ids", "prev_dist", "prev_robot_load_dist", "last_dq", "air_time",
+                      "last_contacts")
+
+    def state_dict(self) -> dict:
+        """ControllerEnv.state_dict() and the baseline's own state: goals, distances, legged_gym's contact and
+        air-time memory, the reward sums, the last AMP state, the attempts' measures and the episode starts'
+        stream."""
+        state = super().state_dict()
+        state["navload"] = {
+            "arrays": {k: array_state(getattr(self, k)) for k in self.NAVLOAD_ARRAYS + ("_sums",)},
+            "attempt": {k: array_state(getattr(self.attempt, k)) for k in AttemptMeasures.STATE},
+            "amp_prev": None if self._amp_prev is None else array_state(self._amp_prev),
+            "episodes": {"next_episode": self._episodes.next_episode, "rng": rng_state(self._episodes.rng)}}
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a state_dict() of an env of this config (ValueError, nothing changed, if it does not fit). A
+        checkpoint from before the baseline's own state was kept restores ControllerEnv's only: the episodes under
+        way then keep this env's fresh goals."""
+        own = state.get("navload")
+        if own is not None:
+            arrays = {k: state_array(v) for k, v in own["arrays"].items()}
+            attempt = {k: state_array(v) for k, v in own["attempt"].items()}
+            for owner, names, items in ((self, self.NAVLOAD_ARRAYS + ("_sums",), arrays),
+                                        (self.attempt, AttemptMeasures.STATE, attempt)):
+                for k in names:
+                    if k not in items or items[k].shape != getattr(owner, k).shape:
+                        raise ValueError(f"baseline env state {k!r} does not fit this env's "
+                                         f"{getattr(owner, k).shape}")
+        super().load_state_dict(state)
+        if own is None:
+            return
+        for k in self.NAVLOAD_ARRAYS:
+            setattr(self, k, arrays[k])
+        self._sums[...] = arrays["_sums"]
+        for k, v in attempt.items():
+            setattr(self.attempt, k, v)
+        self._amp_prev = None if own["amp_prev"] is None else state_array(own["amp_prev"])
+        self._episodes.next_episode = int(own["episodes"]["next_episode"])
+        set_rng_state(self._episodes.rng, own["episodes"]["rng"])
 
     def reset_all(self) -> None:
         super().reset_all()
@@ -359,7 +424,8 @@ class BaselineProtocolEnv:
 
 def make_baseline_env(spec: JobSpec, domain: NavLoadDomain | None = None, num_envs: int | None = None,
                       randomization: RandomizationSpec | None = None, episodes: list[Episode] | None = None,
-                      episode_length_s: float | None = None, sim_threads: int | None = None) -> BaselineNavLoadEnv:
+                      episode_length_s: float | None = None, sim_threads: int | None = None,
+                      end_at_rest: bool | None = None) -> BaselineNavLoadEnv:
     """The one baseline env factory, from the train_baseline job's typed `spec`: its training sim ('train' domain,
     the stage's dynamics randomization and budget's envs) unless a domain (a suite's physics; fixed unless
     `randomization`) is given."""
@@ -371,7 +437,7 @@ def make_baseline_env(spec: JobSpec, domain: NavLoadDomain | None = None, num_en
         domain = dataclasses.replace(domain, sim=domain.sim.model_copy(update={"threads": sim_threads}))
     return BaselineNavLoadEnv(spec=spec, domain=domain, num_envs=num_envs or stage.budget.num_envs,
                               randomization=randomization or PLANNER_RANDOMIZATION, episodes=episodes,
-                              episode_length_s=episode_length_s)
+                              episode_length_s=episode_length_s, end_at_rest=end_at_rest)
 
 
 def make_baseline_protocol_env(spec: JobSpec, domain: NavLoadDomain, *, episodes: list[Episode], num_envs: int,
@@ -379,7 +445,8 @@ def make_baseline_protocol_env(spec: JobSpec, domain: NavLoadDomain, *, episodes
                                rest_speed_m_s: float, rest_s: float) -> BaselineProtocolEnv:
     """What run_protocol's make_env(...) returns for a baseline: fixed physics, fixed starts, attempts."""
     # The inner episode outlasts the attempt: the adapter ends it (timeout, rest), the env only on a fall.
-    env = make_baseline_env(spec, domain, num_envs, episodes=episodes, episode_length_s=episode_length_s + 1.0)
+    env = make_baseline_env(spec, domain, num_envs, episodes=episodes, episode_length_s=episode_length_s + 1.0,
+                            end_at_rest=False)
     return BaselineProtocolEnv(env, episode_length_s=episode_length_s, success_radius_m=success_radius_m,
                                end_at_rest=end_at_rest, rest_speed_m_s=rest_speed_m_s, rest_s=rest_s)
 

@@ -103,14 +103,15 @@ REWARD_TERMS = {
 # The task's terms, as the task's own module defines them (a spec's task.rewards names them).
 TASK_TERMS = navload.REWARD_TERMS
 # [choice] Task weights are per planner step (one swing, T_g/2 = 0.25 s); a baseline steps at 50 Hz. A term that
-# telescopes (move_load: d_{k-1} - d_k) sums to the same over an episode at any rate and keeps its weight; the
-# others are paid every step and are scaled by policy_dt / swing period, so that an episode pays the baseline the
-# same task reward per second as it pays the planner.
-TELESCOPING_TASK_TERMS = frozenset({"move_load"})
+# telescopes (move_load: d_{k-1} - d_k; approach_load, a potential difference) sums to the same over an episode at
+# any rate and keeps its weight, as does one paid once an episode (rest_at_goal); the others are paid every step
+# and are scaled by policy_dt / swing period, so that an episode pays the baseline the same task reward per second
+# as it pays the planner.
+UNSCALED_TASK_TERMS = frozenset({"move_load", "approach_load", "rest_at_goal"})
 
 
 def task_weight_scale(name: str, policy_dt_s: float, planner_step_s: float) -> float:
-    return 1.0 if name in TELESCOPING_TASK_TERMS else policy_dt_s / planner_step_s
+    return 1.0 if name in UNSCALED_TASK_TERMS else policy_dt_s / planner_step_s
 
 
 def projected_gravity(rpy: np.ndarray) -> np.ndarray:

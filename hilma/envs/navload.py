@@ -81,6 +81,11 @@ class NavLoadDomain:
                            rgba=(0.8, 0.45, 0.2, 1.0), solref=self.load_solref)
 
 
+# "At rest" for NavLoadTask.end_at_rest in training: the suites' defaults (NavLoadSuite.rest_speed_m_s, rest_s).
+REST_SPEED_M_S = 0.02
+REST_S = 1.0
+
+
 @dataclass(frozen=True)
 class Episode:
     """One NavLoad start: robot pose and load position in the world, the goal, all planar."""
@@ -159,7 +164,7 @@ class NavLoadEnv:
                  domain: NavLoadDomain, num_envs: int = 1, seed: int = 0,
                  randomization: RandomizationSpec | None = None, episode_length_s: float | None = None,
                  success_radius_m: float | None = None, end_at_rest: bool = False,
-                 rest_speed_m_s: float = 0.02, rest_s: float = 1.0,
+                 rest_speed_m_s: float = REST_SPEED_M_S, rest_s: float = REST_S,
                  episodes: list[Episode] | None = None):
         self.task, self.domain = task, domain
         self.num_envs = n = num_envs
