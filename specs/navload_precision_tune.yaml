@@ -11,8 +11,9 @@
 #   base_rest_potential  the same with close_load replaced by approach_load (its potential difference): with
 #                        close_load paid every step, ending an episode forgoes its stream, which may teach the
 #                        planner never to leave the load at rest
-#   base_near            episodes run their length, near_goal paid every step (sigma 0.3 m: broader than the
-#                        0.2 m tried on 2026-12-15, which entered the 0.6 m disc less often)
+#   base_rest_potential_latency  the same with 0-20 ms of action latency in training (the gazebo-like suites have
+#                        20 ms): base_rest_potential learnt the training sim within ~8,000 steps, so the slower learning
+#                        that latency cost the base on 2026-12-13 may now fit the budget
 extends: navload_rlpd.yaml
 name: navload_precision_tune
 description: Base planner variants trained to leave the load at the goal, chosen on the tuning suites
@@ -36,16 +37,19 @@ stages:
     randomization: *base_randomization
     algorithm: *base_algorithm
     budget: *base_budget
-  - name: base_near
+  - name: base_rest_potential_latency
     kind: train_planner
     controller: controller
-    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
-           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.3}}}}
-    randomization: *base_randomization
+    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0, end_at_rest: true,
+           rewards: {rest_at_goal: {weight: 10.0, params: {sigma_m: 0.2}}, close_load: {weight: 0.0},
+                     approach_load: {weight: 5.0, params: {sigma_per_m: 1.0}}}}
+    randomization:
+      dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
+                 push_max_vel_m_s: 0.0, latency_s: [0.0, 0.02]}
     algorithm: *base_algorithm
     budget: *base_budget
   - name: tune
     kind: evaluate
-    policies: [base_rest, base_rest_potential, base_near]
+    policies: [base_rest, base_rest_potential, base_rest_potential_latency]
     domains: [train, gazebo-like-tune]
     train_protocol: gazebo-like-tune
