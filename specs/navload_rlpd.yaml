@@ -1,10 +1,10 @@
 # The paper's NavLoad experiment (Sec. V-B3, VI-A, Table I): frozen controller -> DroQ base planner
-# in the training sim -> 10,000 base-policy transitions in the target domain -> RLPD (70:30 mix,
-# 1,000 online steps) -> evaluation of both planners on the gazebo-like suite (Table I's 8 attempts and
-# 24 attempts) and the training sim.
+# in the training sim -> 10,000 base-policy transitions in the target domain (real-like) -> RLPD (70:30 mix,
+# 1,000 online steps) -> evaluation of both planners: sim-to-sim zero-shot on the gazebo-like suites (Table I's 8
+# attempts, 24 attempts, 8 goal directions) and the training sim; the target domain real-like.
 extends: controller/go1_trot.yaml
 name: navload_rlpd
-description: HiLMa-Res NavLoad with DroQ then RLPD in the gazebo-like target domain
+description: HiLMa-Res NavLoad with DroQ, then RLPD in the real-like target domain
 stages:
   - name: base_planner
     kind: train_planner
@@ -14,20 +14,31 @@ stages:
     # [choice] episode_length_s 20 (task default 30): a push takes 2-25 s, and shorter episodes give the
     # same budget more starts (5,704 episodes instead of 3,904). Measured at this budget: 100% vs 75% in the
     # training sim, 58% vs 43% of training episodes ending in the goal (BENCHMARKS.md, "NavLoad trials").
-    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0}
-    # [choice] Action latency of 0-10 ms per episode in the training sim, nothing else randomised (gazebo-like
-    # has 20 ms): some of the target's latency while the base keeps its training-sim success (100%; 0-20 ms:
-    # 37.5%; BENCHMARKS.md, "Training-sim randomization for the base planner"). On the gazebo-like suite this
-    # base scores 87.5% / 91.7% (8 / 24 attempts).
+    # [choice] end_at_rest, rest_at_goal 10 (sigma 0.2 m) and approach_load 5 in place of close_load: training
+    # episodes end as attempts end (the load at rest after entering the 0.6 m disc), a bonus where the load is left,
+    # and the pull toward the load as a potential difference, so that ending an episode forgoes nothing. With
+    # close_load paid every step the planner learnt never to push; with approach_load it left the load within
+    # 0.15 m of the goal in every training-sim attempt (BENCHMARKS.md, "Training the base planner to leave the load
+    # at the goal"; chosen on the tuning suites only).
+    task: &base_task
+      {kind: navload, robot_frame_obs: true, episode_length_s: 20.0, end_at_rest: true,
+       rewards: {rest_at_goal: {weight: 10.0, params: {sigma_m: 0.2}}, close_load: {weight: 0.0},
+                 approach_load: {weight: 5.0, params: {sigma_per_m: 1.0}}}}
+    # [choice] Action latency of 0-20 ms per episode in the training sim, nothing else randomised (gazebo-like
+    # has 20 ms). With 0-10 ms this base fell in 4 of 16 gazebo-like-tune attempts; with 0-20 ms in none, and it
+    # still learnt the training sim within the budget (BENCHMARKS.md, "Training the base planner to leave the load
+    # at the goal"; with the earlier reward 0-20 ms learnt too slowly: "Training-sim randomization for the base
+    # planner").
     randomization:
       dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
-                 push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
+                 push_max_vel_m_s: 0.0, latency_s: [0.0, 0.02]}
     # [choice] init_temperature 0.01 (WITP: 0.1): NavLoad's rewards are ~0.1-0.5 per planner step, and at
     # 0.1 the entropy bonus made up ~90% of Q for the first 6,000 updates (the policy stayed random;
     # BENCHMARKS.md, "How the NavLoad budget was chosen").
     algorithm: {kind: droq, init_temperature: 0.01, warmup_steps: 100, buffer_size: 500000}
     # [choice] 32 envs x 14,000 steps (448,000 transitions, UTD 20 per step = 0.6 per transition): the
-    # budget that fits ~26 of the 45 minutes on 2 CPU cores with the env pipelined beside the learner.
+    # budget that fits ~26 of the 45 minutes on 2 CPU cores with the env pipelined beside the learner (~33 on the
+    # 2026-12-23 machine).
     # The sim is cheap next to the learner, so breadth of data beats the per-transition UTD here
     # (BENCHMARKS.md, "How the NavLoad budget was chosen").
     budget: {num_envs: 32, env_steps: 14000, checkpoint_every: 1000}
@@ -40,9 +51,9 @@ stages:
   - name: rlpd_planner
     kind: train_planner
     controller: controller
-    # The base's task, so its reward is the prior data's; its episodes run their length (episodes that end
-    # at the goal disc's rim would teach the rim).
-    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0}
+    # The base's task, so its reward is the prior data's; its episodes end as the base's do (the load at rest after
+    # entering the disc, rest_at_goal paying where it was left), not at the disc's rim.
+    task: *base_task
     # RLPD starts from prior data, so it learns from its first online step (no random warm-up).
     # [choice] bc_weight 1.0 (TD3+BC's form; its alpha 2.5 is 0.4): a behaviour-cloning term keeps the new
     # policy near the actions its critic has seen (without it they ended 0.3-0.9 of the [-1, 1] range from

@@ -2,4 +2,4 @@
 # (controller/go1_trot_latency.yaml) instead of the shipped go1_trot.
 extends: [navload_rlpd.yaml, controller/go1_trot_latency.yaml]
 name: navload_rlpd_latency
-description: HiLMa-Res NavLoad with DroQ then RLPD in the gazebo-like target domain, latency-trained controller
+description: HiLMa-Res NavLoad with DroQ, then RLPD in the real-like target domain, latency-trained controller

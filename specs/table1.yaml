@@ -26,24 +26,25 @@ stages:
   # Reward Shaping and Motion Tracking step ~9,300 samples/s on a quiet 2-core machine, so 6,207 s is ~58M
   # samples: 256 envs x 24 steps x 10,000 iterations = 61.4M samples (~1.8 h). AMP's discriminator makes it ~5x
   # slower per sample: 5,100 iterations (31.3M samples) already take ~7.8 h.
-  # The task is the base planner's (20 s episodes, near_goal), so every method is rewarded for the same thing.
+  # The task is the base planner's (navload_rlpd.yaml: 20 s episodes that end with the load at rest, rest_at_goal,
+  # approach_load), so every method is rewarded for the same thing (tests/test_baselines.py checks it).
   - name: reward_shaping
     kind: train_baseline
-    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
-           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
+    task: &base_task
+      {kind: navload, robot_frame_obs: true, episode_length_s: 20.0, end_at_rest: true,
+       rewards: {rest_at_goal: {weight: 10.0, params: {sigma_m: 0.2}}, close_load: {weight: 0.0},
+                 approach_load: {weight: 5.0, params: {sigma_per_m: 1.0}}}}
     algorithm: {kind: reward_shaping}
     budget: {num_envs: 256, iterations: 10000, checkpoint_every: 50}
   - name: amp
     kind: train_baseline
-    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
-           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
+    task: *base_task
     algorithm: {kind: amp}
     motion_dataset: motion_dataset
     budget: {num_envs: 256, iterations: 5100, checkpoint_every: 50}
   - name: motion_tracking
     kind: train_baseline
-    task: {kind: navload, robot_frame_obs: true, episode_length_s: 20.0,
-           rewards: {near_goal: {weight: 1.0, params: {sigma_m: 0.2}}}}
+    task: *base_task
     algorithm: {kind: motion_tracking, command_source: toward_load}
     budget: {num_envs: 256, iterations: 10000, checkpoint_every: 50}
   - name: table1

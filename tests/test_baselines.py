@@ -516,6 +516,7 @@ def test_table1_spec_budgets_and_cached_hilma_jobs():
         assert g.job(job.name).hash == job.hash
     hilma_samples = 256 * 24 * 5000 + 32 * 14000
     for name in ("reward_shaping", "amp", "motion_tracking"):
+        assert exp.stage(name).task == base.stage("base_planner").task  # rewarded for the same thing
         b = exp.stage(name).budget
         assert b.num_envs * exp.stage(name).algorithm.num_steps_per_env * b.iterations >= hilma_samples
     t = exp.stage("table1")
