@@ -104,7 +104,8 @@ class BaselineNavLoadEnv(ControllerEnv):
         self.episode_sums = dict(zip(names, self._sums))
         self.prev_dist = np.zeros(n)
         self.prev_robot_load_dist = np.zeros(n)
-        self.attempt = AttemptMeasures(n, self.task.success_radius_m, REST_SPEED_M_S, self.dt)
+        self.attempt = AttemptMeasures(n, self.task.success_radius_m, REST_SPEED_M_S, self.dt)  # end_at_rest only
+        self._all_envs = np.ones(n, dtype=bool)  # attempts in training: every env is in one
         self.last_dq = np.zeros((n, self.nj))
         self.air_time = np.zeros((n, 4))
         self.last_contacts = np.zeros((n, 4), dtype=bool)
@@ -212,7 +213,7 @@ class BaselineNavLoadEnv(ControllerEnv):
 
     # ------------------------------------------------------------------ step
 
-    def _state(self, a: np.ndarray, dist: np.ndarray) -> bterms.BaselineState:
+    def _state(self, a: np.ndarray, dist: np.ndarray, load: np.ndarray) -> bterms.BaselineState:
         # legged_gym's foot contact filter (a touch now or at the last step) and air time at touchdown
         contact_filt = self.contact | self.last_contacts
         self.last_contacts = self.contact.copy()
@@ -229,7 +230,8 @@ class BaselineNavLoadEnv(ControllerEnv):
             ang_vel_body=self.ang_vel, lin_vel_yaw=self.lin_vel_yaw, base_height=self.base_z,
             command=self.command, yaw_error=wrap_angle(self.desired_yaw - self.rpy[:, 2]), action=a,
             last_action=self.last_action, torque=torque, trunk_contact=self.trunk_contact,
-            load_goal_dist=dist, prev_load_goal_dist=self.prev_dist, robot_load_dist=self.robot_load_dist(),
+            load_goal_dist=dist, prev_load_goal_dist=self.prev_dist,
+            robot_load_dist=np.linalg.norm(load - self.base_xy, axis=1),
             prev_robot_load_dist=self.prev_robot_load_dist,
             joint_pos=self.q, joint_vel=self.dq, joint_acc=(self.dq - self.last_dq) / self.dt,
             default_joint_pos=self.default_q, joint_range=self.joint_range,
@@ -248,12 +250,12 @@ class BaselineNavLoadEnv(ControllerEnv):
         self._read()
         self._update_targets_fp()
         self.desired_yaw = wrap_angle(self.desired_yaw + self.command[:, 2] * self.dt)
-        dist = self.load_goal_dist()
-        self.attempt.track(np.ones(self.num_envs, dtype=bool), self.load_xy(), self.goal, self.load_speed(),
-                           self._episode_length * self.dt)
-        state = self._state(a, dist)
+        load = self.load_xy()
+        dist = np.linalg.norm(load - self.goal, axis=1)
+        state = self._state(a, dist, load)
         terminated, term_counts = self._terminations(state)
         if self.end_at_rest:  # before the task terms: rest_at_goal pays at this end
+            self.attempt.track(self._all_envs, load, self.goal, self.load_speed(), self._episode_length * self.dt)
             state.ended_at_rest = ~terminated & self.attempt.entered & self.attempt.at_rest(REST_S)
             term_counts["at_rest_in_disc"] = float(state.ended_at_rest.sum())
             terminated = terminated | state.ended_at_rest

@@ -81,9 +81,9 @@ class NavLoadDomain:
                            rgba=(0.8, 0.45, 0.2, 1.0), solref=self.load_solref)
 
 
-# "At rest" for NavLoadTask.end_at_rest in training: the suites' defaults (NavLoadSuite.rest_speed_m_s, rest_s).
-REST_SPEED_M_S = 0.02
-REST_S = 1.0
+# "At rest" for NavLoadTask.end_at_rest in training: the suites' defaults.
+REST_SPEED_M_S = NavLoadSuite.model_fields["rest_speed_m_s"].default
+REST_S = NavLoadSuite.model_fields["rest_s"].default
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import socket
 import time
 import traceback
@@ -258,7 +259,7 @@ def _init_ray(runner: RunnerSpec) -> None:
     _stop_on_sigterm()
 
 
-_STOP_SIGNAL = [2]  # the signal that interrupted this process's run (SIGINT unless _stop_on_sigterm's saw another)
+_STOP_SIGNAL = [int(signal.SIGINT)]  # what interrupted this run: SIGINT unless _stop_on_sigterm saw another
 
 
 def stop_signal() -> int:
@@ -272,7 +273,6 @@ def _stop_on_sigterm() -> None:
     printed Ray's shutdown errors: replace its handler (after ray.init, which installs it). A signal the parent
     ignores (SIGHUP under nohup) stays ignored. The interrupt Ray's wait raises is its own (the signal number is
     kept aside)."""
-    import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
