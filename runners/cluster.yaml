@@ -37,7 +37,7 @@ resources:
   stand: {num_cpus: 1}
   train_controller: {num_cpus: 2}
   train_planner: {num_cpus: 2}
-  collect: {num_cpus: 1}
+  collect: {num_cpus: 2}  # its target domain steps its envs on sim.threads (2) worker threads
   motion_dataset: {num_cpus: 1}
   train_baseline: {num_cpus: 2}
-  evaluate: {num_cpus: 1}
+  evaluate: {num_cpus: 2}  # the suites step their envs on sim.threads (2) worker threads

@@ -304,3 +304,42 @@ def test_bc_weight_pulls_the_policy_towards_the_batch_actions():
         gap[w] = float((agent.act(obs, deterministic=True) - 0.5).abs().mean())
     assert gap[5.0] < 0.1 < gap[0.0]
     assert "bc_weight" not in DroQSpec().model_dump()  # the default keeps earlier hashes
+
+
+def test_rlpd_init_actor_starts_from_the_named_planners_actor(tmp_path):
+    """init_actor: base_planner loads the base's final actor before the first update (with a negligible learning
+    rate the job's actor is still the base's after its steps); without it the actor is a fresh one. The field
+    names a stage the job then needs, and at its default it leaves earlier hashes alone."""
+    from conftest import SPECS
+    from hilma.compile import compile_experiment
+    from hilma.learn.planner_policy import PLANNER_FILE
+    from hilma.run.context import JobContext
+    from hilma.run.jobs.navload import PRIOR_FILE, run_planner_job
+    from hilma.store import ArtifactStore, JobResult, pretrained_dir, read_result
+    from hilma.spec.catalog import load_experiment
+    from hilma.storage import atomic_torch_save, load_checkpoint
+
+    prior = ReplayBuffer(64, 20, 17)
+    _fill_random(prior, 64, 20, 17, seed=3)
+    atomic_torch_save(prior.state_dict(), tmp_path / "collect" / PRIOR_FILE)
+    base = read_result(pretrained_dir("navload_base"))
+    base_actor = load_checkpoint(base.path / PLANNER_FILE)["actor_state_dict"]
+    sets = ["budget.env_steps=2", "algorithm.online_steps=2", "algorithm.batch_size=16", "algorithm.utd_ratio=1",
+            "budget.checkpoint_every=1", "algorithm.actor_lr=1e-12"]
+    gaps = {}
+    for init in (None, "base_planner"):
+        extra = [] if init is None else [f"stages.rlpd_planner.init_actor={init}"]
+        exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", [f"stages.rlpd_planner.{s}" for s in sets] + extra)
+        graph = compile_experiment(exp, suites, smoke=False)
+        job = graph.job("rlpd_planner")
+        assert ("base_planner" in job.needs) == (init is not None)
+        controller = ArtifactStore(tmp_path / "art").result(graph.job("controller").hash)  # pretrained:go1_trot
+        ctx = JobContext(job=job, dir=tmp_path / f"init_{init}", run=None, num_cpus=1,
+                         inputs={"controller": controller, "base_planner": base, "collect": JobResult(
+                             job="collect", kind="collect", hash="-", status="completed", dir=str(tmp_path / "collect"))})
+        run_planner_job(ctx)
+        actor = load_checkpoint(ctx.dir / PLANNER_FILE)["actor_state_dict"]
+        gaps[init] = max(float((actor[k] - base_actor[k]).abs().max()) for k in base_actor)
+    assert gaps["base_planner"] < 1e-6 < 0.01 < gaps[None], gaps
+    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml")
+    assert "init_actor" not in exp.stage("rlpd_planner").model_dump()

@@ -66,6 +66,7 @@ def _port_open(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests
 def test_local_run_listens_on_loopback_only(tmp_path):
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)}
     env.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", None)  # hilma sets it itself

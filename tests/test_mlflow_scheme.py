@@ -22,6 +22,13 @@ PARAMS = set(tracking.EVALUATION_PARAMS)
 POLICIES = ("pretrained:navload_base", "pretrained:navload_rlpd")
 
 
+def _shipped_hashes() -> tuple[str, str]:
+    """The shipped planners' job hashes, read from their result.json (they change whenever a planner is reshipped)."""
+    from hilma.store import pretrained_dir, read_result
+
+    return tuple(read_result(pretrained_dir(p.removeprefix("pretrained:"))).hash for p in POLICIES)
+
+
 def _client(art: Path):
     from mlflow.tracking import MlflowClient
 
@@ -66,7 +73,7 @@ def test_hilma_eval_logs_one_child_run_per_policy_with_the_same_keys(hilma_eval)
         assert "result.json" in {a.path for a in c.list_artifacts(k.info.run_id)}
     assert set(base.data.metrics) == set(rlpd.data.metrics) and set(base.data.params) == set(rlpd.data.params)
     assert (base.data.params["algorithm"], rlpd.data.params["algorithm"]) == ("droq", "rlpd")
-    assert (base.data.params["policy_hash"], rlpd.data.params["policy_hash"]) == ("211c0ed089cb", "32bd4c835755")
+    assert (base.data.params["policy_hash"], rlpd.data.params["policy_hash"]) == _shipped_hashes()
     for k, r in zip(kids, data["results"]):  # the values are the result's (no success: avg_time_s is NaN)
         assert k.data.metrics["success_rate"] == r["success_rate"] and k.data.metrics["attempts"] == r["attempts"]
         assert (math.isnan(k.data.metrics["avg_time_s"]) if r["avg_time_s"] is None
@@ -106,7 +113,7 @@ def test_the_evaluate_job_logs_the_same_scheme_as_hilma_eval(hilma_eval, tmp_pat
     other = _children(_client(hilma_eval[0]), hilma_eval[1]["mlflow_run_id"])
     keys, names = {frozenset(k.data.metrics) for k in kids + other}, {frozenset(k.data.params) for k in kids + other}
     assert len(keys) == 1 and len(names) == 1, (keys, names)
-    assert {k.data.params["policy_hash"] for k in kids} == {"211c0ed089cb", "32bd4c835755"}
+    assert {k.data.params["policy_hash"] for k in kids} == set(_shipped_hashes())
     assert "plots" in {a.path for a in c.list_artifacts(kids[0].info.run_id)}
     assert [r["identity"]["method"] for r in out["results"]] == ["base_planner"] * 2 + ["rlpd_planner"] * 2
     # the job evaluating again (a resumed attempt) replaces its evaluations instead of adding to them

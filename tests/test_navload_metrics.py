@@ -63,9 +63,7 @@ def test_per_radius_success_on_hand_built_attempts():
     assert "| p | d | 3/5 (60%," in table and "2/5 (40%" in table and "0.20 / " in table
 
 
-def test_carried_warmstart_steps_as_plain_mj_step():
-    """A batch of explicit-PD envs with the warmstart carried is bit-identical to mj_step on each env's own
-    MjData; with the cold warmstart of one rollout call per physics step it is not (the check can fail)."""
+def _gazebo_like_pd_sim(n: int, warmstart: str, threads: int):
     from hilma.envs.navload import NavLoadDomain
     from hilma.sim.explicit_pd import ExplicitPDSim
     from hilma.sim.robot import robot_index
@@ -78,15 +76,24 @@ def test_carried_warmstart_steps_as_plain_mj_step():
     robot = RobotSpec()
     m = build_scene(robot, suite.sim, (NavLoadDomain.from_suite(suite).load_object(),), actuation="motor")
     idx = robot_index(m, robot)
-    limit = np.asarray(robot.torque_limit_nm)
+    sim = ExplicitPDSim(m, n, threads=threads, kp=robot.kp_nm_per_rad, kd=robot.kd_nms_per_rad,
+                        torque_limit=np.asarray(robot.torque_limit_nm), zero_torque_speed=None,
+                        joint_qpos=idx.joint_qpos, joint_dof=idx.joint_dof, warmstart=warmstart)
+    qpos = sim.qpos.copy()
+    qpos[:, :2] += np.random.default_rng(0).normal(0, 0.01, (n, 2))
+    sim.reset(None, qpos)
+    return sim, robot, idx
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_carried_warmstart_steps_as_plain_mj_step(threads):
+    """A batch of explicit-PD envs with the warmstart carried is bit-identical to mj_step on each env's own
+    MjData, on one worker thread or split over two; with the cold warmstart of one rollout call per physics step
+    it is not (the check can fail)."""
     drift = {}
     for warmstart in ("carried", "cold"):
-        sim = ExplicitPDSim(m, 3, threads=1, kp=robot.kp_nm_per_rad, kd=robot.kd_nms_per_rad, torque_limit=limit,
-                            zero_torque_speed=None, joint_qpos=idx.joint_qpos, joint_dof=idx.joint_dof,
-                            warmstart=warmstart)
-        qpos = sim.qpos.copy()
-        qpos[:, :2] += np.random.default_rng(0).normal(0, 0.01, (3, 2))
-        sim.reset(None, qpos)
+        sim, robot, idx = _gazebo_like_pd_sim(3, warmstart, threads)
+        limit = np.asarray(robot.torque_limit_nm)
         plain = []
         for i in range(3):
             d = mujoco.MjData(sim.models[i])
@@ -100,7 +107,32 @@ def test_carried_warmstart_steps_as_plain_mj_step():
                 d.ctrl[:] = np.clip(robot.kp_nm_per_rad * (targets[0] - q) - robot.kd_nms_per_rad * dq, -limit, limit)
                 mujoco.mj_step(m_i, d)
         drift[warmstart] = max(np.abs(sim.qpos[i] - plain[i].qpos).max() for i in range(3))
+        sim.close()
     assert drift["carried"] == 0.0 and drift["cold"] > 0.0, drift
+
+
+@pytest.mark.parametrize("warmstart", ["carried", "cold"])
+def test_a_held_env_keeps_its_state_and_the_others_step_as_without_it(warmstart):
+    """What an evaluation does with an attempt that ended: hold() freezes that env's state and sensordata, the
+    other envs step bit-identically to a batch where it runs on, and release lets it run again."""
+    free, robot, _ = _gazebo_like_pd_sim(3, warmstart, 2)
+    held, _, _ = _gazebo_like_pd_sim(3, warmstart, 2)
+    targets = np.tile(np.asarray(robot.default_joint_pos_rad), (3, 1))
+    targets[:, 0] += 0.2  # the legs move, so a stepped env's state changes
+    for sim in (free, held):
+        sim.step(targets, 20)
+    held.hold(1)
+    frozen, frozen_sensors = held.state[1].copy(), held.sensordata[1].copy()
+    for sim in (free, held):
+        sim.step(targets, 20)
+    assert np.array_equal(held.state[1], frozen) and np.array_equal(held.sensordata[1], frozen_sensors)
+    assert not np.array_equal(free.state[1], frozen)
+    assert np.array_equal(held.state[[0, 2]], free.state[[0, 2]])
+    held.hold(1, False)
+    held.step(targets, 1)
+    assert not np.array_equal(held.state[1], frozen)
+    for sim in (free, held):
+        sim.close()
 
 
 def test_near_goal_term_on_hand_built_distances():
@@ -115,3 +147,39 @@ def test_near_goal_term_on_hand_built_distances():
     assert set(task.rewards) == {"move_load", "close_load", "near_goal"}  # added to the paper's, not replacing
     with pytest.raises(ValueError, match="sigma_m"):
         NavLoadTask(rewards={"near_goal": {"weight": 1.0, "params": {"sigma": 0.2}}})
+
+
+@pytest.mark.parametrize("protocol", [True, False])
+def test_an_attempt_does_not_depend_on_the_attempts_beside_it(protocol):
+    """The evaluation protocol's envs (fixed starts) draw every random number (load noise, proprioception noise,
+    starts) from streams of their own: env 1 restarting twice (as an attempt that ended and runs on) or being
+    held leaves envs 0 and 2 stepping exactly the same. In training (sampled starts, one stream for the batch)
+    the restarts shift the others' noise (the check can fail)."""
+    from hilma.eval.navload import protocol_episodes
+    from hilma.eval.policy_ref import controller_of, load_controller
+    from hilma.envs.navload import NavLoadDomain, make_navload_env
+    from hilma.spec.catalog import load_suite
+    from hilma.store import ArtifactStore, pretrained_dir, read_job_spec, read_result
+
+    base = read_result(pretrained_dir("navload_base"))
+    spec = read_job_spec(base.path)
+    suite = load_suite("real-like")
+    episodes = [e for e, _, _ in protocol_episodes(suite)][:3] if protocol else None
+    controller = load_controller(controller_of(base, ArtifactStore(pretrained_dir("navload_base").parent)))
+    seen = {}
+    for variant in ("restarts", "held"):
+        env = make_navload_env(spec, controller, NavLoadDomain.from_suite(suite), spec.stage.task,
+                               spec.stage.observation, num_envs=3, episodes=episodes, end_at_rest=True)
+        env.reset()
+        rows = []
+        for k in range(6):
+            obs, *_ = env.step(np.zeros((3, env.act_dim)))
+            rows.append(np.concatenate([obs[[0, 2]].ravel(), env.ctrl.sim.state[[0, 2]].ravel()]))
+            if k in (1, 3) and variant == "restarts":
+                env.ctrl.reset_envs(np.array([1]))
+                env._start(np.array([1]))
+            if k == 1 and variant == "held":
+                env.ctrl.sim.hold(1)
+        seen[variant] = np.stack(rows)
+        env.close()
+    assert np.array_equal(seen["restarts"], seen["held"]) == protocol

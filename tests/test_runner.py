@@ -97,6 +97,7 @@ def _start_long_stand(tmp_path, write, *args, **popen_kw):
     return spec, art, job_dir, proc
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests
 def test_killed_worker_is_retried_and_resumes(tmp_path, write):
     spec, art, job_dir, proc = _start_long_stand(tmp_path, write, stdout=subprocess.PIPE,
                                                  stderr=subprocess.STDOUT, text=True)
@@ -112,6 +113,7 @@ def test_killed_worker_is_retried_and_resumes(tmp_path, write):
     assert (job_dir / "result.json").exists()
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests
 def test_job_killed_past_its_retries_is_one_line_and_keeps_its_checkpoint(tmp_path, write):
     runner = write("no_retries.yaml", "name: no_retries\nmax_retries: 0\n")
     spec, art, job_dir, proc = _start_long_stand(tmp_path, write, "--runner", str(runner),
@@ -128,6 +130,7 @@ def test_job_killed_past_its_retries_is_one_line_and_keeps_its_checkpoint(tmp_pa
     assert (job_dir / "checkpoints" / "stand.pt").exists() and not (job_dir / "result.json").exists()
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests
 def test_killed_run_resumes_from_checkpoint(tmp_path, write):
     spec, art, job_dir, proc = _start_long_stand(tmp_path, write, stdout=subprocess.DEVNULL,
                                                  stderr=subprocess.DEVNULL, start_new_session=True)
@@ -256,6 +259,7 @@ def test_ui_serves_the_store_on_loopback(tmp_path):
         proc.wait(timeout=30)
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests
 def test_extending_the_budget_continues_training(tmp_path):
     art = tmp_path / "art"
     tiny = ["--set", "stages.controller.budget.num_envs=4", "--set", "stages.controller.algorithm.num_steps_per_env=8",

@@ -22,6 +22,7 @@ from hilma.compile import spaces
 from hilma.envs import baseline_terms as bterms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig, columns
 from hilma.envs.frames import rotate_yaw, wrap_angle
+from hilma.envs.load_noise import LoadTagNoise
 from hilma.envs.navload import (LOAD, REST_S, REST_SPEED_M_S, AttemptMeasures, Episode, NavLoadDomain, NavLoadEnv,
                                 place_episode)
 from hilma.envs.recording import AttemptRecorder
@@ -83,8 +84,11 @@ class BaselineNavLoadEnv(ControllerEnv):
             observation=stage.observation, randomization=randomization, num_envs=num_envs, seed=spec.seed,
             objects=(domain.load_object(),), explicit_pd=domain.explicit_pd,
             zero_torque_speed_rad_s=domain.zero_torque_speed_rad_s, stall_torque_scale=domain.stall_torque_scale,
-            latency_s=domain.latency_s, resample_goals=False, place_objects=self._place, leg_floor_contacts=True))
+            latency_s=domain.latency_s, resample_goals=False, place_objects=self._place, leg_floor_contacts=True,
+            per_env_streams=episodes is not None))
         n = self.num_envs
+        self.load_noise = LoadTagNoise(domain.noise_far_std_m, domain.noise_near_std_m, domain.noise_near_radius_m,
+                                       n, self.rng, spec.seed, per_attempt=episodes is not None)
         jid = self.model.joint(f"{LOAD}_root").id
         self.load_qpos = int(self.model.jnt_qposadr[jid])
         self.load_dof = int(self.model.jnt_dofadr[jid])
@@ -126,6 +130,7 @@ class BaselineNavLoadEnv(ControllerEnv):
                 self.episode_ids[i] = (self._episodes.next_episode - 1) % len(self._episodes.episodes)
             place_episode(qpos[j], ep, self.load_qpos, self.domain.load_size_m[2])
             self.goal[i] = ep.goal_xy
+        self.load_noise.start(ids, self.episode_ids[ids])
 
     def heuristic_command(self) -> np.ndarray:
         """(N,3) the command the tracking terms (and Motion Tracking's reference) follow, at the current state."""
@@ -171,12 +176,7 @@ class BaselineNavLoadEnv(ControllerEnv):
 
     def _observed_load(self) -> np.ndarray:
         """The domain's UWB-like load position (noisier near the robot), as NavLoadEnv observes it."""
-        d, load = self.domain, self.load_xy()
-        if d.noise_far_std_m == 0 and d.noise_near_std_m == 0:
-            return load
-        near = np.linalg.norm(load - self.base_xy, axis=1) < d.noise_near_radius_m
-        std = np.where(near, d.noise_near_std_m, d.noise_far_std_m)
-        return load + self.rng.normal(size=load.shape) * std[:, None]
+        return self.load_noise.observe(self.load_xy(), self.base_xy)
 
     def task_observation(self) -> np.ndarray:
         """The task's planner observation blocks (NavLoadTask.observation_blocks(), in that order)."""
@@ -248,6 +248,7 @@ class BaselineNavLoadEnv(ControllerEnv):
         self.clock += self.dt
         self._episode_length += 1
         self._read()
+        self.load_noise.advance()
         self._update_targets_fp()
         self.desired_yaw = wrap_angle(self.desired_yaw + self.command[:, 2] * self.dt)
         load = self.load_xy()

@@ -33,6 +33,7 @@ from hilma.spec.tasks.locomotion import LocomotionTask
 from hilma.storage import array_state, rng_state, set_rng_state, state_array
 
 TOUCH_THRESHOLD_N = 1.0
+PER_ENV_STREAM = 7922  # per_env_streams: env i's generator is seeded by (seed, this, i)
 
 # ControllerEnv.state_dict(): the env's own arrays that decide its future (besides the sim's, the rng's and the
 # few below). The last ones are _read()'s copies: a push changes qvel after _read(), so until the next step
@@ -75,6 +76,10 @@ class ControllerEnvConfig:
     place_objects: Callable | None = field(default=None, compare=False)  # (env ids, qpos (k, nq), rng) -> None
     leg_floor_contacts: bool = False  # contact sensors thigh/calf-floor (hilma.sim.scene; the baselines' collision)
     per_env_models: bool = False  # one MjModel per env even without dynamics randomization (a task's per-env masses)
+    # Each env draws its random numbers (starts, goals, observation noise, pushes) from a generator of its own, so
+    # that what one env does (restarts, falls) never shifts another's: the evaluation protocol's attempts. Off:
+    # one generator for the batch (training; the shipped policies were trained so).
+    per_env_streams: bool = False
     edit_scene: Callable | None = field(default=None, compare=False)  # (MjSpec) -> None before compiling (stones)
 
     @classmethod
@@ -103,6 +108,8 @@ class ControllerEnv(VecEnv):
         self._episode_length = np.zeros(n, dtype=np.int64)
         self._episode_length_view = torch.from_numpy(self._episode_length)
         self.rng = np.random.default_rng(cfg.seed)
+        self._env_rngs = ([np.random.default_rng([cfg.seed, PER_ENV_STREAM, i]) for i in range(n)]
+                          if cfg.per_env_streams else None)
 
         self.model = build_scene(robot, sim, cfg.objects, actuation="motor" if cfg.explicit_pd else "position",
                                  leg_floor_contacts=cfg.leg_floor_contacts, edit=cfg.edit_scene)
@@ -199,13 +206,24 @@ class ControllerEnv(VecEnv):
 
     # ------------------------------------------------------------------ set-up helpers
 
+    def _uniform(self, ids, low, high, shape: tuple[int, ...] = ()) -> np.ndarray:
+        """(len(ids), *shape) uniform draws for envs ids: from the batch's generator, or each env's own
+        (ControllerEnvConfig.per_env_streams)."""
+        if self._env_rngs is None:
+            return self.rng.uniform(low, high, size=(len(ids), *shape))
+        return np.array([self._env_rngs[i].uniform(low, high, size=shape) for i in ids]).reshape(len(ids), *shape)
+
+    def _random(self, ids) -> np.ndarray:
+        if self._env_rngs is None:
+            return self.rng.random(len(ids))
+        return np.array([self._env_rngs[i].random() for i in ids])
+
     def _sample_goals(self, ids: np.ndarray) -> None:
-        k = len(ids)
         tr = self.cfg.randomization.task
-        pairs = self.rng.uniform(self.res_low, self.res_high, size=(k, 2, 7))
-        pairs[self.rng.random(k) < tr.zero_residual_prob] = 0.0
-        cmd = self.rng.uniform(self.cmd_low, self.cmd_high, size=(k, 3))
-        cmd[self.rng.random(k) < tr.zero_command_prob] = 0.0
+        pairs = self._uniform(ids, self.res_low, self.res_high, (2, 7))
+        pairs[self._random(ids) < tr.zero_residual_prob] = 0.0
+        cmd = self._uniform(ids, self.cmd_low, self.cmd_high, (3,))
+        cmd[self._random(ids) < tr.zero_command_prob] = 0.0
         self.bezier_pairs[ids] = pairs
         self.command[ids] = cmd
         self.foot_refs.update(ids, cmd, pair_params_to_legs(pairs))
@@ -216,12 +234,11 @@ class ControllerEnv(VecEnv):
         dyn = self.cfg.randomization.dynamics
         if not dyn.enabled:
             return
-        k = len(ids)
-        u = lambda r: self.rng.uniform(r.low, r.high, size=k)  # noqa: E731
+        u = lambda r: self._uniform(ids, r.low, r.high)  # noqa: E731
         self.friction[ids] = u(dyn.friction)
         self.sim.set_model_params(ids, kp_scale=u(dyn.kp_scale), kd_scale=u(dyn.kd_scale),
                                   friction_scale=self.friction[ids], base_mass_add_kg=u(dyn.base_mass_add_kg))
-        self.push_timer[ids] = self.rng.uniform(0.5, 1.0, size=k) * dyn.push_interval_s
+        self.push_timer[ids] = self._uniform(ids, 0.5, 1.0) * dyn.push_interval_s
         if dyn.latency_s.high > 0:
             drawn = np.round(u(dyn.latency_s) / self.cfg.sim.timestep_s).astype(np.int64)
             self.sim.set_latency(ids, self.latency_steps + drawn)
@@ -285,9 +302,9 @@ class ControllerEnv(VecEnv):
         k = len(ids)
         qpos = np.tile(self.home_qpos, (k, 1))
         qpos[:, 2] = self.cfg.robot.nominal_base_height_m + 0.01
-        yaw = self.rng.uniform(-np.pi, np.pi, size=k)
+        yaw = self._uniform(ids, -np.pi, np.pi)
         qpos[:, 3:7] = np.stack([np.cos(yaw / 2), np.zeros(k), np.zeros(k), np.sin(yaw / 2)], axis=1)
-        qpos[:, self.index.joint_qpos] += self.rng.uniform(-0.05, 0.05, size=(k, self.nj))
+        qpos[:, self.index.joint_qpos] += self._uniform(ids, -0.05, 0.05, (self.nj,))
         ctrl = np.tile(self.default_q + self.q_gravity_offset, (k, 1))
         if self.cfg.place_objects is not None:
             self.cfg.place_objects(ids, qpos, self.rng)
@@ -296,7 +313,7 @@ class ControllerEnv(VecEnv):
         if self.cfg.shared_clock:
             self.t[ids] = self.clock
         else:
-            self.t[ids] = self.rng.uniform(0, self.cfg.gait.period_s, size=k)
+            self.t[ids] = self._uniform(ids, 0, self.cfg.gait.period_s)
         self._episode_length[ids] = 0
         self.action[ids] = 0
         self.last_action[ids] = 0
@@ -310,19 +327,24 @@ class ControllerEnv(VecEnv):
         self.phi[ids] = phi
         latched_fp = world_to_footprint(self.latched_world[ids], self.base_xy[ids], self.rpy[ids, 2])
         self.target_fp[ids] = np.where(is_swing[..., None], ref, latched_fp)
-        proprio = self._proprio()
-        self._actor_obs[ids, self._actor_slices["proprio_history"]] = np.tile(proprio[ids], self.hist + 1)
+        # the batch's generator draws for every env, as the shipped policies were trained; per-env streams only the
+        # reset envs' own
+        proprio = self._proprio()[ids] if self._env_rngs is None else self._proprio(ids)
+        self._actor_obs[ids, self._actor_slices["proprio_history"]] = np.tile(proprio, self.hist + 1)
         if self.hist:
             self._actor_obs[ids, self._actor_slices["action_history"]] = 0.0
 
     # ------------------------------------------------------------------ observations
 
-    def _proprio(self) -> np.ndarray:
+    def _proprio(self, ids: np.ndarray | None = None) -> np.ndarray:
+        """The noisy proprioception of envs ids (None = all)."""
         nz = self.cfg.observation.noise
-        k = self.num_envs
-        u = lambda w, d: self.rng.uniform(-w, w, size=(k, d)) if w > 0 else 0.0  # noqa: E731
-        return np.concatenate([self.rpy + u(nz.attitude_rad, 3), self.ang_vel + u(nz.ang_vel_rad_s, 3),
-                               self.q + u(nz.joint_pos_rad, self.nj), self.dq + u(nz.joint_vel_rad_s, self.nj)], 1)
+        rows = range(self.num_envs) if ids is None else ids
+        u = lambda w, d: self._uniform(rows, -w, w, (d,)) if w > 0 else 0.0  # noqa: E731
+        sel = slice(None) if ids is None else ids
+        return np.concatenate([self.rpy[sel] + u(nz.attitude_rad, 3), self.ang_vel[sel] + u(nz.ang_vel_rad_s, 3),
+                               self.q[sel] + u(nz.joint_pos_rad, self.nj),
+                               self.dq[sel] + u(nz.joint_vel_rad_s, self.nj)], 1)
 
     def _push_history(self, block: str, newest: np.ndarray) -> None:
         """Shift a history block of the actor observation one step older and write the newest entry first."""
@@ -531,6 +553,6 @@ class ControllerEnv(VecEnv):
             push = np.nonzero(self.push_timer <= 0)[0]
             if len(push):
                 dv = np.zeros((len(push), 3))
-                dv[:, :2] = self.rng.uniform(-dyn.push_max_vel_m_s, dyn.push_max_vel_m_s, size=(len(push), 2))
+                dv[:, :2] = self._uniform(push, -dyn.push_max_vel_m_s, dyn.push_max_vel_m_s, (2,))
                 self.sim.apply_base_velocity_kick(push, dv)
                 self.push_timer[push] = dyn.push_interval_s

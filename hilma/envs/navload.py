@@ -16,6 +16,7 @@ from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.envs.planner_step import GoalMap, common_observation, run_swing_phase
 from hilma.learn.controller_policy import ControllerPolicy
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
+from hilma.envs.load_noise import LoadTagNoise
 from hilma.envs.recording import AttemptRecorder
 from hilma.sim.scene import SceneObject
 from hilma.spec.experiment import PLANNER_RANDOMIZATION, TRAIN_DOMAIN
@@ -187,7 +188,8 @@ class NavLoadEnv:
             randomization=randomization, seed=seed,
             objects=(domain.load_object(),), explicit_pd=domain.explicit_pd,
             zero_torque_speed_rad_s=domain.zero_torque_speed_rad_s, stall_torque_scale=domain.stall_torque_scale,
-            latency_s=domain.latency_s, resample_goals=False, shared_clock=True, place_objects=self._place))
+            latency_s=domain.latency_s, resample_goals=False, shared_clock=True, place_objects=self._place,
+            per_env_streams=episodes is not None))
         m = self.ctrl.model
         jid = m.joint(f"{LOAD}_root").id
         self.load_qpos = int(m.jnt_qposadr[jid])
@@ -207,6 +209,8 @@ class NavLoadEnv:
         self.prev_robot_load_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
         self.attempt = AttemptMeasures(n, self.success_radius, self.rest_speed, self.dt_ctrl)
+        self.load_noise = LoadTagNoise(domain.noise_far_std_m, domain.noise_near_std_m, domain.noise_near_radius_m,
+                                       n, self.rng, seed, per_attempt=episodes is not None)
         self.recorder: AttemptRecorder | None = None  # set by an evaluation that makes a video
         self.reset()
 
@@ -256,6 +260,7 @@ class NavLoadEnv:
         self.prev_dist[ids] = self.load_goal_dist()[ids]
         self.prev_robot_load_dist[ids] = self.robot_load_dist()[ids]
         self.attempt.start(ids, self.load_xy(), self.prev_dist)
+        self.load_noise.start(ids, self.episode_ids[ids])
 
     def load_speed(self) -> np.ndarray:
         """Linear speed of the load's centre (m/s)."""
@@ -270,7 +275,8 @@ class NavLoadEnv:
 
     def state_dict(self) -> dict:
         """This env's own state (goals, step counts, times, distances, episode ids, the next fixed episode, the
-        rng of its starts and noise) and its controller env's (ControllerEnv.state_dict), as tensors."""
+        rng of its starts and noise) and its controller env's (ControllerEnv.state_dict), as tensors. (The
+        evaluation protocol's per-attempt noise streams are not in it: an evaluation is never resumed mid-way.)"""
         return {"num_envs": self.num_envs,
                 "arrays": {k: array_state(getattr(self, k)) for k in self.STATE_ARRAYS + self.LATER_ARRAYS},
                 "attempt": {k: array_state(getattr(self.attempt, k)) for k in AttemptMeasures.STATE},
@@ -322,14 +328,7 @@ class NavLoadEnv:
         return np.linalg.norm(self.load_xy() - self.robot_xy(), axis=1)
 
     def _observed_load(self) -> np.ndarray:
-        """UWB-like: the load position noise grows when the robot is near (its body blocks the tag)."""
-        d = self.domain
-        load = self.load_xy()
-        if d.noise_far_std_m == 0 and d.noise_near_std_m == 0:
-            return load
-        near = self.robot_load_dist() < d.noise_near_radius_m
-        std = np.where(near, d.noise_near_std_m, d.noise_far_std_m)
-        return load + self.rng.normal(size=load.shape) * std[:, None]
+        return self.load_noise.observe(self.load_xy(), self.robot_xy())
 
     def observe(self) -> np.ndarray:
         c = self.ctrl
@@ -354,6 +353,7 @@ class NavLoadEnv:
         """One planner step = controller steps until the next swing starts (at most T_sw + one step)."""
         pairs, cmd = self.action_to_goal(action)
         fell = run_swing_phase(self.ctrl, self.policy, pairs, cmd, self.max_ctrl_steps, self._after_ctrl_step)
+        self.load_noise.advance()
         self.steps += 1
         dist = self.load_goal_dist()
         ended_at_rest = ~fell & self.end_at_rest & self.attempt.entered & self.attempt.at_rest(self.rest_s)

@@ -523,3 +523,33 @@ def bench_depth(seconds: float = 3.0, num_stones: int = 20) -> dict[str, Any]:
                    render_over_raycast=round((r_elapsed / rendered) / (elapsed / frames), 1))
     out.update(machine=machine_info(), date=_now())
     return out
+
+
+def bench_eval(suite: str = "gazebo-like-24", policy: str = "pretrained:navload_base",
+               artifacts: Path = Path("artifacts")) -> dict[str, Any]:
+    """One NavLoad evaluation two ways, back to back: every env on one thread and simulated to the last attempt's
+    end (how evaluations ran before), and the suite's own threads with ended attempts held. Wall seconds of each,
+    their ratio, and whether the two gave the same attempts (they must: only the scheduling differs)."""
+    from hilma.eval.navload import evaluate_planner
+    from hilma.eval.policy_ref import resolve_planner_ref
+    from hilma.spec.catalog import load_suite
+    from hilma.store import ArtifactStore
+
+    store = ArtifactStore(artifacts)
+    planner = resolve_planner_ref(policy, store)
+    navload = load_suite(suite)
+    if navload.kind != "navload":
+        from hilma.errors import HilmaUserError
+
+        raise HilmaUserError(f"--suite {suite}: a {navload.kind} suite; `hilma bench eval` times NavLoad suites")
+    runs = {}
+    for label, threads, hold in (("one_thread_run_to_the_end", 1, False),
+                                 ("suite_threads_ended_held", navload.sim.threads, True)):
+        t0 = time.perf_counter()
+        res = evaluate_planner(planner, store, navload, suite, policy, sim_threads=threads, hold_ended=hold)
+        runs[label] = (time.perf_counter() - t0, res)
+    (old_s, old), (new_s, new) = runs.values()
+    same = old["episodes"] == new["episodes"]  # every attempt's outcome and its whole robot and load path
+    return {"suite": suite, "policy": policy, "attempts": new["attempts"], "threads": navload.sim.threads,
+            "one_thread_run_to_the_end_s": round(old_s, 1), "suite_threads_ended_held_s": round(new_s, 1),
+            "speedup": round(old_s / new_s, 2), "same_attempts": same, "machine": machine_info(), "date": _now()}

@@ -72,10 +72,11 @@ class AttemptEnd:
 
 def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray], np.ndarray],
                  suite: NavLoadSuite, policy_name: str, domain_name: str,
-                 video: VideoRequest | None = None) -> dict[str, Any]:
+                 video: VideoRequest | None = None, hold_ended: bool = True) -> dict[str, Any]:
     """All attempts side by side (one env each). An attempt ends on a fall, at the timeout, or once the load,
     having entered Table I's disc, has come to rest; one attempt serves every radius. `video`: record the chosen
-    attempts and render them one after the other (hilma.eval.navload_video)."""
+    attempts and render them one after the other (hilma.eval.navload_video). hold_ended: stop simulating the env
+    of an attempt that has ended (the results are the same either way; `hilma bench eval` compares the two)."""
     items = protocol_episodes(suite)
     filmed = video.attempt_indices(len(items)) if video is not None else []
     env = make_env(episodes=[e for e, _, _ in items], num_envs=len(items), end_at_rest=True,
@@ -99,6 +100,8 @@ def run_protocol(make_env: Callable[..., NavLoadEnv], act: Callable[[np.ndarray]
                 ends[i] = AttemptEnd.from_info(info, i)
                 rows[i] = _attempt_row(suite, items[i], ends[i], paths[i])
                 active[i] = False
+                if hold_ended:
+                    env.ctrl.sim.hold(i)  # its env need not run on while the others do
                 if recorder is not None:
                     recorder.end(i)
         bar.update(1, f"{int((~active).sum())}/{len(items)} attempts finished")
@@ -283,11 +286,14 @@ def report_table(results: list[dict[str, Any]]) -> str:
 
 
 def evaluate_planner(planner: JobResult, store: ArtifactStore, suite: NavLoadSuite, domain: str, name: str,
-                     video: VideoRequest | None = None) -> dict[str, Any]:
-    """Table I's protocol for one planner in one domain ('train' = its training physics, else `suite`'s)."""
+                     video: VideoRequest | None = None, sim_threads: int | None = None,
+                     hold_ended: bool = True) -> dict[str, Any]:
+    """Table I's protocol for one planner in one domain ('train' = its training physics, else `suite`'s).
+    sim_threads: the domain's sim.threads in its place (`hilma bench eval`)."""
     spec = read_job_spec(planner.path)
     act = load_planner(planner.path, spec)
     task, observation = spec.stage.task, spec.stage.observation
     dom = NavLoadDomain.named(domain, spec, task, suite if domain != TRAIN_DOMAIN else None)
-    make_env = partial(make_navload_env, spec, load_controller(controller_of(planner, store)), dom, task, observation)
-    return run_protocol(make_env, act, suite, name, domain, video)
+    make_env = partial(make_navload_env, spec, load_controller(controller_of(planner, store)), dom, task, observation,
+                       sim_threads=sim_threads)
+    return run_protocol(make_env, act, suite, name, domain, video, hold_ended)

@@ -161,6 +161,7 @@ class BatchedSim:
         self._has_latency = False
         self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.bad = np.zeros(n, dtype=bool)
+        self.held = np.zeros(n, dtype=bool)  # see hold()
         self._sensor_slices = {
             m0.sensor(i).name: slice(int(m0.sensor_adr[i]), int(m0.sensor_adr[i] + m0.sensor_dim[i]))
             for i in range(m0.nsensor)
@@ -304,16 +305,17 @@ class BatchedSim:
             controls, spec = self._ctrl_xfrc, CTRL | XFRC
         init = self._state
         was_bad = self._bad_rows(init)
-        if was_bad.any():
+        skip = was_bad | self.held
+        if skip.any():
             init = init.copy()
-            init[was_bad] = self._safe_state
+            init[skip] = self._safe_state
         self._rollout.rollout(
             self.models, self._thread_data, init, controls,
             control_spec=spec, skip_checks=True, nstep=nsub,
             initial_warmstart=None, state=sbuf, sensordata=dbuf, chunk_size=self.chunk_size,
         )
-        keep = ~was_bad
-        if was_bad.any():
+        keep = ~skip
+        if skip.any():
             self._state[keep] = sbuf[keep, -1]
             self._sensordata[keep] = dbuf[keep, -1]
             self._sensordata[was_bad] = np.nan
@@ -322,6 +324,13 @@ class BatchedSim:
             self._sensordata[:] = dbuf[:, -1]
         self.bad = was_bad | self._bad_rows(self._state)
         return self.bad
+
+    def hold(self, env_ids, held: bool = True) -> None:
+        """Stop (held=True) or resume simulating env_ids (None = all). step() leaves a held env's state and
+        sensordata as they are, until it is released; reset() does not release it. An evaluation holds the env of
+        an attempt that has ended, so the batch does not simulate it on while the other attempts run (in the
+        explicit-PD sim, where each env is stepped on its own, that is time saved)."""
+        self.held[_as_ids(env_ids, self.num_envs)] = bool(held)
 
     def _bad_rows(self, state: np.ndarray) -> np.ndarray:
         """(n,) rows of a state array that are non-finite or move faster than max_qvel."""
@@ -384,12 +393,12 @@ class BatchedSim:
     def state_dict(self) -> dict:
         """Everything that decides the envs' future, as tensors: the physics state rows, sensordata (computed
         inside the last physics step, not recomputable from the state), the last ctrl (what a latency still
-        applies), the bad flags, latencies, `rng`, and each env's randomized model parameters. (The solver
+        applies), the bad and held flags, latencies, `rng`, and each env's randomized model parameters. (The solver
         warmstart is not state: each step() starts it from zero.)"""
         state = {"num_envs": self.num_envs, "nstate": self.nstate, "state": array_state(self._state),
                  "sensordata": array_state(self._sensordata), "ctrl": array_state(self._ctrl),
-                 "bad": array_state(self.bad), "latency_steps": array_state(self.latency_steps),
-                 "rng": rng_state(self.rng)}
+                 "bad": array_state(self.bad), "held": array_state(self.held),
+                 "latency_steps": array_state(self.latency_steps), "rng": rng_state(self.rng)}
         if self.per_env_models:
             state["models"] = {f: array_state(np.stack([getattr(m, f) for m in self.models]))
                                for f in MODEL_PARAM_FIELDS}
@@ -426,6 +435,8 @@ class BatchedSim:
         self._sensordata[...] = arrays["sensordata"]
         self._ctrl[...] = arrays["ctrl"]
         self.bad = arrays["bad"]
+        # a checkpoint written before hold() existed holds no env
+        self.held = state_array(state["held"]).astype(bool) if "held" in state else np.zeros(self.num_envs, bool)
         self.set_latency(None, arrays["latency_steps"])
         set_rng_state(self.rng, state["rng"])
 

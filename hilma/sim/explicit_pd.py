@@ -7,6 +7,8 @@ different actuator: a torque that falls with joint speed, and targets that arriv
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import mujoco
 import numpy as np
 
@@ -22,6 +24,7 @@ class ExplicitPDSim(BatchedSim):
                  joint_qpos: np.ndarray, joint_dof: np.ndarray, warmstart: str = "cold", **kw):
         self.prev_targets: np.ndarray | None = None  # set before BatchedSim's constructor calls reset()
         self._env_data: list[mujoco.MjData] | None = None
+        self._executor: ThreadPoolExecutor | None = None  # the carried warmstart's worker threads, made when needed
         super().__init__(models, num_envs, threads, seed, **kw)
         if warmstart not in ("cold", "carried"):
             raise ValueError(f"warmstart must be 'cold' or 'carried', got {warmstart!r}")
@@ -72,14 +75,25 @@ class ExplicitPDSim(BatchedSim):
 
     def _advance_carried(self, torque: np.ndarray) -> np.ndarray:
         """One physics step of every env with mj_step on its own MjData: the solver starts from the
-        acceleration of that env's previous step, as in plain MuJoCo. Same outputs as `_advance`."""
+        acceleration of that env's previous step, as in plain MuJoCo. Same outputs as `_advance`. The envs are
+        split over `threads` worker threads (mj_step releases the GIL; each env's MjData and state row belong to
+        one thread), so the result does not depend on the thread count."""
         was_bad = self._bad_rows(self._state)
+        self._sensordata[was_bad] = np.nan  # not simulated until reset, as in `_advance`
         xfrc = self.substep_forces()  # None without a substep force (each MjData's xfrc_applied stays zero)
-        for i, d in enumerate(self._env_data):
-            if was_bad[i]:
-                self._sensordata[i] = np.nan  # not simulated until reset, as in `_advance`
-                continue
-            m = self.models[i]
+        rows = np.flatnonzero(~(was_bad | self.held))
+        chunks = [c for c in np.array_split(rows, min(self.threads, rows.size)) if c.size] if rows.size else []
+        if len(chunks) > 1:
+            for f in [self._pool().submit(self._step_rows, c, torque, xfrc) for c in chunks]:
+                f.result()
+        elif chunks:
+            self._step_rows(chunks[0], torque, xfrc)
+        self.bad = was_bad | self._bad_rows(self._state)
+        return self.bad
+
+    def _step_rows(self, rows: np.ndarray, torque: np.ndarray, xfrc: np.ndarray | None) -> None:
+        for i in rows:
+            d, m = self._env_data[i], self.models[i]
             mujoco.mj_setState(m, d, self._state[i], FULL)  # FULLPHYSICS leaves qacc_warmstart as it was
             d.ctrl[:] = torque[i]
             if xfrc is not None:
@@ -87,8 +101,17 @@ class ExplicitPDSim(BatchedSim):
             mujoco.mj_step(m, d)
             mujoco.mj_getState(m, d, self._state[i], FULL)
             self._sensordata[i] = d.sensordata
-        self.bad = was_bad | self._bad_rows(self._state)
-        return self.bad
+
+    def close(self) -> None:
+        super().close()
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)
+            self._executor = None
+
+    def _pool(self) -> ThreadPoolExecutor:
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(self.threads, thread_name_prefix="explicit-pd")
+        return self._executor
 
     @property
     def step_controls(self) -> np.ndarray:

@@ -8,8 +8,8 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, model_validator
 
 from hilma.errors import choices
-from hilma.spec.algorithm import (AMPSpec, BaselineAlgorithm, ControllerAlgorithm, PlannerAlgorithm, PPOSpec,
-                                  RLPDSpec)
+from hilma.spec.algorithm import (AMPSpec, BaselineAlgorithm, ControllerAlgorithm, DroQSpec, PlannerAlgorithm,
+                                  PPOSpec, RLPDSpec)
 from hilma.spec.base import FieldPathError, NonNegFloat, NonNegInt, PositiveFloat, Spec, added_field, tagged_union
 from hilma.spec.budget import Budget
 from hilma.spec.gait import GaitSpec
@@ -81,6 +81,12 @@ class PlannerStage(StageBase):
     budget: Budget = Budget(num_envs=1, env_steps=20_000, checkpoint_every=1000)
     domain: str = Field(default=TRAIN_DOMAIN, description="'train' or a suite name (the target domain).")
     prior_data: str | None = Field(default=None, description="A collect stage (RLPD's base-policy data).")
+    init_actor: str | None = added_field(
+        None,
+        description="[choice] A DroQ/RLPD planner stage whose final actor this planner starts from (RLPD from the "
+        "base it fine-tunes: 1,000 online steps then start from the base's behaviour instead of learning it "
+        "from 10,000 prior transitions). None = a fresh actor, the paper's RLPD ('from scratch').",
+    )
     planner_interval: Literal["swing_phase", "policy_step"] = Field(
         default="swing_phase",
         description="Planner acts once per swing phase (T_g/2): Bezier points are per swing, so a faster "
@@ -93,6 +99,8 @@ class PlannerStage(StageBase):
             raise ValueError("an rlpd planner needs prior_data: the name of a collect stage")
         if not isinstance(self.algorithm, RLPDSpec) and self.prior_data is not None:
             raise ValueError("prior_data is only used by the rlpd algorithm")
+        if self.init_actor is not None and not isinstance(self.algorithm, DroQSpec):
+            raise ValueError("init_actor is built for droq and rlpd planners")
         return self
 
     @model_validator(mode="before")
@@ -230,7 +238,7 @@ Stage = tagged_union(StandStage, ControllerStage, PlannerStage, CollectStage, Mo
 
 # Which fields of a stage name other stages, and which stage kinds they may name.
 STAGE_REFERENCES: dict[str, dict[str, tuple[str, ...]]] = {
-    "train_planner": {"controller": ("train_controller",), "prior_data": ("collect",)},
+    "train_planner": {"controller": ("train_controller",), "prior_data": ("collect",), "init_actor": ("train_planner",)},
     "collect": {"policy": ("train_planner",)},
     "train_baseline": {"motion_dataset": ("motion_dataset",)},
     "evaluate": {"policies": ("train_controller", "train_planner", "train_baseline")},

@@ -24,7 +24,9 @@ CODE_VERSIONS: dict[str, int] = {
     "collect": 1,
     "motion_dataset": 1,
     "train_baseline": 1,
-    "evaluate": 2,  # 2: NavLoad attempts run until the load rests (or the timeout); success at every radius
+    # 2: NavLoad attempts run until the load rests (or the timeout); success at every radius. 3: each NavLoad
+    # attempt draws its load position noise from a stream of its own (hilma.envs.load_noise).
+    "evaluate": 3,
 }
 
 # Budget fields that only say how long to train: PPO jobs (controllers, PPO planners) that differ only in these

@@ -88,10 +88,10 @@ class RunnerSpec(Spec):
             "stand": JobResources(num_cpus=1),
             "train_controller": JobResources(num_cpus=2),
             "train_planner": JobResources(num_cpus=2),
-            "collect": JobResources(num_cpus=1),
+            "collect": JobResources(num_cpus=2),  # its target domain steps its envs on sim.threads (2) threads
             "motion_dataset": JobResources(num_cpus=1),
             "train_baseline": JobResources(num_cpus=2),
-            "evaluate": JobResources(num_cpus=1),
+            "evaluate": JobResources(num_cpus=2),  # the suites step their envs on sim.threads (2) threads
         }
     )
     object_store_memory_mb: PositiveInt = 512

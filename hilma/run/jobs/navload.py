@@ -75,6 +75,8 @@ def _train_planner(ctx: JobContext, env, controller) -> dict[str, Any]:
     stage = ctx.stage
     alg = stage.algorithm
     agent = DroQ(env.obs_dim, env.act_dim, alg, seed=ctx.seed)
+    if stage.init_actor is not None:  # a checkpoint loaded below replaces it with the actor trained since
+        _init_actor(ctx, agent, stage.init_actor, env.obs_dim, env.act_dim)
     rlpd = alg.kind == "rlpd"
     total = alg.online_steps if rlpd else (stage.budget.env_steps or 1)
     online = ReplayBuffer(min(alg.buffer_size, total * env.num_envs + 1), env.obs_dim, env.act_dim)
@@ -211,6 +213,21 @@ def _restore_env(ctx: JobContext, env, state: dict, ckpt_path: Path) -> bool:
         ctx.log(f"{ckpt_path.name}: {NO_ENV_STATE} (it does not fit this env: {exc}); the env starts afresh")
         return False
     return True
+
+
+def _init_actor(ctx: JobContext, agent: DroQ, stage_name: str, obs_dim: int, act_dim: int) -> None:
+    """Start the agent's actor from the final actor of planner stage `stage_name` (PlannerStage.init_actor)."""
+    path = ctx.inputs[stage_name].path / PLANNER_FILE
+    state = load_checkpoint(path)
+    if (int(state["obs_dim"]), int(state["act_dim"])) != (obs_dim, act_dim):
+        raise HilmaUserError(f"stages.{ctx.stage.name}.init_actor: {stage_name}'s actor maps {int(state['obs_dim'])} "
+                             f"observations to {int(state['act_dim'])} actions, this planner {obs_dim} to {act_dim}")
+    try:
+        agent.actor.load_state_dict(state["actor_state_dict"])
+    except RuntimeError as exc:  # another actor_hidden / activations
+        raise HilmaUserError(f"stages.{ctx.stage.name}.init_actor: {stage_name}'s actor has another architecture "
+                             f"than this planner's algorithm.actor_hidden ({exc.args[0].splitlines()[0]})") from None
+    ctx.log(f"actor initialised from {stage_name}'s ({path})")
 
 
 def _pretrain_on_prior(ctx: JobContext, agent: DroQ, sample, updates: int) -> None:

@@ -1,0 +1,63 @@
+# Choosing what RLPD starts from in its target domain (issue 16: RLPD above the zero-shot base at 0.3 m on
+# real-like), on what is never reported: RLPD seed 10 (the reported seeds are 0-2) and the real-like-tune suite.
+# The base planner and its 10,000 real-like transitions are the shipped experiment's (cached). What is chosen
+# goes into specs/navload_rlpd.yaml's rlpd_planner and is reported there and in specs/navload_rlpd_seeds.yaml.
+#   hilma run specs/navload_rlpd_tune.yaml --only tune
+# Variants (each the shipped rlpd_planner stage, seed 10, with):
+#   rlpd_fresh        nothing else: a fresh actor, as the paper's RLPD and the shipped stage
+#   rlpd_init         init_actor: base_planner (the actor that collected the prior data)
+#   rlpd_init_prior   the same, with 1,000 updates on the prior data before the first online step, so the
+#                     fresh critic has seen the base's data before the actor follows it online
+#   rlpd_init_nobc    init_actor, bc_weight 0: the paper's RLPD loss from the base's actor
+extends: navload_rlpd.yaml
+name: navload_rlpd_tune
+description: What RLPD starts from in the real-like target domain, chosen on an unreported seed and suite
+stages:
+  - name: rlpd_fresh
+    kind: train_planner
+    controller: controller
+    seed: 10
+    task: &base_task
+      {kind: navload, robot_frame_obs: true, episode_length_s: 20.0, end_at_rest: true,
+       rewards: {rest_at_goal: {weight: 10.0, params: {sigma_m: 0.2}}, close_load: {weight: 0.0},
+                 approach_load: {weight: 5.0, params: {sigma_per_m: 1.0}}}}
+    algorithm: &rlpd {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01,
+                      bc_weight: 1.0}
+    domain: real-like
+    prior_data: collect
+    budget: &rlpd_budget {num_envs: 1, env_steps: 1000, checkpoint_every: 250}
+  - name: rlpd_init
+    kind: train_planner
+    controller: controller
+    seed: 10
+    task: *base_task
+    algorithm: *rlpd
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: rlpd_init_prior
+    kind: train_planner
+    controller: controller
+    seed: 10
+    task: *base_task
+    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01,
+                bc_weight: 1.0, prior_updates: 1000}
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: rlpd_init_nobc
+    kind: train_planner
+    controller: controller
+    seed: 10
+    task: *base_task
+    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01}
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: tune
+    kind: evaluate
+    policies: [base_planner, rlpd_fresh, rlpd_init, rlpd_init_prior, rlpd_init_nobc]
+    domains: [real-like-tune]
