@@ -424,12 +424,13 @@ def bench_eval(suite: str = typer.Option("gazebo-like-24", help="A NavLoad suite
                policy: str = typer.Option("pretrained:navload_base", help="A NavLoad planner (pretrained:NAME, a job "
                                           "folder or its hash)."),
                artifacts: Path = typer.Option(Path("artifacts"), help="Where job hashes are looked up."),
+               smoke: bool = typer.Option(False, "--smoke", help="Two attempts of 3 s: the code path, not a figure."),
                as_json: bool = typer.Option(False, "--json")) -> None:
     """A NavLoad evaluation on one thread run to its last attempt's end, against the suite's threads with ended
     attempts held: wall seconds and the ratio."""
     from hilma.eval.bench import bench_eval as run
 
-    out = run(suite=suite, policy=policy, artifacts=artifacts)
+    out = run(suite=suite, policy=policy, artifacts=artifacts, smoke=smoke)
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 

@@ -65,6 +65,11 @@ stages:
                 bc_weight: 1.0}
     domain: real-like
     prior_data: collect
+    # [choice] init_actor: the base's actor, where the paper's RLPD starts from scratch. On real-like-tune (seed
+    # 10, 16 attempts) a fresh actor left the load at rest within 0.3 m in 2/16 against the base's 8/16; started
+    # from the base in 9/16, with 2 falls against the base's 4 (specs/navload_rlpd_tune.yaml; BENCHMARKS.md,
+    # "What RLPD starts from").
+    init_actor: base_planner
     budget: {num_envs: 1, env_steps: 1000, checkpoint_every: 250}
   - name: evaluate
     kind: evaluate

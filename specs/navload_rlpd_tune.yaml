@@ -9,6 +9,11 @@
 #   rlpd_init_prior   the same, with 1,000 updates on the prior data before the first online step, so the
 #                     fresh critic has seen the base's data before the actor follows it online
 #   rlpd_init_nobc    init_actor, bc_weight 0: the paper's RLPD loss from the base's actor
+# Second round, around rlpd_init_prior (the first round's best with rlpd_init; BENCHMARKS.md, "What RLPD starts
+# from"), with a second tuning seed (11):
+#   rlpd_init_prior_s11       rlpd_init_prior, seed 11
+#   rlpd_init_prior_bc04[_s11]  bc_weight 0.4 (TD3+BC's alpha 2.5): the actor freer to follow the critic
+#   rlpd_init_prior_bc25      bc_weight 2.5: closer to the base's actions
 extends: navload_rlpd.yaml
 name: navload_rlpd_tune
 description: What RLPD starts from in the real-like target domain, chosen on an unreported seed and suite
@@ -57,7 +62,54 @@ stages:
     prior_data: collect
     init_actor: base_planner
     budget: *rlpd_budget
+  - name: rlpd_init_prior_s11
+    kind: train_planner
+    controller: controller
+    seed: 11
+    task: *base_task
+    algorithm: &rlpd_prior {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1,
+                            init_temperature: 0.01, bc_weight: 1.0, prior_updates: 1000}
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: rlpd_init_prior_bc04
+    kind: train_planner
+    controller: controller
+    seed: 10
+    task: *base_task
+    algorithm: &rlpd_prior_bc04 {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1,
+                                 init_temperature: 0.01, bc_weight: 0.4, prior_updates: 1000}
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: rlpd_init_prior_bc04_s11
+    kind: train_planner
+    controller: controller
+    seed: 11
+    task: *base_task
+    algorithm: *rlpd_prior_bc04
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: rlpd_init_prior_bc25
+    kind: train_planner
+    controller: controller
+    seed: 10
+    task: *base_task
+    algorithm: {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01,
+                bc_weight: 2.5, prior_updates: 1000}
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
   - name: tune
     kind: evaluate
     policies: [base_planner, rlpd_fresh, rlpd_init, rlpd_init_prior, rlpd_init_nobc]
+    domains: [real-like-tune]
+  - name: tune2
+    kind: evaluate
+    policies: [rlpd_init_prior_s11, rlpd_init_prior_bc04, rlpd_init_prior_bc04_s11, rlpd_init_prior_bc25]
     domains: [real-like-tune]

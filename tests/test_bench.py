@@ -65,3 +65,15 @@ def test_bench_planner_reports_positive_rates():
                 "serial_planner_steps_per_s", "pipelined_planner_steps_per_s", "pipelined_over_serial"):
         assert out[key] > 0 and math.isfinite(out[key]), key
     assert out["droq_critic_steps_per_s"] == pytest.approx(out["droq_updates_per_s"] * out["utd_ratio"])
+
+
+def test_bench_eval_times_both_ways_and_finds_the_same_attempts():
+    """`hilma bench eval --smoke`: the one-thread, run-to-the-end evaluation and the suite's threads with ended
+    attempts held give the same attempts (every path); a non-NavLoad suite is one line, exit 2."""
+    res = hilma("bench", "eval", "--suite", "real-like", "--smoke", "--json", timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout)
+    assert out["attempts"] == 2 and out["same_attempts"] is True and out["threads"] == 2
+    _positive_finite(out, ("one_thread_run_to_the_end_s", "suite_threads_ended_held_s", "speedup"))
+    bad = hilma("bench", "eval", "--suite", "dribble-uturn", timeout=120)
+    assert bad.returncode == 2 and "NavLoad" in bad.stderr and "Traceback" not in bad.stderr

@@ -93,7 +93,8 @@ def test_local_run_listens_on_loopback_only(tmp_path):
     assert not _exposed(seen), f"listening beyond loopback: {_exposed(seen)}\nall: {sorted(seen)}"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, pytest.param(signal.SIGINT, marks=pytest.mark.slow)],
+@pytest.mark.slow  # run by .ci/run after the default tests
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT],
                          ids=["SIGTERM", "SIGINT"])
 def test_ui_binds_loopback_and_a_signal_stops_the_mlflow_server(tmp_path, sig):
     import urllib.request

@@ -526,7 +526,7 @@ def bench_depth(seconds: float = 3.0, num_stones: int = 20) -> dict[str, Any]:
 
 
 def bench_eval(suite: str = "gazebo-like-24", policy: str = "pretrained:navload_base",
-               artifacts: Path = Path("artifacts")) -> dict[str, Any]:
+               artifacts: Path = Path("artifacts"), smoke: bool = False) -> dict[str, Any]:
     """One NavLoad evaluation two ways, back to back: every env on one thread and simulated to the last attempt's
     end (how evaluations ran before), and the suite's own threads with ended attempts held. Wall seconds of each,
     their ratio, and whether the two gave the same attempts (they must: only the scheduling differs)."""
@@ -542,6 +542,9 @@ def bench_eval(suite: str = "gazebo-like-24", policy: str = "pretrained:navload_
         from hilma.errors import HilmaUserError
 
         raise HilmaUserError(f"--suite {suite}: a {navload.kind} suite; `hilma bench eval` times NavLoad suites")
+    if smoke:  # two attempts of 3 s: the code path, not a figure
+        navload = navload.model_copy(update={"goals_relative_to_load_m": navload.goals_relative_to_load_m[:2],
+                                             "attempts_per_goal": 1, "timeout_s": 3.0})
     runs = {}
     for label, threads, hold in (("one_thread_run_to_the_end", 1, False),
                                  ("suite_threads_ended_held", navload.sim.threads, True)):
