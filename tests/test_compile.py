@@ -20,7 +20,7 @@ def test_navload_rlpd_dag():
         ("controller", "train_controller", ()),
         ("base_planner", "train_planner", ("controller",)),
         ("collect", "collect", ("base_planner",)),
-        ("rlpd_planner", "train_planner", ("controller", "collect")),
+        ("rlpd_planner", "train_planner", ("controller", "collect", "base_planner")),  # base: its init_actor
         ("evaluate", "evaluate", ("base_planner", "rlpd_planner")),
     ]
     assert len({j.hash for j in g.jobs}) == 5
@@ -69,7 +69,7 @@ def test_compile_json_cli():
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     assert [j["name"] for j in data["jobs"]] == ["controller", "base_planner", "collect", "rlpd_planner", "evaluate"]
-    assert data["jobs"][3]["needs"] == ["controller", "collect"]
+    assert data["jobs"][3]["needs"] == ["controller", "collect", "base_planner"]
     assert all(len(j["hash"]) == 12 for j in data["jobs"])
     assert data["resolved"]["stages"][0]["algorithm"]["actor_hidden"] == [128, 64, 32]
     assert data["resolved"]["suites"]["gazebo-like"]["sim"]["cone"] == "elliptic"

@@ -244,7 +244,7 @@ def test_rlpd_prior_updates_run_before_the_first_online_step(tmp_path):
     from hilma.compile import compile_experiment
     from hilma.run.context import JobContext
     from hilma.run.jobs.navload import PRIOR_FILE, run_planner_job
-    from hilma.store import ArtifactStore, JobResult
+    from hilma.store import ArtifactStore, JobResult, pretrained_dir, read_result
     from hilma.spec.catalog import load_experiment
     from hilma.storage import atomic_torch_save, load_checkpoint
 
@@ -261,8 +261,9 @@ def test_rlpd_prior_updates_run_before_the_first_online_step(tmp_path):
         controller = ArtifactStore(tmp_path / "art").result(
             compile_experiment(exp, suites, smoke=False).job("controller").hash)  # pretrained:go1_trot
         ctx = JobContext(job=job, dir=tmp_path / f"p{n}", run=None, num_cpus=1,
-                         inputs={"controller": controller, "collect": JobResult(
-                             job="collect", kind="collect", hash="-", status="completed", dir=str(tmp_path / "collect"))})
+                         inputs={"controller": controller, "base_planner": read_result(pretrained_dir("navload_base")),
+                                 "collect": JobResult(job="collect", kind="collect", hash="-", status="completed",
+                                                      dir=str(tmp_path / "collect"))})
         assert run_planner_job(ctx)["planner_steps"] == 3
         updates[n] = int(load_checkpoint(ctx.checkpoint_dir / "planner.pt")["agent"]["num_updates"])
     assert updates == {0: 2, 5: 7}  # one update per online step once it holds a transition
@@ -307,9 +308,9 @@ def test_bc_weight_pulls_the_policy_towards_the_batch_actions():
 
 
 def test_rlpd_init_actor_starts_from_the_named_planners_actor(tmp_path):
-    """init_actor: base_planner loads the base's final actor before the first update (with a negligible learning
-    rate the job's actor is still the base's after its steps); without it the actor is a fresh one. The field
-    names a stage the job then needs, and at its default it leaves earlier hashes alone."""
+    """init_actor: base_planner (the shipped spec's) loads the base's final actor before the first update (with a
+    negligible learning rate the job's actor is still the base's after its steps); without it (null) the actor is a
+    fresh one. The field names a stage the job then needs, and at its default it leaves earlier hashes alone."""
     from conftest import SPECS
     from hilma.compile import compile_experiment
     from hilma.learn.planner_policy import PLANNER_FILE
@@ -328,7 +329,7 @@ def test_rlpd_init_actor_starts_from_the_named_planners_actor(tmp_path):
             "budget.checkpoint_every=1", "algorithm.actor_lr=1e-12"]
     gaps = {}
     for init in (None, "base_planner"):
-        extra = [] if init is None else [f"stages.rlpd_planner.init_actor={init}"]
+        extra = [f"stages.rlpd_planner.init_actor={init or 'null'}"]
         exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", [f"stages.rlpd_planner.{s}" for s in sets] + extra)
         graph = compile_experiment(exp, suites, smoke=False)
         job = graph.job("rlpd_planner")
@@ -341,5 +342,5 @@ def test_rlpd_init_actor_starts_from_the_named_planners_actor(tmp_path):
         actor = load_checkpoint(ctx.dir / PLANNER_FILE)["actor_state_dict"]
         gaps[init] = max(float((actor[k] - base_actor[k]).abs().max()) for k in base_actor)
     assert gaps["base_planner"] < 1e-6 < 0.01 < gaps[None], gaps
-    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml")
+    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", ["stages.rlpd_planner.init_actor=null"])
     assert "init_actor" not in exp.stage("rlpd_planner").model_dump()

@@ -201,6 +201,7 @@ def test_unreachable_cluster_is_a_user_error(tmp_path, write):
     assert "Traceback" not in out.stderr
 
 
+@pytest.mark.slow  # run by .ci/run after the default tests; test_mlflow_scheme runs cached shipped jobs by default
 def test_shipped_job_is_the_cached_result_of_its_hash(tmp_path):
     art, zoo = tmp_path / "art", tmp_path / "zoo"
     out = hilma("run", SPECS / "stand.yaml", "--smoke", "--artifacts", art)

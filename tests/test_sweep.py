@@ -40,7 +40,7 @@ def test_shared_jobs_hash_as_the_unswept_specs():
         assert graph.job(shared).points == ("seed=0", "seed=1", "seed=2")
     rlpd = [graph.job(f"rlpd_planner[seed={s}]") for s in range(3)]
     assert len({j.hash for j in rlpd}) == 3
-    assert [j.spec.seed for j in rlpd] == [0, 1, 2] and all(j.needs == ("controller", "collect") for j in rlpd)
+    assert [j.spec.seed for j in rlpd] == [0, 1, 2] and all(j.needs == ("controller", "collect", "base_planner") for j in rlpd)
     # the point that is the shipped run IS the shipped run: its planner and its evaluation
     assert rlpd[0].hash == plain.job("rlpd_planner").hash
     assert graph.job("evaluate[seed=0]").hash == plain.job("evaluate").hash
