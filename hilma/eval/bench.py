@@ -19,6 +19,7 @@ import torch
 from mujoco import rollout as mj_rollout
 
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
+from hilma.errors import HilmaUserError
 from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
 from hilma.tracking import MlflowLogWriter
 from hilma.sim.batch import CTRL, BatchedSim
@@ -539,8 +540,6 @@ def bench_eval(suite: str = "gazebo-like-24", policy: str = "pretrained:navload_
     planner = resolve_planner_ref(policy, store)
     navload = load_suite(suite)
     if navload.kind != "navload":
-        from hilma.errors import HilmaUserError
-
         raise HilmaUserError(f"--suite {suite}: a {navload.kind} suite; `hilma bench eval` times NavLoad suites")
     if smoke:  # two attempts of 3 s: the code path, not a figure
         navload = navload.model_copy(update={"goals_relative_to_load_m": navload.goals_relative_to_load_m[:2],
