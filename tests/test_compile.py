@@ -86,6 +86,27 @@ def test_a_code_version_bump_misses_the_cache_of_that_kind_and_downstream(monkey
     assert compile_experiment(exp, suites).job("collect").spec.dump()["code_version"] == 2
 
 
+def test_a_protocol_version_bump_misses_only_the_evaluations_of_that_suite_kind(monkeypatch):
+    """A task's evaluation code has its own version (per suite kind): bumping Dribble's changes the hash of an
+    evaluate job over Dribble suites and of no NavLoad job; a version of 1 is left out of the spec (old hashes)."""
+    from hilma.spec import hashing
+
+    dribble_exp, dribble_suites = load_experiment(SPECS / "dribble.yaml")
+    navload_exp, navload_suites = load_experiment(SPECS / "navload_rlpd.yaml")
+    evaluate = compile_experiment(dribble_exp, dribble_suites).job("evaluate")
+    assert evaluate.spec.protocol_versions == {"dribble_tracking": 2, "dribble_uturn": 2}
+    navload = {j.name: j.hash for j in compile_experiment(navload_exp, navload_suites).jobs}
+    assert "protocol_versions" not in compile_experiment(navload_exp, navload_suites).job("evaluate").spec.dump()
+    monkeypatch.setitem(hashing.PROTOCOL_VERSIONS, "dribble_uturn", 3)
+    bumped = compile_experiment(dribble_exp, dribble_suites)
+    assert bumped.job("evaluate").hash != evaluate.hash
+    assert bumped.job("dribble_planner").hash == compile_experiment(dribble_exp, dribble_suites).job(
+        "dribble_planner").hash
+    assert {j.name: j.hash for j in compile_experiment(navload_exp, navload_suites).jobs} == navload
+    monkeypatch.setitem(hashing.PROTOCOL_VERSIONS, "navload", 1)
+    assert {j.name: j.hash for j in compile_experiment(navload_exp, navload_suites).jobs} == navload
+
+
 def test_train_protocol_brings_its_suite_into_the_evaluate_job_only_when_set():
     exp, suites = load_experiment(SPECS / "table1.yaml")
     table1 = compile_experiment(exp, suites).job("table1")

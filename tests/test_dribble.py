@@ -177,6 +177,41 @@ def test_training_perturbations_kick_and_replace_the_ball(planner_spec, controll
     env.close()
 
 
+@pytest.mark.parametrize("protocol", [True, False])
+def test_an_episode_does_not_depend_on_the_episodes_beside_it(planner_spec, controller, protocol):
+    """The evaluation protocol's envs (fixed episodes) draw their commands, the ball detector's noise and the
+    controller env's numbers from streams of their own: env 1 restarting twice (as after a fall) or being held
+    leaves envs 0 and 2 stepping exactly the same, in the gazebo-like domain's noisy detector. Without the fixed
+    episodes (training: one stream for the batch) the restarts shift the others' noise (the check can fail)."""
+    from hilma.eval.dribble import protocol_episodes
+    from hilma.spec.catalog import load_suite
+
+    task = planner_spec.stage.task
+    suite = load_suite("dribble-tracking-gazebo-like")
+    domain = DribbleDomain.of_suite(suite, planner_spec, task)
+    assert domain.position_noise_m > 0
+    episodes = protocol_episodes(suite, task)[:3] if protocol else None
+    actions = np.random.default_rng(0).uniform(-0.3, 0.3, size=(3, 17))
+    seen = {}
+    for variant in ("restarts", "held"):
+        env = make_dribble_env(planner_spec, controller, domain, task, planner_spec.stage.observation, 3,
+                               training=False, episodes=episodes)
+        rows = []
+        for k in range(5):
+            env.advance(actions)
+            obs = env.observe()
+            rows.append(np.concatenate([obs[[0, 2]].ravel(), env.ctrl.sim.state[[0, 2]].ravel(),
+                                        env.command[[0, 2]].ravel()]))
+            if k in (1, 3) and variant == "restarts":
+                env.ctrl.reset_envs(np.array([1]))
+                env._start(np.array([1]))
+            if k == 1 and variant == "held":
+                env.ctrl.sim.hold(1)
+        seen[variant] = np.stack(rows)
+        env.close()
+    assert np.array_equal(seen["restarts"], seen["held"]) == protocol
+
+
 def test_env_state_round_trip_is_exact(planner_spec, controller, tmp_path):
     from test_exact_resume import same
 

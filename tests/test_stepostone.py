@@ -107,6 +107,41 @@ def test_env_state_round_trip_is_exact(graph, controller, tmp_path):
     a.close(), b.close()
 
 
+@pytest.mark.parametrize("protocol", [True, False])
+def test_a_trial_does_not_depend_on_the_trials_beside_it(graph, controller, protocol):
+    """The evaluation protocol's envs (fixed courses) draw the depth camera's noise and missing pixels and the
+    controller env's numbers from streams of their own: env 1 restarting twice (as after a fall) or being held
+    leaves envs 0 and 2 stepping and seeing exactly the same, with the gazebo-like suite's noisy camera. Without
+    the fixed courses (training: one stream for the batch) the restarts shift the others' noise (the check can
+    fail)."""
+    from hilma.eval.stepostone import course_seeds
+    from hilma.spec.catalog import load_suite
+
+    spec = graph.job("stepostone_planner").spec
+    suite = load_suite("stepostone-gazebo-like")
+    domain = StepOStoneDomain.of_suite(suite, spec)
+    assert domain.depth_noise_std_m > 0
+    seeds = course_seeds(suite)[:3] if protocol else None
+    action = torch.zeros(3, spaces.planner_action_layout().size)
+    seen = {}
+    for variant in ("restarts", "held"):
+        env = make_stepostone_env(spec, controller, domain, spec.stage.task, spec.stage.observation, 3,
+                                  course_seeds=seeds)
+        rows = []
+        for k in range(4):
+            obs, *_ = env.step(action)
+            rows.append(np.concatenate([obs["policy"][[0, 2]].numpy().ravel(), obs["depth"][[0, 2]].numpy().ravel(),
+                                        env.ctrl.sim.state[[0, 2]].ravel()]))
+            if k in (0, 2) and variant == "restarts":
+                env.ctrl.reset_envs(np.array([1]))
+                env._start(np.array([1]))
+            if k == 0 and variant == "held":
+                env.ctrl.sim.hold(1)
+        seen[variant] = np.stack(rows)
+        env.close()
+    assert np.array_equal(seen["restarts"], seen["held"]) == protocol
+
+
 def test_gru_memory_resets_at_episode_ends_through_env_and_runner(graph, controller):
     from hilma.learn.depth_gru import DepthGRUModel
     from hilma.learn.ppo import HilmaOnPolicyRunner, train_config, with_depth_actor

@@ -9,7 +9,7 @@ from hilma.compile.graph import EnvGraph, Job, JobGraph, LearnerGraph
 from hilma.compile.symmetry import planner_action_mirror, planner_obs_mirror
 from hilma.errors import HilmaUserError
 from hilma.spec.experiment import STAGE_REFERENCES, TRAIN_DOMAIN, Experiment, referenced_suites
-from hilma.spec.hashing import CODE_SCHEMA, CODE_VERSIONS, graph_hash, job_hash
+from hilma.spec.hashing import CODE_SCHEMA, CODE_VERSIONS, PROTOCOL_VERSIONS, graph_hash, job_hash
 from hilma.spec.job import JobSpec
 from hilma.spec.suite import Suite
 
@@ -240,7 +240,10 @@ def compile_experiment(exp: Experiment, suites: Mapping[str, Suite], smoke: bool
     for stage in exp.stages:
         needs = _needs(stage)
         used_suites = sorted(n for n in referenced_suites(exp.model_copy(update={"stages": (stage,)})))
+        protocols = {suites[n].kind for n in used_suites} if stage.kind == "evaluate" else set()
+        versions = {k: v for k, v in sorted(PROTOCOL_VERSIONS.items()) if k in protocols and v > 1}
         spec = JobSpec(schema_version=CODE_SCHEMA, kind=stage.kind, code_version=CODE_VERSIONS[stage.kind],
+                       protocol_versions=versions,
                        stage=inherited_seed(stage, exp.seed), robot=exp.robot, sim=exp.sim, gait=exp.gait,
                        residual=exp.residual,
                        seed=exp.seed if stage.seed is None else stage.seed,

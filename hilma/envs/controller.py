@@ -13,6 +13,7 @@ from tensordict import TensorDict
 from hilma.compile import spaces
 from hilma.envs import locomotion_terms as terms
 from hilma.envs.frames import YawFrame, quat_to_rpy, world_to_footprint, wrap_angle
+from hilma.envs.streams import PerEnvStreams
 from hilma.errors import NotImplementedInHilma
 from hilma.gait.bezier import FootReferences, pair_params_to_legs
 from hilma.gait.cpg import gait_phase
@@ -108,8 +109,7 @@ class ControllerEnv(VecEnv):
         self._episode_length = np.zeros(n, dtype=np.int64)
         self._episode_length_view = torch.from_numpy(self._episode_length)
         self.rng = np.random.default_rng(cfg.seed)
-        self._env_rngs = ([np.random.default_rng([cfg.seed, PER_ENV_STREAM, i]) for i in range(n)]
-                          if cfg.per_env_streams else None)
+        self._env_rngs = PerEnvStreams(cfg.seed, PER_ENV_STREAM, n) if cfg.per_env_streams else None
 
         self.model = build_scene(robot, sim, cfg.objects, actuation="motor" if cfg.explicit_pd else "position",
                                  leg_floor_contacts=cfg.leg_floor_contacts, edit=cfg.edit_scene)
@@ -211,12 +211,12 @@ class ControllerEnv(VecEnv):
         (ControllerEnvConfig.per_env_streams)."""
         if self._env_rngs is None:
             return self.rng.uniform(low, high, size=(len(ids), *shape))
-        return np.array([self._env_rngs[i].uniform(low, high, size=shape) for i in ids]).reshape(len(ids), *shape)
+        return self._env_rngs.uniform(ids, low, high, shape)
 
     def _random(self, ids) -> np.ndarray:
         if self._env_rngs is None:
             return self.rng.random(len(ids))
-        return np.array([self._env_rngs[i].random() for i in ids])
+        return self._env_rngs.random(ids)
 
     def _sample_goals(self, ids: np.ndarray) -> None:
         tr = self.cfg.randomization.task

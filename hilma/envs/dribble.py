@@ -15,8 +15,9 @@ from hilma.compile import spaces
 from hilma.envs import dribble_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
-from hilma.envs.recording import AttemptRecorder
 from hilma.envs.planner_step import GoalMap, PPOPlannerEnv, common_observation, run_swing_phase
+from hilma.envs.recording import AttemptRecorder
+from hilma.envs.streams import PerEnvStreams
 from hilma.learn.controller_policy import ControllerPolicy
 from hilma.sim.drag import PlanarDrag
 from hilma.sim.scene import SceneObject
@@ -33,6 +34,7 @@ from hilma.spec.tasks.dribble import DribbleTask
 from hilma.storage import array_state, rng_state, set_rng_state, state_array
 
 BALL = "ball"
+EPISODE_STREAM = 7923  # protocol envs: env i's commands and ball detection noise are seeded by (seed, this, i)
 TORSIONAL_FRICTION = 0.005  # MuJoCo's default (the ball's condim 6 only)
 
 
@@ -97,7 +99,10 @@ class DribbleEnv(PPOPlannerEnv):
     """Batched Dribble planner env. Actions in [-1, 1]^17 map linearly onto the residual and command ranges.
 
     `training`: DribbleBot's perturbations (kicks, re-placements, a stale ball observation, the drag drawn again
-    every drag_resample_s) and the end of an episode that lost the ball; evaluation protocols switch them off."""
+    every drag_resample_s) and the end of an episode that lost the ball; evaluation protocols switch them off.
+    `episodes` (an evaluation protocol's, one env each): every env draws its random numbers (commands, the ball
+    detector's noise, the controller env's) from streams of its own, so an episode that falls and restarts never
+    shifts another's; without them one generator serves the batch (training; pretrained:dribble was trained so)."""
 
     device = "cpu"  # rsl-rl reads env.device; the env is numpy on the CPU
 
@@ -111,6 +116,7 @@ class DribbleEnv(PPOPlannerEnv):
         self.num_envs = n = num_envs
         self.training = training
         self.rng = np.random.default_rng(seed + 5003)
+        self.streams = PerEnvStreams(seed, EPISODE_STREAM, n) if episodes is not None else None
         self.policy = controller_policy
         self.episodes, self.schedule = episodes, schedule
         self.next_episode = 0
@@ -121,7 +127,7 @@ class DribbleEnv(PPOPlannerEnv):
             objects=(domain.ball_object(task.ball_mass_kg),), explicit_pd=domain.explicit_pd,
             zero_torque_speed_rad_s=domain.zero_torque_speed_rad_s, stall_torque_scale=domain.stall_torque_scale,
             latency_s=domain.latency_s, resample_goals=False, shared_clock=True, place_objects=self._place,
-            per_env_models=True))
+            per_env_models=True, per_env_streams=episodes is not None))
         m = self.ctrl.model
         jid = m.joint(f"{BALL}_root").id
         self.ball_body = m.body(BALL).id
@@ -216,9 +222,13 @@ class DribbleEnv(PPOPlannerEnv):
                     self.command_age_s[i] = 0.0
             return
         t = self.task
-        k = len(ids)
-        self.command[ids, 0] = self.rng.uniform(t.speed_m_s.low, t.speed_m_s.high, size=k)
-        self.command[ids, 1] = self.rng.uniform(t.angle_rad.low, t.angle_rad.high, size=k)
+        if self.streams is None:
+            k = len(ids)
+            self.command[ids, 0] = self.rng.uniform(t.speed_m_s.low, t.speed_m_s.high, size=k)
+            self.command[ids, 1] = self.rng.uniform(t.angle_rad.low, t.angle_rad.high, size=k)
+        else:
+            low, high = (t.speed_m_s.low, t.angle_rad.low), (t.speed_m_s.high, t.angle_rad.high)
+            self.command[ids] = self.streams.uniform(ids, low, high, (2,))
         self.command_timer[ids] = t.command_resample_s
         self.command_age_s[ids] = 0.0
 
@@ -234,7 +244,7 @@ class DribbleEnv(PPOPlannerEnv):
         self.steps[ids] = 0
         self.elapsed_s[ids] = 0.0
         self.command_age_s[ids] = 0.0
-        self.ball_obs[ids] = self._detect(ball)[ids]
+        self.ball_obs[ids] = self._detect(ball, ids)
         self.ball_hist[ids] = self.ball_obs[ids, None]
         self.robot_hist[ids] = robot[ids, None]
         self.step_start_ball[ids] = ball[ids]
@@ -257,11 +267,15 @@ class DribbleEnv(PPOPlannerEnv):
     def robot_ball_dist(self) -> np.ndarray:
         return np.linalg.norm(self.ball_xy() - self.robot_xy(), axis=1)
 
-    def _detect(self, ball: np.ndarray) -> np.ndarray:
-        """The ball's position as the domain's detector reports it (exact in the training sim)."""
+    def _detect(self, ball: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
+        """The ball's position as the domain's detector reports it to envs ids (None: all; exact in the training
+        sim); `ball`: every env's."""
+        rows = np.arange(self.num_envs) if ids is None else ids
         if self.domain.position_noise_m == 0:
-            return ball
-        return ball + self.rng.normal(size=ball.shape) * self.domain.position_noise_m
+            return ball[rows]
+        # the batch's generator draws for every env, as pretrained:dribble was trained; per-env streams only ids'
+        unit = self.rng.normal(size=ball.shape)[rows] if self.streams is None else self.streams.normal(rows, (2,))
+        return ball[rows] + unit * self.domain.position_noise_m
 
     def observe(self) -> np.ndarray:
         """The planner observation, in the order of planner_obs_layout (DribbleTask.observation_blocks)."""

@@ -23,6 +23,7 @@ from hilma.envs.planner_step import GoalMap, PPOPlannerEnv, common_observation, 
 from hilma.envs.stepostone_course import (Stones, add_stones, draw_course, far_faces, nearest_stone, passed_now,
                                           place_stones, stone_contact, stone_contact_sensors, stone_geoms,
                                           stones_in_contact)
+from hilma.envs.streams import PerEnvStreams
 from hilma.learn.controller_policy import ControllerPolicy
 from hilma.sim.depth import DepthCamera
 from hilma.spec.experiment import PLANNER_RANDOMIZATION, TRAIN_DOMAIN
@@ -42,6 +43,7 @@ from hilma.storage import array_state, rng_state, set_rng_state, state_array
 # so the course's direction in the world changes nothing, and "along the course" is then plain x.
 COURSE_START = np.zeros(2)
 COURSE_HEADING = 0.0
+DEPTH_STREAM = 7924  # protocol envs: env i's camera noise is seeded by (seed, this, i)
 
 
 @dataclass(frozen=True)
@@ -99,6 +101,9 @@ class StepOStoneEnv(PPOPlannerEnv):
         self.num_envs = n = num_envs
         self.rng = np.random.default_rng(seed + 7919)
         self.depth_rng = np.random.default_rng(seed + 104729)  # the camera's noise and missing pixels
+        # An evaluation protocol's fixed courses (one trial per env): each env's camera noise, and the controller
+        # env's draws, from streams of the env's own, so a trial that falls or ends never shifts another's.
+        self.depth_streams = PerEnvStreams(seed, DEPTH_STREAM, n) if course_seeds is not None else None
         self.policy = controller_policy
         self.course_seeds, self.count_stones = course_seeds, count_stones
         self.next_course = 0
@@ -117,7 +122,8 @@ class StepOStoneEnv(PPOPlannerEnv):
             randomization=randomization or PLANNER_RANDOMIZATION, seed=seed, explicit_pd=domain.explicit_pd,
             zero_torque_speed_rad_s=domain.zero_torque_speed_rad_s, stall_torque_scale=domain.stall_torque_scale,
             latency_s=domain.latency_s, resample_goals=False, shared_clock=True, place_objects=self._place,
-            per_env_models=True, edit_scene=lambda spec: add_stones(spec, k, robot)))
+            per_env_models=True, per_env_streams=course_seeds is not None,
+            edit_scene=lambda spec: add_stones(spec, k, robot)))
         sim = self.ctrl.sim
         feet, robot_sensor = stone_contact_sensors(sim.sensor_names, robot)
         self._foot_cols = sim.sensor_columns(feet)
@@ -243,7 +249,7 @@ class StepOStoneEnv(PPOPlannerEnv):
             for i, cam in enumerate(self.cameras):
                 d.qpos[:] = qpos[i]
                 mujoco.mj_kinematics(cam.model, d)
-                out[i, 0] = cam.image(d, self.depth_rng)
+                out[i, 0] = cam.image(d, self.depth_rng if self.depth_streams is None else self.depth_streams.rng(i))
             self._depth = out
         return self._depth
 

@@ -29,6 +29,16 @@ CODE_VERSIONS: dict[str, int] = {
     "evaluate": 3,
 }
 
+# An evaluation protocol's own code version, per suite kind, where it is above 1: an evaluate job over such suites
+# carries these (JobSpec.protocol_versions), so changing one task's evaluation leaves the other tasks' evaluate
+# hashes (and caches) as they are. 2: each episode (Dribble) or trial (StepOStone) draws its random numbers from
+# streams of its own (hilma.envs.streams).
+PROTOCOL_VERSIONS: dict[str, int] = {
+    "dribble_tracking": 2,
+    "dribble_uturn": 2,
+    "stepostone": 2,
+}
+
 # Budget fields that only say how long to train: PPO jobs (controllers, PPO planners) that differ only in these
 # form one lineage, and a job continues the furthest checkpoint of its lineage instead of starting over ("extend the
 # budget").

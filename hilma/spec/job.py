@@ -23,6 +23,9 @@ class JobSpec(Spec):
     schema_version: int = Field(alias="schema")
     kind: str
     code_version: int = added_field(1, description="The job kind's code version (hilma.spec.hashing.CODE_VERSIONS).")
+    protocol_versions: dict[str, int] = added_field(
+        {}, description="An evaluate job's: the code version of each suite kind it runs whose version is above 1 "
+        "(hilma.spec.hashing.PROTOCOL_VERSIONS).")
     stage: Stage
     robot: RobotSpec
     sim: SimSpec
