@@ -297,13 +297,15 @@ def _stop_group(proc, grace_s: float = 10.0) -> None:
 
 
 @app.command("eval")
-def eval_cmd(suite: str = typer.Option(..., help="Suite name (specs/suites/) or file."),
+def eval_cmd(suite: list[str] = typer.Option(..., help="Suite name (specs/suites/) or file; repeat it for several "
+                                              "suites (one table each)."),
              policy: Optional[list[str]] = typer.Option(None, help="pretrained:NAME, a checkpoint, or a job dir."),
              artifacts: Path = typer.Option(DEFAULT_ARTIFACTS),
-             as_json: bool = typer.Option(False, "--json"),
+             as_json: bool = typer.Option(False, "--json", help="Print the result as JSON (a list of them for "
+                                          "several suites)."),
              video: Optional[Path] = typer.Option(None, help="Write an MP4 here: every attempt of a NavLoad suite "
                                                   "in order (the goal drawn, a text line), a controller suite's first "
-                                                  "episode."),
+                                                  "episode (with several suites, NAME-SUITE.mp4 for each)."),
              video_attempt: Optional[int] = typer.Option(None, help="The one attempt (1-based) the --video of a "
                                                          "NavLoad suite shows."),
              plots: Optional[Path] = typer.Option(None, help="Write plots into this folder."),
@@ -311,21 +313,29 @@ def eval_cmd(suite: str = typer.Option(..., help="Suite name (specs/suites/) or 
              tracking_uri: Optional[str] = typer.Option(None, help="MLflow tracking URI (default: sqlite in "
                                                         "artifacts)."),
              track: bool = typer.Option(True, help="Log results, videos and plots to MLflow (hilma-eval).")) -> None:
-    """Evaluate policies on a suite."""
+    """Evaluate policies on one suite or several."""
     from hilma.progress import status
 
     artifacts = _artifacts_root(artifacts, write=track)  # --track writes MLflow's database there
     from hilma.eval.cli_eval import EVAL_EXPERIMENT as EVAL_EXPERIMENT_NAME
-    from hilma.eval.cli_eval import evaluate_cli, track_evaluation
+    from hilma.eval.cli_eval import evaluate_cli, per_suite_video, track_evaluation
 
-    out = evaluate_cli(suite, policy or [], artifacts, video=video, plots=plots, smoke=smoke,
-                       video_attempt=video_attempt)
-    if track:
-        status("[eval] logging to MLflow...")
-        out["mlflow_run_id"] = track_evaluation(out, artifacts, tracking_uri, plots)
-    typer.echo(json.dumps(out, indent=2) if as_json else out.get("table", json.dumps(out, indent=2)))
-    if track and not as_json:
-        typer.echo(f"logged to MLflow (experiment {EVAL_EXPERIMENT_NAME}, run {out['mlflow_run_id']})")
+    outs = []
+    for name in suite:
+        out = evaluate_cli(name, policy or [], artifacts, video=per_suite_video(video, name, len(suite) > 1),
+                           plots=plots, smoke=smoke, video_attempt=video_attempt)
+        if track:
+            status("[eval] logging to MLflow...")
+            out["mlflow_run_id"] = track_evaluation(out, artifacts, tracking_uri, plots)
+        if not as_json:
+            if len(suite) > 1:
+                typer.echo(f"\n{out['suite']}:")
+            typer.echo(out.get("table", json.dumps(out, indent=2)))
+            if track:
+                typer.echo(f"logged to MLflow (experiment {EVAL_EXPERIMENT_NAME}, run {out['mlflow_run_id']})")
+        outs.append(out)
+    if as_json:
+        typer.echo(json.dumps(outs[0] if len(outs) == 1 else outs, indent=2))
     if smoke:
         status(SMOKE_NOTE)
 

@@ -4,6 +4,7 @@ and smoke runs that say their numbers are not results."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -295,6 +296,19 @@ def test_eval_shows_what_it_loads_and_its_progress():
     assert steps and "(1/1 attempts finished)" in steps[-1], err
     assert err[-1] == SMOKE_NOTE
     assert "| pretrained:navload_base |" in out.stdout and "Traceback" not in out.stderr
+
+
+def test_eval_runs_every_suite_it_is_given():
+    """A repeated --suite evaluates each (it is not the last one silently): one table each, a JSON list."""
+    out = hilma("eval", "--suite", "gazebo-like", "--suite", "real-like", "--policy", "pretrained:navload_base",
+                "--smoke", "--no-track", "--json", timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    results = json.loads(out.stdout)
+    assert [r["suite"] for r in results] == ["gazebo-like", "real-like"]
+    assert all(r["results"][0]["policy"] == "pretrained:navload_base" for r in results)
+    text = hilma("eval", "--suite", "gazebo-like", "--suite", "real-like", "--policy", "pretrained:navload_base",
+                 "--smoke", "--no-track", timeout=600)
+    assert text.returncode == 0 and "\ngazebo-like:\n" in text.stdout and "\nreal-like:\n" in text.stdout
 
 
 def test_progress_bar_of_a_job_in_a_ray_worker_reaches_the_driver(tmp_path):

@@ -21,6 +21,14 @@ def _file_tag(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
 
+def per_suite_video(path: Path | None, suite: str, many: bool) -> Path | None:
+    """One video file per suite when `hilma eval` runs several (u.mp4 -> u-dribble-uturn.mp4)."""
+    if path is None or not many:
+        return path
+    path = Path(path)
+    return path.with_name(f"{path.stem}-{_file_tag(Path(suite).stem)}{path.suffix}")
+
+
 def _per_policy(path: Path | None, index: int, res, many: bool, folder: bool) -> Path | None:
     """One video file / plots folder per policy when several are evaluated."""
     if path is None or not many:
