@@ -14,6 +14,10 @@
 #   rlpd_init_prior_s11       rlpd_init_prior, seed 11
 #   rlpd_init_prior_bc04[_s11]  bc_weight 0.4 (TD3+BC's alpha 2.5): the actor freer to follow the critic
 #   rlpd_init_prior_bc25      bc_weight 2.5: closer to the base's actions
+# Third round, RLPD's own critic (ikostrikov/rlpd's configs, where the shipped stage keeps DroQ's): 10 Q heads with
+# the target's min over a random 2 of them, no critic dropout, on both tuning seeds, beside rlpd_init on seed 11:
+#   rlpd_init_s11             rlpd_init, seed 11
+#   rlpd_init_ens10[_s11]     rlpd_init with num_qs 10, num_min_qs 2, critic_dropout 0
 extends: navload_rlpd.yaml
 name: navload_rlpd_tune
 description: What RLPD starts from in the real-like target domain, chosen on an unreported seed and suite
@@ -105,6 +109,37 @@ stages:
     prior_data: collect
     init_actor: base_planner
     budget: *rlpd_budget
+  - name: rlpd_init_s11
+    kind: train_planner
+    controller: controller
+    seed: 11
+    task: *base_task
+    algorithm: *rlpd
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: rlpd_init_ens10
+    kind: train_planner
+    controller: controller
+    seed: 10
+    task: *base_task
+    algorithm: &rlpd_ens10 {kind: rlpd, offline_ratio: 0.7, online_steps: 1000, warmup_steps: 1, init_temperature: 0.01,
+                            bc_weight: 1.0, num_qs: 10, num_min_qs: 2, critic_dropout: 0.0}
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: rlpd_init_ens10_s11
+    kind: train_planner
+    controller: controller
+    seed: 11
+    task: *base_task
+    algorithm: *rlpd_ens10
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
   - name: tune
     kind: evaluate
     policies: [base_planner, rlpd_fresh, rlpd_init, rlpd_init_prior, rlpd_init_nobc]
@@ -112,4 +147,8 @@ stages:
   - name: tune2
     kind: evaluate
     policies: [rlpd_init_prior_s11, rlpd_init_prior_bc04, rlpd_init_prior_bc04_s11, rlpd_init_prior_bc25]
+    domains: [real-like-tune]
+  - name: tune3
+    kind: evaluate
+    policies: [rlpd_init_s11, rlpd_init_ens10, rlpd_init_ens10_s11]
     domains: [real-like-tune]
