@@ -429,6 +429,18 @@ def bench_depth(seconds: float = typer.Option(3.0, min=0.01), stones: int = type
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 
+@bench_app.command("depth-update")
+def bench_depth_update(num_envs: int = typer.Option(128, min=1), steps: int = typer.Option(24, min=1),
+                       repeats: int = typer.Option(3, min=1), threads: int = typer.Option(None, min=1),
+                       as_json: bool = typer.Option(False, "--json")) -> None:
+    """StepOStone's CNN + GRU update on one PPO minibatch of padded trajectories: as the model does it against
+    every padded frame encoded in the default layout, seconds and the ratio."""
+    from hilma.eval.bench import bench_depth_update as run
+
+    out = run(num_envs=num_envs, steps=steps, repeats=repeats, threads=threads)
+    typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+
+
 @bench_app.command("eval")
 def bench_eval(suite: str = typer.Option("gazebo-like-24", help="A NavLoad suite."),
                policy: str = typer.Option("pretrained:navload_base", help="A NavLoad planner (pretrained:NAME, a job "

@@ -77,3 +77,14 @@ def test_bench_eval_times_both_ways_and_finds_the_same_attempts():
     _positive_finite(out, ("one_thread_run_to_the_end_s", "suite_threads_ended_held_s", "speedup"))
     bad = hilma("bench", "eval", "--suite", "dribble-uturn", timeout=120)
     assert bad.returncode == 2 and "NavLoad" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_bench_depth_update_finds_the_same_latents_both_ways():
+    """`hilma bench depth-update`: the StepOStone model's update path and the every-padded-frame reference give the
+    same latents on a minibatch with padding."""
+    res = hilma("bench", "depth-update", "--num-envs", "8", "--steps", "12", "--repeats", "1", "--json", timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout)
+    assert out["same_latents"] is True and out["padded_frames"] > out["valid_frames"] == 2 * 12
+    _positive_finite(out, ("every_padded_frame_nchw_s", "valid_frames_channels_last_s", "speedup"))
+    _machine(out)

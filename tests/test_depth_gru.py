@@ -10,6 +10,7 @@ import pytest
 import torch
 from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils import split_and_pad_trajectories
 from tensordict import TensorDict
 
 from hilma.learn.depth_gru import DepthGRUModel
@@ -91,6 +92,28 @@ def test_memory_resets_at_episode_ends():
     h = model.get_hidden_state()
     assert torch.all(h[:, [0, 3]] == 0) and torch.all(h[:, [1, 2]].abs().sum(-1) > 0)
 
+
+
+def test_the_update_on_padded_trajectories_sees_what_acting_saw():
+    """The update encodes only the valid steps of rsl-rl's padded trajectories: its latents equal those of acting
+    step by step with the memory reset at each done, and the padding gives no gradient."""
+    torch.manual_seed(1)
+    T, N = 7, 3
+    obs = TensorDict({"policy": torch.randn(T, N, STATE), "depth": torch.rand(T, N, 1, H, W)}, batch_size=[T, N])
+    dones = torch.zeros(T, N, 1)
+    dones[2, 0] = dones[4, 1] = dones[0, 2] = dones[5, 2] = 1.0  # trajectories of 3, 4 / 5, 2 / 1, 5, 1 steps
+    model = DepthGRUModel(obs[0], {"actor": ["policy", "depth"]}, "actor", ACT)
+    acted = []
+    for t in range(T):
+        acted.append(model.get_latent(obs[t]).detach())
+        model.reset(dones[t, :, 0])
+    padded, masks = split_and_pad_trajectories(obs, dones)
+    assert masks.sum() == T * N and masks.numel() > T * N  # there is padding
+    padded["depth"][~masks] = float("nan")  # what the padding holds must not matter
+    latent = model.get_latent(padded, masks, torch.zeros(1, masks.shape[1], model.gru_hidden_dim))
+    torch.testing.assert_close(latent, torch.stack(acted), atol=1e-5, rtol=1e-5)
+    latent.sum().backward()
+    assert all(torch.isfinite(p.grad).all() for p in model.encoder.parameters())
 
 def test_one_image_group_is_required():
     obs = TensorDict({"policy": torch.zeros(2, STATE)}, batch_size=[2])

@@ -526,6 +526,59 @@ def bench_depth(seconds: float = 3.0, num_stones: int = 20) -> dict[str, Any]:
     return out
 
 
+def bench_depth_update(num_envs: int = 128, steps: int = 24, num_mini_batches: int = 4, episode_steps: int = 80,
+                       repeats: int = 3, threads: int | None = None) -> dict[str, Any]:
+    """The StepOStone depth planner's update cost: forward and backward of its CNN + GRU actor over one PPO
+    minibatch of rsl-rl's padded trajectories (`steps` per env, an episode end every `episode_steps` on average),
+    as the model does it (only the valid steps encoded, channels_last convolutions) against every padded frame
+    encoded in the default layout (the model before 2026-12-24), the same weights and inputs; checks that both give
+    the same latents."""
+    import copy
+
+    from rsl_rl.models.mlp_model import MLPModel
+    from rsl_rl.utils import split_and_pad_trajectories, unpad_trajectories
+    from tensordict import TensorDict
+
+    from hilma.learn.depth_gru import DepthGRUModel
+
+    if threads is not None:
+        torch.set_num_threads(threads)
+    gen = torch.Generator().manual_seed(0)
+    envs = num_envs // num_mini_batches
+    obs = TensorDict({"policy": torch.randn(steps, envs, 40, generator=gen),
+                      "depth": torch.rand(steps, envs, 1, 29, 43, generator=gen)}, batch_size=[steps, envs])
+    dones = (torch.rand(steps, envs, 1, generator=gen) < 1.0 / episode_steps).float()
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        model = DepthGRUModel(obs[0], {"actor": ["policy", "depth"]}, "actor", 12)
+    padded, masks = split_and_pad_trajectories(obs, dones)
+    h0 = torch.zeros(1, masks.shape[1], model.gru_hidden_dim)
+    reference_encoder = copy.deepcopy(model.encoder).to(memory_format=torch.contiguous_format)
+
+    def every_padded_frame():
+        image = padded["depth"]
+        features = reference_encoder(image.reshape(-1, *image.shape[2:])).reshape(*image.shape[:2], -1)
+        memory = model.rnn(features, masks, h0)
+        return torch.cat([unpad_trajectories(MLPModel.get_latent(model, padded), masks), memory], dim=-1)
+
+    def as_the_model_does():
+        return model.get_latent(padded, masks, h0)
+
+    out: dict[str, Any] = {"minibatch": f"{envs} envs x {steps} steps", "trajectories": int(masks.shape[1]),
+                           "valid_frames": int(masks.sum()), "padded_frames": int(masks.numel()),
+                           "torch_threads": torch.get_num_threads()}
+    same = torch.allclose(every_padded_frame(), as_the_model_does(), atol=1e-5, rtol=1e-5)
+    for name, fn in (("every_padded_frame_nchw", every_padded_frame), ("valid_frames_channels_last", as_the_model_does)):
+        fn().sum().backward()  # warm-up
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            fn().sum().backward()
+        out[f"{name}_s"] = round((time.perf_counter() - t0) / repeats, 4)
+    out.update(speedup=round(out["every_padded_frame_nchw_s"] / out["valid_frames_channels_last_s"], 2),
+               same_latents=bool(same), machine=machine_info(), date=_now())
+    return out
+
+
 def bench_eval(suite: str = "gazebo-like-24", policy: str = "pretrained:navload_base",
                artifacts: Path = Path("artifacts"), smoke: bool = False) -> dict[str, Any]:
     """One NavLoad evaluation two ways, back to back: every env on one thread and simulated to the last attempt's

@@ -34,11 +34,13 @@ class DepthGRUModel(MLPModel):
                  hidden_dims: tuple[int, ...] | list[int] = (64, 32), activation: str = "elu",
                  obs_normalization: bool = False, distribution_cfg: dict | None = None,
                  depth_latent_dim: int = 64, gru_hidden_dim: int = 64) -> None:
-        self.gru_hidden_dim = gru_hidden_dim
+        self.gru_hidden_dim, self.depth_latent_dim = gru_hidden_dim, depth_latent_dim
         super().__init__(obs, obs_groups, obs_set, output_dim, hidden_dims, activation, obs_normalization,
                          distribution_cfg)
         c, h, w = self.image_shape
-        self.encoder = depth_encoder(c, h, w, depth_latent_dim)
+        # channels_last: oneDNN's convolutions (forward and backward) in that layout took half the time on this
+        # CPU (BENCHMARKS.md, "StepOStone planner update").
+        self.encoder = depth_encoder(c, h, w, depth_latent_dim).to(memory_format=torch.channels_last)
         self.rnn = RNN(depth_latent_dim, gru_hidden_dim, 1, "gru")
 
     def _get_obs_dim(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str) -> tuple[list[str], int]:
@@ -57,8 +59,12 @@ class DepthGRUModel(MLPModel):
     def get_latent(self, obs: TensorDict, masks: torch.Tensor | None = None,
                    hidden_state: HiddenState = None) -> torch.Tensor:
         image = obs[self.image_group]
-        lead = image.shape[:-3]  # (B,) when acting, (T, B) on padded trajectories in the update
-        features = self.encoder(image.reshape(-1, *image.shape[-3:])).reshape(*lead, -1)
+        if masks is None:  # acting: (B, C, H, W)
+            features = self.encoder(image.reshape(-1, *image.shape[-3:])).reshape(*image.shape[:-3], -1)
+        else:  # the update: (T, B, C, H, W) padded trajectories. Only the valid steps are encoded; the padding's
+            # features stay zero, and the GRU reads them only after a trajectory's last valid step.
+            features = image.new_zeros(*masks.shape, self.depth_latent_dim)
+            features[masks] = self.encoder(image[masks])
         memory = self.rnn(features, masks, hidden_state)
         if masks is None:
             memory = memory.squeeze(0)
