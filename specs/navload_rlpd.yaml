@@ -76,5 +76,7 @@ stages:
     policies: [base_planner, rlpd_planner]
     # Sim-to-sim (every method zero-shot, Table I): gazebo-like (its 8 attempts), gazebo-like-24 (the same
     # physics, 24 attempts, a tighter estimate), gazebo-like-wide (goals in 8 directions). Target domain:
-    # real-like, where rlpd_planner was trained (the paper's real-world rows).
+    # real-like, where rlpd_planner was trained (the paper's real-world rows), with the base zero-shot beside it.
     domains: [train, gazebo-like, gazebo-like-24, gazebo-like-wide, real-like]
+    # RLPD is a target-domain method (the paper's real-world rows): evaluated where it trained, as Table I does.
+    policy_domains: {rlpd_planner: [real-like]}

@@ -18,6 +18,8 @@
 # the target's min over a random 2 of them, no critic dropout, on both tuning seeds, beside rlpd_init on seed 11:
 #   rlpd_init_s11             rlpd_init, seed 11
 #   rlpd_init_ens10[_s11]     rlpd_init with num_qs 10, num_min_qs 2, critic_dropout 0
+# Fourth round, after real-like's load-floor friction was made to act (load_floor_friction; before, MuJoCo's
+# larger-of-the-pair rule gave the load the floor's 0.8): the base, a fresh actor and init_actor on both seeds again.
 extends: navload_rlpd.yaml
 name: navload_rlpd_tune
 description: What RLPD starts from in the real-like target domain, chosen on an unreported seed and suite
@@ -151,4 +153,8 @@ stages:
   - name: tune3
     kind: evaluate
     policies: [rlpd_init_s11, rlpd_init_ens10, rlpd_init_ens10_s11]
+    domains: [real-like-tune]
+  - name: tune4
+    kind: evaluate
+    policies: [base_planner, rlpd_fresh, rlpd_init, rlpd_init_s11]
     domains: [real-like-tune]

@@ -183,3 +183,20 @@ def test_an_attempt_does_not_depend_on_the_attempts_beside_it(protocol):
         seen[variant] = np.stack(rows)
         env.close()
     assert np.array_equal(seen["restarts"], seen["held"]) == protocol
+
+
+def test_the_real_like_load_slides_on_its_own_floor_friction():
+    """real-like's load meets the floor at 0.35 (an explicit pair; the larger-of-the-pair rule would give the floor's
+    0.8), the robot's feet keep 0.8; gazebo-like's load keeps MuJoCo's rule."""
+    from hilma.envs.navload import NavLoadDomain
+    from hilma.sim.scene import build_scene
+    from hilma.spec.catalog import load_suite
+    from hilma.spec.robot import RobotSpec
+
+    real = NavLoadDomain.from_suite(load_suite("real-like"))
+    assert real.load_object().floor_friction == 0.35
+    assert NavLoadDomain.from_suite(load_suite("gazebo-like")).load_object().floor_friction is None
+    m = build_scene(RobotSpec(), real.sim, [real.load_object()])
+    assert m.npair == 1 and m.pair_friction[0, 0] == 0.35
+    assert {m.pair_geom1[0], m.pair_geom2[0]} == {m.geom("floor").id, m.geom("load_geom").id}
+    assert m.geom("floor").friction[0] == 0.8

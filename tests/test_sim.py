@@ -136,6 +136,37 @@ def test_scene_objects():
         SceneObject("bad", "box", (0.1, 0.1))
 
 
+
+def _slide_m(floor_friction: float | None, v0: float = 1.0, seconds: float = 0.6) -> tuple[float, list[float]]:
+    """A box launched along x at v0 on the floor (the robot 2 m away): how far it slides, and the sliding friction
+    of its floor contacts."""
+    box = SceneObject("load", "box", (0.14, 0.1, 0.08), mass=2.5, pos=(2.0, 0.0, 0.08), friction=0.35,
+                      floor_friction=floor_friction)
+    m = build_scene(ROBOT, SIM, [box])
+    d = mujoco.MjData(m)
+    qpos, _ = home_state(m)
+    d.qpos[:] = qpos
+    adr, vadr = m.joint("load_root").qposadr[0], m.joint("load_root").dofadr[0]
+    d.qpos[adr:adr + 3] = (2.0, 0.0, 0.08)
+    mujoco.mj_forward(m, d)
+    geom = m.geom("load_geom").id
+    mu = [float(c.friction[0]) for c in d.contact[:d.ncon] if {c.geom1, c.geom2} == {geom, m.geom("floor").id}]
+    d.qvel[vadr] = v0
+    mujoco.mj_step(m, d, nstep=int(seconds / m.opt.timestep))
+    return float(d.qpos[adr] - 2.0), mu
+
+
+def test_an_object_slides_on_its_floor_friction_not_the_larger_of_the_pair():
+    """MuJoCo takes the larger of two geoms' frictions: a load of friction 0.35 on the 1.0 floor meets 1.0. Its
+    floor_friction (an explicit contact pair) makes its floor contacts 0.35 (and only those: one contact set, not
+    two), and it slides as far as Coulomb friction says, v0^2 / (2 mu g)."""
+    plain, plain_mu = _slide_m(None)
+    slippery, slippery_mu = _slide_m(0.35)
+    assert plain_mu and set(plain_mu) == {SIM.floor_friction}
+    assert len(slippery_mu) == len(plain_mu) and set(slippery_mu) == {0.35}
+    assert plain == pytest.approx(1.0 / (2 * SIM.floor_friction * 9.81), rel=0.1)
+    assert slippery == pytest.approx(1.0 / (2 * 0.35 * 9.81), rel=0.1)
+
 @pytest.fixture
 def sim(model):
     s = BatchedSim(model, 4, threads=2, seed=0)

@@ -53,6 +53,7 @@ class NavLoadDomain:
     noise_near_radius_m: float = 0.6
     trunk_contact_is_fall: bool = True  # the controller's base_contact termination (training: as trained)
     load_solref: tuple[float, float] | None = None  # the load's contact stiffness (None: MuJoCo's default)
+    load_floor_friction: float | None = None  # the load-floor contact's friction (None: the larger of the two geoms')
 
     @classmethod
     def training(cls, sim: SimSpec, task: NavLoadTask) -> "NavLoadDomain":
@@ -73,13 +74,14 @@ class NavLoadDomain:
                    stall_torque_scale=suite.motor.stall_torque_scale, latency_s=suite.action_latency_s,
                    noise_far_std_m=suite.position_noise.far_std_m, noise_near_std_m=suite.position_noise.near_std_m,
                    noise_near_radius_m=suite.position_noise.near_radius_m,
-                   trunk_contact_is_fall=suite.trunk_contact_is_fall, load_solref=suite.load_solref)
+                   trunk_contact_is_fall=suite.trunk_contact_is_fall, load_solref=suite.load_solref,
+                   load_floor_friction=suite.load_floor_friction)
 
     def load_object(self) -> SceneObject:
         half = tuple(x / 2 for x in self.load_size_m)
         return SceneObject(name=LOAD, shape="chamfered_box" if self.load_chamfer else "box", size=half,
                            mass=self.load_mass_kg, pos=(1.0, 0.0, half[2] + 0.001), friction=self.load_friction,
-                           rgba=(0.8, 0.45, 0.2, 1.0), solref=self.load_solref)
+                           rgba=(0.8, 0.45, 0.2, 1.0), solref=self.load_solref, floor_friction=self.load_floor_friction)
 
 
 # "At rest" for NavLoadTask.end_at_rest in training: the suites' defaults.

@@ -63,6 +63,9 @@ class SceneObject:
     condim: int = 3
     chamfer_m: float = 0.03  # chamfered_box only: how much of each edge is bevelled away
     solref: tuple[float, float] | None = None  # contact (time constant s, damping ratio); None = MuJoCo's
+    # The sliding friction of its contacts with the floor, set by an explicit contact pair (MuJoCo otherwise takes
+    # the larger of the two geoms' frictions, so an object cannot be more slippery than the floor); None = that rule.
+    floor_friction: float | None = None
 
     def __post_init__(self):
         if self.shape not in _SHAPES:
@@ -128,6 +131,19 @@ def chamfered_box_vertices(half: Sequence[float], chamfer: float) -> np.ndarray:
     return np.asarray(verts)
 
 
+def _add_floor_pair(spec: mujoco.MjSpec, obj: SceneObject) -> None:
+    """The object-floor contact as an explicit pair (MuJoCo then drops the dynamic one for these two geoms): the
+    object's floor_friction sliding, everything else as the dynamic contact has it (the pair's condim, the larger
+    torsional and rolling friction, the geoms' solref mixed half and half, MuJoCo's default solimp)."""
+    own, floor = _friction3(obj.friction), _friction3(0.0)  # the floor's torsional and rolling: _friction3's
+    spin, roll = max(own[1], floor[1]), max(own[2], floor[2])
+    default_solref = (0.02, 1.0)
+    solref = default_solref if obj.solref is None else tuple(0.5 * (a + b) for a, b in zip(obj.solref, default_solref))
+    spec.add_pair(name=f"{obj.name}_floor", geomname1=FLOOR_GEOM, geomname2=f"{obj.name}_geom",
+                  condim=obj.condim,  # the floor's condim is 1: a dynamic contact takes the larger
+                  friction=[obj.floor_friction, obj.floor_friction, spin, roll, roll], solref=list(solref))
+
+
 def _add_object(spec: mujoco.MjSpec, obj: SceneObject) -> None:
     body = spec.worldbody.add_body(name=obj.name, pos=list(obj.pos), quat=list(obj.quat))
     if obj.free:
@@ -150,6 +166,8 @@ def _add_object(spec: mujoco.MjSpec, obj: SceneObject) -> None:
     )
     if obj.solref is not None:
         geom.solref = list(obj.solref)
+    if obj.floor_friction is not None:
+        _add_floor_pair(spec, obj)
     if obj.free:
         geom.mass = obj.mass  # inertia follows from the shape, uniform density
 

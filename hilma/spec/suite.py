@@ -75,7 +75,13 @@ class NavLoadSuite(SimToSimPhysics):
     name: str
     load_size_m: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (0.28, 0.22, 0.17)
     load_mass_kg: PositiveFloat = 2.0
-    load_friction: PositiveFloat = 0.65
+    load_friction: PositiveFloat = Field(
+        default=0.65, description="The load geom's friction. MuJoCo takes the larger of a contact's two geoms, so "
+        "against the floor (sim.floor_friction) and the feet a value below theirs changes nothing: a slippery load "
+        "is load_floor_friction.")
+    load_floor_friction: PositiveFloat | None = added_field(
+        None, description="The friction of the load's contacts with the floor (an explicit contact pair), whatever "
+        "either geom's own; None = MuJoCo's rule, the larger of load_friction and sim.floor_friction.")
     load_chamfer: bool = Field(default=True, description="Not a perfect cube: bevelled edges (a mesh-free hull).")
     load_solref: tuple[PositiveFloat, PositiveFloat] | None = added_field(
         None, description="The load's contact (time constant s, damping ratio): how soft it meets the floor and "
