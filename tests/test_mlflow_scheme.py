@@ -91,7 +91,8 @@ def test_the_evaluate_job_logs_the_same_scheme_as_hilma_eval(hilma_eval, tmp_pat
     from hilma.spec.catalog import load_experiment
     from hilma.store import pretrained_dir, read_result
 
-    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", ["stages.evaluate.domains=[train, gazebo-like]"])
+    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", ["stages.evaluate.domains=[train, gazebo-like]",
+                                                                       "stages.evaluate.policy_domains={}"])
     job = compile_experiment(exp, suites, smoke=True).job("evaluate")
     art = tmp_path / "art"
     uri = default_tracking_uri(art)

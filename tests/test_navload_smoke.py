@@ -23,7 +23,8 @@ def test_navload_rlpd_smoke_run(tmp_path):
                         "gazebo-like-24_success,gazebo-like-24_avg_time_s,gazebo-like-wide_success,"
                         "gazebo-like-wide_avg_time_s,real-like_success,real-like_avg_time_s")
     assert [row.split(",")[0] for row in table[1:]] == ["base_planner", "rlpd_planner"]
-    assert (evaluate / "plots" / "rlpd_planner_gazebo-like.png").stat().st_size > 1000
+    assert (evaluate / "plots" / "rlpd_planner_real-like.png").stat().st_size > 1000
+    assert not (evaluate / "plots" / "rlpd_planner_gazebo-like.png").exists()  # RLPD: its target domain only
     assert (art / "experiments" / "navload_rlpd" / "table.md").read_text().startswith("| method |")
     prior = art / "jobs" / jobs["collect"] / "prior_data.pt"
     assert prior.exists()
@@ -40,8 +41,8 @@ def test_navload_rlpd_smoke_run(tmp_path):
     evals = [r for r in runs if r.data.tags["hilma.kind"] == "evaluation"
              and r.data.tags["mlflow.parentRunId"] == evaluate.info.run_id]
     assert sorted((r.data.params["method"], r.data.params["domain"]) for r in evals) == sorted(
-        (p, d) for p in ("base_planner", "rlpd_planner")
-        for d in ("train", "gazebo-like", "gazebo-like-24", "gazebo-like-wide", "real-like"))
+        [("base_planner", d) for d in ("train", "gazebo-like", "gazebo-like-24", "gazebo-like-wide", "real-like")]
+        + [("rlpd_planner", "real-like")])
     assert len({frozenset(r.data.metrics) for r in evals}) == 1 and "success_rate" in evals[0].data.metrics
 
     ev = hilma("eval", "--suite", "gazebo-like", "--artifacts", art, "--smoke", "--json")
