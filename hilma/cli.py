@@ -318,15 +318,17 @@ def eval_cmd(suite: list[str] = typer.Option(..., help="Suite name (specs/suites
 
     artifacts = _artifacts_root(artifacts, write=track)  # --track writes MLflow's database there
     from hilma.eval.cli_eval import EVAL_EXPERIMENT as EVAL_EXPERIMENT_NAME
-    from hilma.eval.cli_eval import evaluate_cli, per_suite_video, track_evaluation
+    from hilma.eval.cli_eval import check_suites, evaluate_cli, per_suite_plots, per_suite_video, track_evaluation
 
+    check_suites(suite, video, video_attempt)
     outs = []
     for name in suite:
+        suite_plots = per_suite_plots(plots, name, len(suite) > 1)
         out = evaluate_cli(name, policy or [], artifacts, video=per_suite_video(video, name, len(suite) > 1),
-                           plots=plots, smoke=smoke, video_attempt=video_attempt)
+                           plots=suite_plots, smoke=smoke, video_attempt=video_attempt)
         if track:
             status("[eval] logging to MLflow...")
-            out["mlflow_run_id"] = track_evaluation(out, artifacts, tracking_uri, plots)
+            out["mlflow_run_id"] = track_evaluation(out, artifacts, tracking_uri, suite_plots)
         if not as_json:
             if len(suite) > 1:
                 typer.echo(f"\n{out['suite']}:")
@@ -430,14 +432,16 @@ def bench_depth(seconds: float = typer.Option(3.0, min=0.01), stones: int = type
 
 
 @bench_app.command("depth-update")
-def bench_depth_update(num_envs: int = typer.Option(128, min=1), steps: int = typer.Option(24, min=1),
+def bench_depth_update(num_envs: int = typer.Option(128, min=4, help="Envs of the rollout (4 minibatches of them)."),
+                       steps: int = typer.Option(24, min=1), episode_steps: int = typer.Option(
+                           80, min=1, help="An episode end every this many planner steps on average."),
                        repeats: int = typer.Option(3, min=1), threads: int = typer.Option(None, min=1),
                        as_json: bool = typer.Option(False, "--json")) -> None:
     """StepOStone's CNN + GRU update on one PPO minibatch of padded trajectories: as the model does it against
     every padded frame encoded in the default layout, seconds and the ratio."""
     from hilma.eval.bench import bench_depth_update as run
 
-    out = run(num_envs=num_envs, steps=steps, repeats=repeats, threads=threads)
+    out = run(num_envs=num_envs, steps=steps, episode_steps=episode_steps, repeats=repeats, threads=threads)
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 

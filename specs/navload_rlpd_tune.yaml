@@ -20,6 +20,7 @@
 #   rlpd_init_ens10[_s11]     rlpd_init with num_qs 10, num_min_qs 2, critic_dropout 0
 # Fourth round, after real-like's load-floor friction was made to act (load_floor_friction; before, MuJoCo's
 # larger-of-the-pair rule gave the load the floor's 0.8): the base, a fresh actor and init_actor on both seeds again.
+# Rounds 1-3 ran on the earlier real-like: their figures in BENCHMARKS.md are not what this file now reruns.
 extends: navload_rlpd.yaml
 name: navload_rlpd_tune
 description: What RLPD starts from in the real-like target domain, chosen on an unreported seed and suite

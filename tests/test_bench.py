@@ -82,7 +82,8 @@ def test_bench_eval_times_both_ways_and_finds_the_same_attempts():
 def test_bench_depth_update_finds_the_same_latents_both_ways():
     """`hilma bench depth-update`: the StepOStone model's update path and the every-padded-frame reference give the
     same latents on a minibatch with padding."""
-    res = hilma("bench", "depth-update", "--num-envs", "8", "--steps", "12", "--repeats", "1", "--json", timeout=120)
+    res = hilma("bench", "depth-update", "--num-envs", "8", "--steps", "12", "--episode-steps", "4", "--repeats", "1",
+                "--json", timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout)
     assert out["same_latents"] is True and out["padded_frames"] > out["valid_frames"] == 2 * 12

@@ -311,6 +311,24 @@ def test_eval_runs_every_suite_it_is_given():
     assert text.returncode == 0 and "\ngazebo-like:\n" in text.stdout and "\nreal-like:\n" in text.stdout
 
 
+def test_eval_checks_every_suite_before_evaluating_any(tmp_path):
+    """A bad second --suite, the same suite twice or --video-attempt on an episodes suite is one line and exit 2
+    before the first suite runs (no plots written); several suites' plots go to a folder per suite."""
+    plots = tmp_path / "plots"
+    for extra, says in ((["--suite", "gazebo-lik"], "gazebo-lik"), (["--suite", "gazebo-like"], "given already"),
+                        (["--suite", "controller-tracking", "--video", str(tmp_path / "v.mp4"), "--video-attempt", "1"],
+                         "not attempts")):
+        bad = hilma("eval", "--suite", "gazebo-like", *extra, "--policy", "pretrained:navload_base", "--smoke",
+                    "--no-track", "--plots", plots, timeout=120)
+        assert bad.returncode == 2 and says in bad.stderr and "Traceback" not in bad.stderr, bad.stderr[-2000:]
+        assert not plots.exists()
+    ok = hilma("eval", "--suite", "gazebo-like", "--suite", "real-like", "--policy", "pretrained:navload_base",
+               "--smoke", "--no-track", "--plots", plots, timeout=600)
+    assert ok.returncode == 0, ok.stderr[-3000:]
+    assert sorted(p.name for p in plots.iterdir()) == ["gazebo-like", "real-like"]
+    assert all(any(p.iterdir()) for p in plots.iterdir())
+
+
 def test_progress_bar_of_a_job_in_a_ray_worker_reaches_the_driver(tmp_path):
     """A job's bar in a Ray worker goes through Ray's tqdm_ray (its state printed to the worker's own stdout,
     even while the job has sys.stdout redirected as rsl-rl's loop has), and the driver draws it."""

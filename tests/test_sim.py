@@ -137,9 +137,9 @@ def test_scene_objects():
 
 
 
-def _slide_m(floor_friction: float | None, v0: float = 1.0, seconds: float = 0.6) -> tuple[float, list[float]]:
+def _slide_m(floor_friction: float | None, v0: float = 1.0, seconds: float = 0.6):
     """A box launched along x at v0 on the floor (the robot 2 m away): how far it slides, and the sliding friction
-    of its floor contacts."""
+    of its floor contacts, and the rest of their parameters."""
     box = SceneObject("load", "box", (0.14, 0.1, 0.08), mass=2.5, pos=(2.0, 0.0, 0.08), friction=0.35,
                       floor_friction=floor_friction)
     m = build_scene(ROBOT, SIM, [box])
@@ -150,20 +150,23 @@ def _slide_m(floor_friction: float | None, v0: float = 1.0, seconds: float = 0.6
     d.qpos[adr:adr + 3] = (2.0, 0.0, 0.08)
     mujoco.mj_forward(m, d)
     geom = m.geom("load_geom").id
-    mu = [float(c.friction[0]) for c in d.contact[:d.ncon] if {c.geom1, c.geom2} == {geom, m.geom("floor").id}]
+    floor = [c for c in d.contact[:d.ncon] if {c.geom1, c.geom2} == {geom, m.geom("floor").id}]
+    mu = [float(c.friction[0]) for c in floor]
+    rest = [(c.dim, *c.friction[2:], *c.solref, *c.solreffriction, *c.solimp, c.includemargin) for c in floor]
     d.qvel[vadr] = v0
     mujoco.mj_step(m, d, nstep=int(seconds / m.opt.timestep))
-    return float(d.qpos[adr] - 2.0), mu
+    return float(d.qpos[adr] - 2.0), mu, rest
 
 
 def test_an_object_slides_on_its_floor_friction_not_the_larger_of_the_pair():
     """MuJoCo takes the larger of two geoms' frictions: a load of friction 0.35 on the 1.0 floor meets 1.0. Its
     floor_friction (an explicit contact pair) makes its floor contacts 0.35 (and only those: one contact set, not
     two), and it slides as far as Coulomb friction says, v0^2 / (2 mu g)."""
-    plain, plain_mu = _slide_m(None)
-    slippery, slippery_mu = _slide_m(0.35)
+    plain, plain_mu, plain_rest = _slide_m(None)
+    slippery, slippery_mu, slippery_rest = _slide_m(0.35)
     assert plain_mu and set(plain_mu) == {SIM.floor_friction}
     assert len(slippery_mu) == len(plain_mu) and set(slippery_mu) == {0.35}
+    assert slippery_rest == plain_rest  # the rest of the contact (condim, torsion, roll, solver) as MuJoCo mixes it
     assert plain == pytest.approx(1.0 / (2 * SIM.floor_friction * 9.81), rel=0.1)
     assert slippery == pytest.approx(1.0 / (2 * 0.35 * 9.81), rel=0.1)
 

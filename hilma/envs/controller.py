@@ -488,7 +488,8 @@ class ControllerEnv(VecEnv):
         the sim (physics state, sensordata, ctrl, latencies, per-env randomized models), episode counters,
         goals and their foot references, timers, gait clocks, touchdown points, observation histories, actions,
         the rng and the NaN-reset count. load_state_dict() of an env of the same config goes on bit for bit
-        as this one would."""
+        as this one would. Not the evaluation protocol's per-env streams (`per_env_streams`): evaluations are
+        never checkpointed, an interrupted one runs again."""
         return {
             "num_envs": self.num_envs, "sim": self.sim.state_dict(), "rng": rng_state(self.rng),
             "clock": self.clock, "nan_resets": self.nan_resets,

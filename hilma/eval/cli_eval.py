@@ -29,6 +29,35 @@ def per_suite_video(path: Path | None, suite: str, many: bool) -> Path | None:
     return path.with_name(f"{path.stem}-{_file_tag(Path(suite).stem)}{path.suffix}")
 
 
+def per_suite_plots(path: Path | None, suite: str, many: bool) -> Path | None:
+    """One plots folder per suite when `hilma eval` runs several (DIR -> DIR/dribble-uturn)."""
+    if path is None or not many:
+        return path
+    return Path(path) / _file_tag(Path(suite).stem)
+
+
+def check_suites(suites: list[str], video: Path | None, video_attempt: int | None) -> None:
+    """Every suite of a `hilma eval` loads and takes the options given, before any is evaluated (a bad second
+    suite is not found after the first one's minutes), and no two are the same suite (their files would clash)."""
+    from hilma.spec.catalog import load_suite
+
+    seen: dict[str, str] = {}
+    for name in suites:
+        spec = load_suite(name)
+        if spec.name in seen:
+            raise HilmaUserError(f"--suite: {name!r} is suite {spec.name}, given already as {seen[spec.name]!r}")
+        seen[spec.name] = name
+        _check_video_options(spec, video, video_attempt)
+
+
+def _check_video_options(spec, video: Path | None, video_attempt: int | None) -> None:
+    if video_attempt is not None and video is None:
+        raise HilmaUserError("--video-attempt chooses the attempt of a video: pass --video FILE too")
+    if video_attempt is not None and planner_task_for_suite(spec.kind) is None:
+        raise HilmaUserError(f"--video-attempt: suite {spec.name} has episodes, not attempts; its video shows the "
+                             "first episode")
+
+
 def _per_policy(path: Path | None, index: int, res, many: bool, folder: bool) -> Path | None:
     """One video file / plots folder per policy when several are evaluated."""
     if path is None or not many:
@@ -60,13 +89,9 @@ def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | No
     from hilma.spec.catalog import load_suite
 
     spec = load_suite(suite)
-    if video_attempt is not None and video is None:
-        raise HilmaUserError("--video-attempt chooses the attempt of a video: pass --video FILE too")
+    _check_video_options(spec, video, video_attempt)
     if planner_task_for_suite(spec.kind) is not None:
         return _evaluate_planners(spec, policies, Path(artifacts), video, plots, smoke, video_attempt)
-    if video_attempt is not None:
-        raise HilmaUserError(f"--video-attempt: suite {spec.name} has episodes, not attempts; its video shows the "
-                             "first episode")
     if not policies:
         raise HilmaUserError(f"suite {spec.name}: pass --policy (pretrained:NAME, a job directory, or a checkpoint)")
 

@@ -487,6 +487,10 @@ class BatchedSim:
             light = nom["body_mass"][ids, self.base_body] + dm <= 0
             if light.any():
                 raise ValueError(f"base_mass_add_kg {dm[light]} would leave the base with mass <= 0")
+        if fr is not None and self.models[0].npair and np.any(fr != 1.0):
+            # [choice] refuse rather than guess: an explicit pair (SceneObject.floor_friction) sets its own friction,
+            # and scaling it with the floor is a decision no spec makes yet.
+            raise ValueError("friction_scale: the model has explicit contact pairs, whose friction it would not scale")
         for j, i in enumerate(ids):
             m = self.models[i]
             if kp is not None:

@@ -133,15 +133,20 @@ def chamfered_box_vertices(half: Sequence[float], chamfer: float) -> np.ndarray:
 
 def _add_floor_pair(spec: mujoco.MjSpec, obj: SceneObject) -> None:
     """The object-floor contact as an explicit pair (MuJoCo then drops the dynamic one for these two geoms): the
-    object's floor_friction sliding, everything else as the dynamic contact has it (the pair's condim, the larger
-    torsional and rolling friction, the geoms' solref mixed half and half, MuJoCo's default solimp)."""
-    own, floor = _friction3(obj.friction), _friction3(0.0)  # the floor's torsional and rolling: _friction3's
-    spin, roll = max(own[1], floor[1]), max(own[2], floor[2])
-    default_solref = (0.02, 1.0)
-    solref = default_solref if obj.solref is None else tuple(0.5 * (a + b) for a, b in zip(obj.solref, default_solref))
-    spec.add_pair(name=f"{obj.name}_floor", geomname1=FLOOR_GEOM, geomname2=f"{obj.name}_geom",
-                  condim=obj.condim,  # the floor's condim is 1: a dynamic contact takes the larger
-                  friction=[obj.floor_friction, obj.floor_friction, spin, roll, roll], solref=list(solref))
+    object's floor_friction sliding, everything else as MuJoCo would mix the two geoms for a dynamic contact (the
+    larger condim, torsional and rolling friction, margin and gap; solref and solimp weighted by solmix, a direct
+    solref the smaller of the two)."""
+    a, b = spec.geom(FLOOR_GEOM), spec.geom(f"{obj.name}_geom")
+    wa, wb = float(a.solmix), float(b.solmix)
+    mix = 0.5 if wa + wb < mujoco.mjMINVAL else wa / (wa + wb)
+    ra, rb = np.asarray(a.solref, float), np.asarray(b.solref, float)
+    solref = mix * ra + (1 - mix) * rb if ra[0] > 0 and rb[0] > 0 else np.minimum(ra, rb)
+    solimp = mix * np.asarray(a.solimp, float) + (1 - mix) * np.asarray(b.solimp, float)
+    fa, fb = np.asarray(a.friction, float), np.asarray(b.friction, float)
+    spin, roll = max(fa[1], fb[1]), max(fa[2], fb[2])
+    spec.add_pair(name=f"{obj.name}_floor", geomname1=FLOOR_GEOM, geomname2=b.name, condim=max(a.condim, b.condim),
+                  friction=[obj.floor_friction, obj.floor_friction, spin, roll, roll], solref=solref.tolist(),
+                  solimp=solimp.tolist(), margin=max(a.margin, b.margin), gap=max(a.gap, b.gap))
 
 
 def _add_object(spec: mujoco.MjSpec, obj: SceneObject) -> None:
