@@ -30,3 +30,26 @@ def write(tmp_path):
         return path
 
     return _write
+
+
+def others_unshifted_by_restarts(make_env, step, steps: int, restart_at: tuple[int, ...]) -> bool:
+    """Whether envs 0 and 2 of a 3-env batch step exactly alike when env 1 restarts after each step in `restart_at`
+    and when env 1 is instead held from the first of them. `step(env)` steps the env and returns what is compared
+    (of envs 0 and 2). An evaluation protocol's envs must (their random streams are their own); training's shared
+    stream does not."""
+    import numpy as np
+
+    seen = {}
+    for variant in ("restarts", "held"):
+        env = make_env()
+        rows = []
+        for k in range(steps):
+            rows.append(step(env))
+            if variant == "restarts" and k in restart_at:
+                env.ctrl.reset_envs(np.array([1]))
+                env._start(np.array([1]))
+            if variant == "held" and k == restart_at[0]:
+                env.ctrl.sim.hold(1)
+        seen[variant] = np.stack(rows)
+        env.close()
+    return np.array_equal(seen["restarts"], seen["held"])

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import SPECS, hilma
+from conftest import SPECS, hilma, others_unshifted_by_restarts
 from hilma.compile import compile_experiment, spaces
 from hilma.envs import dribble_terms as dt
 from hilma.envs.dribble import DribbleDomain, DribbleEpisode, make_dribble_env
@@ -192,24 +192,17 @@ def test_an_episode_does_not_depend_on_the_episodes_beside_it(planner_spec, cont
     assert domain.position_noise_m > 0
     episodes = protocol_episodes(suite, task)[:3] if protocol else None
     actions = np.random.default_rng(0).uniform(-0.3, 0.3, size=(3, 17))
-    seen = {}
-    for variant in ("restarts", "held"):
-        env = make_dribble_env(planner_spec, controller, domain, task, planner_spec.stage.observation, 3,
-                               training=False, episodes=episodes)
-        rows = []
-        for k in range(5):
-            env.advance(actions)
-            obs = env.observe()
-            rows.append(np.concatenate([obs[[0, 2]].ravel(), env.ctrl.sim.state[[0, 2]].ravel(),
-                                        env.command[[0, 2]].ravel()]))
-            if k in (1, 3) and variant == "restarts":
-                env.ctrl.reset_envs(np.array([1]))
-                env._start(np.array([1]))
-            if k == 1 and variant == "held":
-                env.ctrl.sim.hold(1)
-        seen[variant] = np.stack(rows)
-        env.close()
-    assert np.array_equal(seen["restarts"], seen["held"]) == protocol
+
+    def step(env):
+        env.advance(actions)
+        obs = env.observe()
+        return np.concatenate([obs[[0, 2]].ravel(), env.ctrl.sim.state[[0, 2]].ravel(), env.command[[0, 2]].ravel()])
+
+    def make():
+        return make_dribble_env(planner_spec, controller, domain, task, planner_spec.stage.observation, 3,
+                                training=False, episodes=episodes)
+
+    assert others_unshifted_by_restarts(make, step, steps=5, restart_at=(1, 3)) == protocol
 
 
 def test_env_state_round_trip_is_exact(planner_spec, controller, tmp_path):

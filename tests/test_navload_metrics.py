@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from conftest import others_unshifted_by_restarts
 from hilma.eval.navload import AttemptEnd, _attempt_row, precision_table, radius_key, summarize
 from hilma.eval.stats import wilson_interval
 from hilma.envs.navload import Episode
@@ -166,23 +167,18 @@ def test_an_attempt_does_not_depend_on_the_attempts_beside_it(protocol):
     suite = load_suite("real-like")
     episodes = [e for e, _, _ in protocol_episodes(suite)][:3] if protocol else None
     controller = load_controller(controller_of(base, ArtifactStore(pretrained_dir("navload_base").parent)))
-    seen = {}
-    for variant in ("restarts", "held"):
+
+    def step(env):
+        obs, *_ = env.step(np.zeros((3, env.act_dim)))
+        return np.concatenate([obs[[0, 2]].ravel(), env.ctrl.sim.state[[0, 2]].ravel()])
+
+    def make():
         env = make_navload_env(spec, controller, NavLoadDomain.from_suite(suite), spec.stage.task,
                                spec.stage.observation, num_envs=3, episodes=episodes, end_at_rest=True)
         env.reset()
-        rows = []
-        for k in range(6):
-            obs, *_ = env.step(np.zeros((3, env.act_dim)))
-            rows.append(np.concatenate([obs[[0, 2]].ravel(), env.ctrl.sim.state[[0, 2]].ravel()]))
-            if k in (1, 3) and variant == "restarts":
-                env.ctrl.reset_envs(np.array([1]))
-                env._start(np.array([1]))
-            if k == 1 and variant == "held":
-                env.ctrl.sim.hold(1)
-        seen[variant] = np.stack(rows)
-        env.close()
-    assert np.array_equal(seen["restarts"], seen["held"]) == protocol
+        return env
+
+    assert others_unshifted_by_restarts(make, step, steps=6, restart_at=(1, 3)) == protocol
 
 
 def test_the_real_like_load_slides_on_its_own_floor_friction():

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import SPECS
+from conftest import SPECS, others_unshifted_by_restarts
 from hilma.compile import compile_experiment, spaces
 from hilma.envs import stepostone_terms as terms
 from hilma.envs.stepostone import StepOStoneDomain, make_stepostone_env
@@ -123,23 +123,17 @@ def test_a_trial_does_not_depend_on_the_trials_beside_it(graph, controller, prot
     assert domain.depth_noise_std_m > 0
     seeds = course_seeds(suite)[:3] if protocol else None
     action = torch.zeros(3, spaces.planner_action_layout().size)
-    seen = {}
-    for variant in ("restarts", "held"):
-        env = make_stepostone_env(spec, controller, domain, spec.stage.task, spec.stage.observation, 3,
-                                  course_seeds=seeds)
-        rows = []
-        for k in range(4):
-            obs, *_ = env.step(action)
-            rows.append(np.concatenate([obs["policy"][[0, 2]].numpy().ravel(), obs["depth"][[0, 2]].numpy().ravel(),
-                                        env.ctrl.sim.state[[0, 2]].ravel()]))
-            if k in (0, 2) and variant == "restarts":
-                env.ctrl.reset_envs(np.array([1]))
-                env._start(np.array([1]))
-            if k == 0 and variant == "held":
-                env.ctrl.sim.hold(1)
-        seen[variant] = np.stack(rows)
-        env.close()
-    assert np.array_equal(seen["restarts"], seen["held"]) == protocol
+
+    def step(env):
+        obs, *_ = env.step(action)
+        return np.concatenate([obs["policy"][[0, 2]].numpy().ravel(), obs["depth"][[0, 2]].numpy().ravel(),
+                               env.ctrl.sim.state[[0, 2]].ravel()])
+
+    def make():
+        return make_stepostone_env(spec, controller, domain, spec.stage.task, spec.stage.observation, 3,
+                                   course_seeds=seeds)
+
+    assert others_unshifted_by_restarts(make, step, steps=4, restart_at=(0, 2)) == protocol
 
 
 def test_gru_memory_resets_at_episode_ends_through_env_and_runner(graph, controller):

@@ -531,8 +531,8 @@ def bench_depth_update(num_envs: int = 128, steps: int = 24, num_mini_batches: i
     """The StepOStone depth planner's update cost: forward and backward of its CNN + GRU actor over one PPO
     minibatch of rsl-rl's padded trajectories (`steps` per env, an episode end every `episode_steps` on average),
     as the model does it (only the valid steps encoded, channels_last convolutions) against every padded frame
-    encoded in the default layout (the model before 2026-12-24), the same weights and inputs; checks that both give
-    the same latents."""
+    encoded in the default layout (the model's earlier way), the same weights and inputs; checks that both give the
+    same latents."""
     import copy
 
     from rsl_rl.models.mlp_model import MLPModel
