@@ -320,7 +320,7 @@ def eval_cmd(suite: list[str] = typer.Option(..., help="Suite name (specs/suites
     from hilma.eval.cli_eval import EVAL_EXPERIMENT as EVAL_EXPERIMENT_NAME
     from hilma.eval.cli_eval import check_suites, evaluate_cli, per_suite_plots, per_suite_video, track_evaluation
 
-    check_suites(suite, video, video_attempt)
+    check_suites(suite, video, video_attempt, policy or [], artifacts)
     outs = []
     for name in suite:
         suite_plots = per_suite_plots(plots, name, len(suite) > 1)

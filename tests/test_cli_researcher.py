@@ -312,12 +312,15 @@ def test_eval_runs_every_suite_it_is_given():
 
 
 def test_eval_checks_every_suite_before_evaluating_any(tmp_path):
-    """A bad second --suite, the same suite twice or --video-attempt on an episodes suite is one line and exit 2
-    before the first suite runs (no plots written); several suites' plots go to a folder per suite."""
+    """A bad second --suite, the same suite twice, --video-attempt on an episodes suite or a policy of another task
+    than a suite's is one line and exit 2 before the first suite runs (no plots written); several suites' plots go
+    to a folder per suite."""
     plots = tmp_path / "plots"
     for extra, says in ((["--suite", "gazebo-lik"], "gazebo-lik"), (["--suite", "gazebo-like"], "given already"),
                         (["--suite", "controller-tracking", "--video", str(tmp_path / "v.mp4"), "--video-attempt", "1"],
-                         "not attempts")):
+                         "not attempts"),
+                        (["--suite", "dribble-tracking"],
+                         "pretrained:navload_base: a navload policy, and suite dribble-tracking evaluates dribble")):
         bad = hilma("eval", "--suite", "gazebo-like", *extra, "--policy", "pretrained:navload_base", "--smoke",
                     "--no-track", "--plots", plots, timeout=120)
         assert bad.returncode == 2 and says in bad.stderr and "Traceback" not in bad.stderr, bad.stderr[-2000:]

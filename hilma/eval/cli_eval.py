@@ -36,9 +36,12 @@ def per_suite_plots(path: Path | None, suite: str, many: bool) -> Path | None:
     return Path(path) / _file_tag(Path(suite).stem)
 
 
-def check_suites(suites: list[str], video: Path | None, video_attempt: int | None) -> None:
-    """Every suite of a `hilma eval` loads and takes the options given, before any is evaluated (a bad second
-    suite is not found after the first one's minutes), and no two are the same suite (their files would clash)."""
+def check_suites(suites: list[str], video: Path | None, video_attempt: int | None,
+                 policies: list[str] = (), artifacts: Path = Path("artifacts")) -> None:
+    """Every suite of a `hilma eval` loads and takes the options and the planner policies given, before any is
+    evaluated (a bad second suite, or a Dribble planner on a NavLoad suite, is not found after the first one's
+    minutes), and no two are the same suite (their files would clash)."""
+    from hilma.eval.policy_ref import resolve_planner_ref
     from hilma.spec.catalog import load_suite
 
     seen: dict[str, str] = {}
@@ -48,6 +51,18 @@ def check_suites(suites: list[str], video: Path | None, video_attempt: int | Non
             raise HilmaUserError(f"--suite: {name!r} is suite {spec.name}, given already as {seen[spec.name]!r}")
         seen[spec.name] = name
         _check_video_options(spec, video, video_attempt)
+        task = planner_task_for_suite(spec.kind)
+        if task is not None:
+            for ref in policies:
+                resolve_planner_ref(ref, ArtifactStore(artifacts), _policy_kinds(task), task.kind, spec.name)
+
+
+def _policy_kinds(task) -> tuple[str, ...]:
+    """The job kinds a suite of planner task `task` evaluates: its planners, and the baselines built for it."""
+    from hilma.eval.baseline import NAVLOAD_POLICY_KINDS
+    from hilma.registry import BASELINES
+
+    return NAVLOAD_POLICY_KINDS if any(task.kind in b.tasks for b in BASELINES.values()) else ("train_planner",)
 
 
 def _check_video_options(spec, video: Path | None, video_attempt: int | None) -> None:
@@ -116,13 +131,6 @@ def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | No
     return {"suite": spec.name, "smoke": smoke, "results": results, "table": markdown_table(results)}
 
 
-def _task_of(res: JobResult, name: str) -> str | None:
-    from hilma.store import read_job_spec
-
-    task = getattr(read_job_spec(res.path, name).stage, "task", None)
-    return None if task is None else task.kind
-
-
 def _planner_refs_of_latest_run(store: ArtifactStore, kinds: tuple[str, ...] = ("train_planner",),
                                 task: str | None = None) -> list[tuple[str, JobResult]]:
     """(job name, result) of every completed planner (or job of `kinds`) of the most recent `hilma run` with one
@@ -131,7 +139,7 @@ def _planner_refs_of_latest_run(store: ArtifactStore, kinds: tuple[str, ...] = (
     records = [r for r in records if any(j["kind"] in kinds for j in r["jobs"])]
     if task is not None:  # runs with a planner of that task (a job spec names the task)
         records = [r for r in records if any(
-            j["kind"] in kinds and (res := store.result(j["hash"])) is not None and _task_of(res, j["name"]) == task
+            j["kind"] in kinds and (res := store.result(j["hash"])) is not None and planner_task_of(res) == task
             for j in r["jobs"])]
     if not records:
         raise HilmaUserError(f"no hilma run with {task + ' ' if task else ''}planners under {store.root}; pass "
@@ -141,7 +149,7 @@ def _planner_refs_of_latest_run(store: ArtifactStore, kinds: tuple[str, ...] = (
     for j in latest["jobs"]:
         if j["kind"] in kinds:
             res = store.result(j["hash"])
-            if res is not None and (task is None or _task_of(res, j["name"]) == task):
+            if res is not None and (task is None or planner_task_of(res) == task):
                 out.append((j["name"], res))
     if not out:
         raise HilmaUserError(f"the latest run ({latest['experiment']}) has no completed planner yet")
@@ -152,15 +160,14 @@ def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots
                        video_attempt: int | None) -> dict[str, Any]:
     from hilma.eval.policy_ref import policy_identity, resolve_planner_ref
     from hilma.store import read_job_spec
-    from hilma.registry import BASELINES, planner_task_for_suite
 
     store = ArtifactStore(artifacts)
-    kinds: tuple[str, ...] = ("train_planner",)
     task = planner_task_for_suite(suite.kind)
-    if any(task.kind in b.tasks for b in BASELINES.values()):  # the suite's protocol also runs the baselines
-        from hilma.eval.baseline import NAVLOAD_POLICY_KINDS, evaluate_navload_policy
+    kinds = _policy_kinds(task)
+    if kinds != ("train_planner",):  # the suite's protocol also runs the baselines
+        from hilma.eval.baseline import evaluate_navload_policy
 
-        evaluate, kinds = evaluate_navload_policy, NAVLOAD_POLICY_KINDS
+        evaluate = evaluate_navload_policy
     else:
         evaluate = task.evaluate()
     suite = suite.smoke() if smoke else suite
@@ -168,7 +175,7 @@ def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots
     if video_attempt is not None and not 1 <= video_attempt <= attempts:  # before any policy is looked up
         raise HilmaUserError(f"--video-attempt {video_attempt}: suite {suite.name}{' (--smoke)' if smoke else ''} "
                              f"has {attempts} attempt{'s' if attempts != 1 else ''}; choose 1-{attempts}")
-    refs = ([(r, resolve_planner_ref(r, store, kinds)) for r in policies] if policies
+    refs = ([(r, resolve_planner_ref(r, store, kinds, task.kind, suite.name)) for r in policies] if policies
             else _planner_refs_of_latest_run(store, kinds, task.kind))
     # a suite that names its physics evaluates there; a NavLoad suite is its own domain
     domain = suite.domain_name() if hasattr(suite, "domain_name") else suite.name

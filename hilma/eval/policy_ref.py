@@ -55,10 +55,11 @@ def load_controller(job_dir: Path, name: str | None = None) -> tuple[ControllerP
     return policy, resolved.spec
 
 
-def resolve_planner_ref(ref: str, store: ArtifactStore,
-                        kinds: tuple[str, ...] = ("train_planner",)) -> JobResult:
+def resolve_planner_ref(ref: str, store: ArtifactStore, kinds: tuple[str, ...] = ("train_planner",),
+                        task: str | None = None, suite: str | None = None) -> JobResult:
     """A --policy REF to a completed planner job (pretrained:NAME, a job folder, or a job hash); `kinds`: the job
-    kinds accepted (a NavLoad suite also takes end-to-end baselines, train_baseline)."""
+    kinds accepted (a NavLoad suite also takes end-to-end baselines, train_baseline); `task`: the task kind its
+    planner must have been trained for (the task of `suite`, named in the error)."""
     job_dir, checkpoint = store.resolve(ref)
     res = read_result(job_dir)
     if checkpoint is not None or res is None or res.kind not in kinds:
@@ -66,7 +67,15 @@ def resolve_planner_ref(ref: str, store: ArtifactStore,
             f"a {res.kind} job" if res is not None else f"no completed job ({RESULT_FILE} missing or unfinished)")
         noun = "a trained planner" if kinds == ("train_planner",) else "a trained planner or baseline"
         raise HilmaUserError(f"{ref}: not {noun} ({what}; expected pretrained:NAME, a job folder, or its hash)")
+    if task is not None and (trained_for := planner_task_of(res)) != task:
+        raise HilmaUserError(f"{ref}: a {trained_for} policy, and suite {suite or '?'} evaluates {task} policies")
     return res
+
+
+def planner_task_of(res: JobResult) -> str | None:
+    """The task kind a planner or baseline job was trained for (its stage's task), None for a job with no task."""
+    task = getattr(read_job_spec(res.path, res.job).stage, "task", None)
+    return None if task is None else task.kind
 
 
 def controller_of(planner: JobResult, store: ArtifactStore) -> Path:
