@@ -46,4 +46,5 @@ stages:
   - name: evaluate
     kind: evaluate
     policies: [stepostone_planner, stepostone_state_only]
-    domains: [stepostone, stepostone-gazebo-like]
+    # Table II's 4 trials, the same protocol over 16 courses (tighter intervals), and the gazebo-like domain.
+    domains: [stepostone, stepostone-16, stepostone-gazebo-like]

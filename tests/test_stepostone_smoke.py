@@ -11,7 +11,7 @@ from pathlib import Path
 from conftest import SPECS, hilma
 from hilma.tracking import default_tracking_uri
 
-SUITES = ("stepostone", "stepostone-gazebo-like")
+SUITES = ("stepostone", "stepostone-16", "stepostone-gazebo-like")
 PLANNERS = ("stepostone_planner", "stepostone_state_only")
 
 
