@@ -2,8 +2,10 @@
 # (dribble-tracking-tune, dribble-uturn-tune: the reported protocols with other seeds). What is kept goes into
 # specs/dribble.yaml's dribble_planner (the same job, so its hash and its training carry over) and is reported there.
 #   hilma run specs/dribble_velocity_reward.yaml
-# Against specs/dribble.yaml's planner (pretrained:dribble: its ball ran ~20-30 deg to one side of the command
-# while the robot headed ~15-25 deg to the other, and its action std grew from 0.5 to ~1 on the Bezier dims):
+# Kept, both: specs/dribble.yaml has them, and this spec is its record.
+# Against the first pretrained:dribble (job 33d1b854c9c2, before these two settings: its ball ran ~20-30 deg to
+# one side of the command while the robot headed ~15-25 deg to the other, and its action std grew from 0.5 to ~1
+# on the Bezier dims):
 #   ball_velocity  DribbleBot's ball_vel term, exp(-|v_cmd - v_ball|^2 / 0.25): [choice] sigma 0.25 m^2/s^2, so
 #                  that a 30 deg miss at the mean commanded 0.5 m/s costs a quarter of the term (ball_angle
 #                  alone charges it 3%)

@@ -145,6 +145,28 @@ def test_histories_are_newest_first_and_egocentric(planner_spec, controller):
     env.close()
 
 
+def test_env_pays_robot_ball_yaw_from_the_step_it_ends(planner_spec, controller):
+    """The env's robot_ball_yaw part is the term on the step's end state (base to ball, heading, the command the
+    step was taken under), times its weight."""
+    from hilma.spec.reward import term
+
+    task = planner_spec.stage.task
+    task = task.model_copy(update={"rewards": {**task.rewards, "robot_ball_yaw": term(0.7, sigma=2.0)}})
+    env = make_dribble_env(planner_spec, controller, DribbleDomain.training(planner_spec.sim, task), task,
+                           planner_spec.stage.observation, 2, training=False)
+    a = np.zeros((2, 17))
+    a[:, 14] = 0.5
+    for _ in range(3):
+        _, _, _, info = env.advance(a)
+    th = info["command"][:, 1]
+    u = (info["ball_xy"] - info["robot_xy"]) / info["robot_ball_dist"][:, None]
+    h = np.stack([np.cos(info["robot_yaw"]), np.sin(info["robot_yaw"])], 1)
+    want = 0.7 * np.exp(-2.0 * ((1 - u[:, 0] * np.cos(th) - u[:, 1] * np.sin(th)) + (1 - (u * h).sum(1))))
+    np.testing.assert_allclose(info["reward_terms"]["robot_ball_yaw"], want, rtol=1e-9)
+    assert 0 < want.min() and want.max() <= 0.7
+    env.close()
+
+
 def test_env_applies_the_drag_of_each_episode(planner_spec, controller):
     ep = [DribbleEpisode(0.0, (0.5, 0.0), 0.2, 0.3), DribbleEpisode(1.0, (0.5, 0.1), 0.25, 0.7)]
     env = _env(planner_spec, controller, training=False, episodes=ep)
@@ -251,7 +273,18 @@ def test_reward_terms_on_hand_built_states():
     # the velocity vector's error: 0 along the command, |(0.5, 0) - (0, 0.5)|^2 = 0.5 at 90 deg, 1.0 against
     np.testing.assert_allclose(dt.ball_velocity(s, sigma_m2_s2=0.25), np.exp([0.0, -2.0, -4.0]))
     np.testing.assert_allclose(dt.ball_velocity(slow, sigma_m2_s2=0.25), np.exp([-1.0, -0.8, -1.0]))
-    assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards) | {"ball_velocity"}
+    assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards) | {"ball_velocity", "robot_ball_yaw"}
+
+
+def test_robot_ball_yaw_pays_a_robot_behind_the_ball_facing_it():
+    """DribbleBot's robot_ball_yaw on hand-placed robots, the ball at the origin and the command along +x: behind
+    it and facing it; behind it walking sideways (the shipped v1/v2 planners' way); in front of it facing it;
+    beside it facing it (the same as sideways: one of the two alignments lost); and a command along +y."""
+    robot = np.array([[-0.3, 0.0], [-0.3, 0.0], [0.3, 0.0], [0.0, -0.3], [0.0, -0.3]])
+    yaw = np.array([0.0, -np.pi / 2, np.pi, np.pi / 2, np.pi / 2])
+    s = _state(robot_ball_dist=np.full(5, 0.3), ball_vel_xy=np.zeros((5, 2)), command_speed=np.full(5, 0.5),
+               command_angle=np.array([0.0, 0.0, 0.0, 0.0, np.pi / 2]), robot_to_ball_xy=-robot, robot_yaw=yaw)
+    np.testing.assert_allclose(dt.robot_ball_yaw(s, sigma=2.0), np.exp([0.0, -2.0, -4.0, -2.0, 0.0]), atol=1e-12)
 
 
 def test_reward_term_typo_is_a_spec_error(write):

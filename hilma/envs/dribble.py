@@ -358,8 +358,10 @@ class DribbleEnv(PPOPlannerEnv):
         duration = np.maximum(self.elapsed_s - self.step_start_s, self.dt_ctrl)
         self.ball_vel = (ball - self.step_start_ball) / duration[:, None]
         dist = np.linalg.norm(ball - robot, axis=1)
+        yaw = quat_to_rpy(self.ctrl.sim.qpos[:, 3:7])[:, 2]
         state = terms.DribbleState(ball_vel_xy=self.ball_vel, command_speed=command[:, 0],
-                                   command_angle=command[:, 1], robot_ball_dist=dist)
+                                   command_angle=command[:, 1], robot_ball_dist=dist, robot_to_ball_xy=ball - robot,
+                                   robot_yaw=yaw)
         reward = np.zeros(self.num_envs)
         parts = {}
         for k, (name, term) in enumerate(self.task.rewards.items()):
@@ -374,7 +376,6 @@ class DribbleEnv(PPOPlannerEnv):
         # the histories gain this step's positions (newest first)
         self.ball_hist = np.concatenate([self.ball_obs[:, None], self.ball_hist[:, :-1]], axis=1)
         self.robot_hist = np.concatenate([robot[:, None], self.robot_hist[:, :-1]], axis=1)
-        yaw = quat_to_rpy(self.ctrl.sim.qpos[:, 3:7])[:, 2]
         info = {"fell": fell, "lost": lost, "ball_vel": self.ball_vel.copy(), "command": command, "step_s": duration,
                 "command_age_s": self.command_age_s.copy(), "elapsed_s": self.elapsed_s.copy(),
                 "robot_xy": robot, "ball_xy": ball, "robot_yaw": yaw, "robot_ball_dist": dist,

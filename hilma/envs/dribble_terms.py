@@ -3,7 +3,7 @@ and the evaluation share: plain functions of one planner step."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,6 +16,8 @@ class DribbleState:
     command_speed: np.ndarray  # (N,) commanded ball speed, m/s
     command_angle: np.ndarray  # (N,) commanded ball direction, world frame, rad
     robot_ball_dist: np.ndarray  # (N,) base to ball centre, planar, m
+    robot_to_ball_xy: np.ndarray | None = field(default=None, kw_only=True)  # (N,2) base to ball centre, world, m
+    robot_yaw: np.ndarray | None = field(default=None, kw_only=True)  # (N,) the base's heading, world frame, rad
 
 
 def ball_direction(vel_xy: np.ndarray) -> np.ndarray:
@@ -56,4 +58,14 @@ def close_ball(s: DribbleState, sigma_per_m: float) -> np.ndarray:
     return np.exp(-sigma_per_m * s.robot_ball_dist)
 
 
-REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_velocity, ball_angle, close_ball)}
+def robot_ball_yaw(s: DribbleState, sigma: float) -> np.ndarray:
+    """exp(-sigma ((1 - u . c) + (1 - u . h))): DribbleBot's dribbling_robot_ball_yaw, with u the unit vector from
+    the base to the ball, c the commanded direction's and h the robot's heading's. 1 with the robot behind the ball
+    as the command sees it and facing it; a robot pushing the ball sideways (u . h = 0) gets at most exp(-sigma)."""
+    u = s.robot_to_ball_xy / np.maximum(np.linalg.norm(s.robot_to_ball_xy, axis=1, keepdims=True), 1e-6)
+    behind = u[:, 0] * np.cos(s.command_angle) + u[:, 1] * np.sin(s.command_angle)
+    facing = u[:, 0] * np.cos(s.robot_yaw) + u[:, 1] * np.sin(s.robot_yaw)
+    return np.exp(-sigma * ((1.0 - behind) + (1.0 - facing)))
+
+
+REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_velocity, ball_angle, close_ball, robot_ball_yaw)}
