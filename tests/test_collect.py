@@ -17,9 +17,9 @@ from hilma.storage import atomic_torch_save, load_checkpoint
 TRANSITIONS = 64
 
 
-def _collect_context(root) -> JobContext:
+def _collect_context(root, *overrides: str) -> JobContext:
     exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", [
-        f"stages.collect.transitions={TRANSITIONS}", "stages.collect.domain=train"])
+        f"stages.collect.transitions={TRANSITIONS}", "stages.collect.domain=train", *overrides])
     job = compile_experiment(exp, suites).job("collect")
     store = ArtifactStore(root)
     base = read_result(pretrained_dir("navload_base"))  # the shipped base, whatever the spec's base is now, found by hash
@@ -56,3 +56,11 @@ def test_a_resumed_collection_keeps_its_transitions_and_counts(tmp_path, with_co
     saved = load_checkpoint(ctx.checkpoint_dir / "collect.pt")
     assert [int(x) for x in saved["counts"]] == [result["episodes"], result["episode_successes"],
                                                  result["episode_falls"]]
+
+
+def test_the_collection_rolls_out_the_stage_s_envs(tmp_path):
+    """CollectStage.num_envs (default 8, the shipped prior data's) is the env count the job steps."""
+    assert _collect_context(tmp_path / "a").job.spec.stage.num_envs == 8
+    ctx = _collect_context(tmp_path / "b", "stages.collect.num_envs=3")
+    result = run_collect_job(ctx)
+    assert result["num_envs"] == 3 and result["transitions"] == TRANSITIONS

@@ -142,6 +142,11 @@ class CollectStage(StageBase):
         description="[choice] Roll the policy out in attempts that end when the load reaches the goal "
         "(NavLoadTask.end_on_success), as a Table I attempt does, instead of in the policy's training episodes.",
     )
+    num_envs: EnvCount = added_field(
+        8,
+        description="[choice] Envs rolled out side by side. 8: the collection's data depends on it (which episodes "
+        "are in flight when the transitions run out), so the shipped prior data is 8 envs'.",
+    )
 
 
 class MotionDatasetStage(StageBase):

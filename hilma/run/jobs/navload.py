@@ -267,7 +267,7 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
         task = task.model_copy(update={"end_on_success": True})
     env = make_navload_env(ctx.spec, load_controller(controller_of(planner, ctx.store)),
                            NavLoadDomain.named(stage.domain, ctx.spec, task), task, pspec.stage.observation,
-                           num_envs=8)
+                           num_envs=stage.num_envs)
     buffer = ReplayBuffer(stage.transitions, env.obs_dim, env.act_dim)
     ckpt = ctx.checkpoint_dir / "collect.pt"
     episodes, successes, falls = 0, 0, 0
@@ -313,7 +313,8 @@ def run_collect_job(ctx: JobContext) -> dict[str, Any]:
     bar.close()
     atomic_torch_save(buffer.state_dict(), ctx.dir / PRIOR_FILE)
     env.close()
-    return {"transitions": len(buffer), "samples": len(buffer), "domain": stage.domain, "episodes": episodes,
+    return {"transitions": len(buffer), "samples": len(buffer), "domain": stage.domain, "num_envs": env.num_envs,
+            "episodes": episodes,
             "episode_successes": successes, "episode_falls": falls, "collect_wall_s": round(time.time() - t0, 1),
             "summary": f"{len(buffer):,} transitions from {stage.policy} in {stage.domain}: {episodes} episodes, "
                        f"{successes} ending in the goal, {falls} falls"}
