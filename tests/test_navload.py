@@ -79,6 +79,42 @@ def test_robot_frame_observation_rotates_the_global_positions():
     np.testing.assert_allclose(obs[0, sl["goal_pos"]], [1.0, 1.0])  # the paper's global frame is still there
 
 
+def test_load_history_observes_where_the_load_was_seen_from_where_it_is_seen_now():
+    """NavLoadTask.load_history_steps: (where the load was seen at the last H returned observations) - (where it
+    is seen now), in the robot's heading frame, newest first; zeros at an episode's start; in the env state."""
+    from hilma.envs.frames import quat_to_rpy, rotate_yaw
+    from hilma.envs.navload import Episode
+
+    ep = Episode(robot_xy_yaw=(0.0, 0.0, np.pi / 2), load_xy=(1.0, 0.0), goal_xy=(1.0, 1.0))
+    task = NavLoadTask(load_history_steps=2)
+    env = make_env(task=task, num_envs=1, episodes=[ep])
+    sl = env.obs_layout.slices()["load_motion_heading_frame"]
+    assert env.obs_layout.blocks[-1] == ("load_motion_heading_frame", 4) and env.obs_dim == 24
+    np.testing.assert_array_equal(env.reset()[0, sl], np.zeros(4))
+    env.ctrl.sim.qvel[:, env.load_dof:env.load_dof + 2] = (0.0, 1.5)  # the load slides along +y (world)
+    seen = [env.load_xy()[0]]
+    for _ in range(2):
+        obs = env.step(np.zeros((1, 17)))[0]
+        seen.insert(0, env.load_xy()[0])
+    yaw = quat_to_rpy(env.ctrl.sim.qpos[:, 3:7])[:, 2]
+    want = np.concatenate([rotate_yaw((seen[i] - seen[0])[None], yaw)[0] for i in (1, 2)])
+    np.testing.assert_allclose(obs[0, sl], want, atol=1e-6)
+    # facing +y: the load slid ~0.11 m along +y in the first step (v^2 / 2 mu g at the floor's 1.0) and rested in
+    # the second, so the older sighting is behind where it is seen now (x < 0) and the newer one where it is
+    assert want[2] < -0.1 and abs(want[0]) < 0.01 and abs(want[1]) < 0.02 and abs(want[3]) < 0.02
+    # the env state carries the history: a restored env observes the same
+    twin = make_env(task=task, num_envs=1, episodes=[ep])
+    twin.load_state_dict(env.state_dict())
+    np.testing.assert_array_equal(twin.observe()[0, sl], env.observe()[0, sl])
+    # a new episode starts with no motion
+    near = Episode(robot_xy_yaw=(0.0, 0.0, 0.0), load_xy=(1.0, 0.0), goal_xy=(1.3, 0.0))
+    env = make_env(task=task.model_copy(update={"end_on_success": True}), num_envs=1, episodes=[near, ep])
+    env.ctrl.sim.qvel[:, env.load_dof:env.load_dof + 2] = (1.0, 0.0)
+    obs, _, _, truncated, _ = env.step(np.zeros((1, 17)))
+    assert truncated[0]
+    np.testing.assert_array_equal(obs[0, sl], np.zeros(4))
+
+
 def test_end_on_success_truncates_the_episode_when_the_load_reaches_the_goal():
     from hilma.envs.navload import Episode
 

@@ -46,6 +46,23 @@ def test_observation_mirror_matches_the_mirrored_episode(robot_frame_obs):
     assert obs[0][env.obs_layout.slices()["goal_pos"]][1] > 0.5  # the episode is not its own mirror
 
 
+def test_observation_mirror_mirrors_the_load_history():
+    """With load_history_steps, a load seen sliding one way and its mirror seen sliding the other (hand-set
+    sightings in the mirrored episode) observe as mirrors."""
+    task = NavLoadTask(load_history_steps=2)
+    ep = Episode(robot_xy_yaw=(0.1, 0.2, 0.4), load_xy=(1.0, 0.3), goal_xy=(0.6, 1.2))
+    env = make_env(task=task, num_envs=2, episodes=[ep, mirror_episode(ep)])
+    env.reset()
+    env.load_history[0] = [(0.9, 0.2), (0.7, 0.1)]
+    env.load_history[1] = [(0.9, -0.2), (0.7, -0.1)]
+    obs = env.observe()
+    sl = env.obs_layout.slices()["load_motion_heading_frame"]
+    assert np.abs(obs[0, sl]).max() > 0.1
+    mirror = planner_obs_mirror(task, OBS)
+    np.testing.assert_allclose(mirror(mirror(obs)), obs)
+    np.testing.assert_allclose(mirror(obs[0])[sl], obs[1][sl], atol=3e-3)
+
+
 def _quat_from_rpy(roll, pitch, yaw):
     """wxyz quaternion of ZYX Euler angles: qz(yaw) * qy(pitch) * qx(roll)."""
     cr, sr, cp, sp = np.cos(roll / 2), np.sin(roll / 2), np.cos(pitch / 2), np.sin(pitch / 2)

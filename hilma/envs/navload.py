@@ -210,6 +210,11 @@ class NavLoadEnv:
         self.prev_dist = np.zeros(n)
         self.prev_robot_load_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
+        # NavLoadTask.load_history_steps: the load as observed at the last H returned observations (world frame,
+        # newest first); an episode's first observation fills its rows (load_history_fresh)
+        self.load_history = np.zeros((n, task.load_history_steps, 2))
+        self.load_history_fresh = np.ones(n, dtype=bool)
+        self._observed_load_now = np.zeros((n, 2))
         self.attempt = AttemptMeasures(n, self.success_radius, self.rest_speed, self.dt_ctrl)
         self.load_noise = LoadTagNoise(domain.noise_far_std_m, domain.noise_near_std_m, domain.noise_near_radius_m,
                                        n, self.rng, seed, per_attempt=episodes is not None)
@@ -263,6 +268,7 @@ class NavLoadEnv:
         self.prev_robot_load_dist[ids] = self.robot_load_dist()[ids]
         self.attempt.start(ids, self.load_xy(), self.prev_dist)
         self.load_noise.start(ids, self.episode_ids[ids])
+        self.load_history_fresh[ids] = True
 
     def load_speed(self) -> np.ndarray:
         """Linear speed of the load's centre (m/s)."""
@@ -273,7 +279,7 @@ class NavLoadEnv:
     STATE_ARRAYS = ("goal", "steps", "elapsed_s", "prev_dist", "episode_ids")
     # Kept since end_at_rest (episodes that end on the attempt's measures): a checkpoint from before lacks them and
     # resumes with the distances recomputed and the attempts' measures restarted.
-    LATER_ARRAYS = ("prev_robot_load_dist",)
+    LATER_ARRAYS = ("prev_robot_load_dist", "load_history", "load_history_fresh")
 
     def state_dict(self) -> dict:
         """This env's own state (goals, step counts, times, distances, episode ids, the next fixed episode, the
@@ -305,6 +311,8 @@ class NavLoadEnv:
             setattr(self.attempt, k, v)
         if "prev_robot_load_dist" not in arrays:
             self.prev_robot_load_dist = self.robot_load_dist()
+        if "load_history" not in arrays:  # a checkpoint from before the history: it restarts at the next observation
+            self.load_history_fresh[:] = True
         self.next_episode = next_episode
         set_rng_state(self.rng, rng)
 
@@ -341,7 +349,19 @@ class NavLoadEnv:
                   load, self.goal]
         if self.task.robot_frame_obs:
             parts += [rotate_yaw(load - robot_xy, rpy[:, 2]), rotate_yaw(self.goal - load, rpy[:, 2])]
+        if self.task.load_history_steps:
+            fresh = self.load_history_fresh
+            self.load_history[fresh] = load[fresh, None]
+            fresh[:] = False
+            moved = self.load_history - load[:, None]  # (N, H, 2): where it was seen, from where it is seen now
+            parts.append(np.concatenate([rotate_yaw(moved[:, i], rpy[:, 2]) for i in range(moved.shape[1])], axis=1))
+            self._observed_load_now = load
         return np.concatenate(parts, axis=1).astype(np.float32)
+
+    def _remember_observed_load(self) -> None:
+        """The load of the observation step() returns becomes the newest of the history."""
+        if self.task.load_history_steps:
+            self.load_history = np.concatenate([self._observed_load_now[:, None], self.load_history[:, :-1]], axis=1)
 
     # ------------------------------------------------------------------ step
 
@@ -384,7 +404,9 @@ class NavLoadEnv:
             info["episode_ids"] = self.episode_ids[ids].copy()
             self.ctrl.reset_envs(ids[~fell[ids]])  # fallen envs were already reset by the controller
             self._start(ids)
-        return self.observe() if done.any() else final_obs, reward, terminated, truncated, info
+        obs = self.observe() if done.any() else final_obs
+        self._remember_observed_load()
+        return obs, reward, terminated, truncated, info
 
 
 def make_navload_env(spec: JobSpec, controller: tuple[ControllerPolicy, JobSpec], domain: NavLoadDomain,

@@ -190,6 +190,8 @@ class BaselineStage(StageBase):
             raise ValueError("an amp baseline needs motion_dataset: the name of a motion_dataset stage")
         if not isinstance(self.algorithm, AMPSpec) and self.motion_dataset is not None:
             raise ValueError("motion_dataset is only used by the amp baseline")
+        if getattr(self.task, "load_history_steps", 0):
+            raise FieldPathError(("task", "load_history_steps"), "a planner observation; the baselines do not take it")
         return self
 
 

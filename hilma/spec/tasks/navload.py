@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from hilma.spec.base import FieldPathError, PositiveFloat, Range, added_field, rng
+from hilma.spec.base import FieldPathError, NonNegInt, PositiveFloat, Range, added_field, rng
+from hilma.spec.limits import MAX_HISTORY
 from hilma.spec.reward import RewardTerm, term
 from hilma.spec.tasks.base import TaskWithTerms
 
@@ -46,6 +47,13 @@ class NavLoadTask(TaskWithTerms):
         "centre without stopping; where it leaves the load is paid by the `rest_at_goal` term. False: episodes run "
         "to episode_length_s (the load may rest and be pushed again, which an attempt does not allow).",
     )
+    load_history_steps: Annotated[NonNegInt, Field(le=MAX_HISTORY)] = added_field(
+        0,
+        description="[choice] Also observe where the load was seen at the last H planner steps, relative to where "
+        "it is seen now, in the robot's heading frame (newest first): without it nothing a planner observes says "
+        "whether a load that slides after a push is still moving, and a noisy tag is seen once per step. 0: the "
+        "paper's observation (no history). A planner's observation only; the baselines do not take it.",
+    )
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "move_load": term(10.0),  # d_{k-1} - d_k, metres per planner step
@@ -68,6 +76,8 @@ class NavLoadTask(TaskWithTerms):
         blocks = [("robot_pose", 4), ("load_pos", 2), ("goal_pos", 2)]
         if self.robot_frame_obs:  # the same positions, rotated into the robot's heading frame
             blocks += [("load_minus_robot_heading_frame", 2), ("goal_minus_load_heading_frame", 2)]
+        if self.load_history_steps:
+            blocks.append(("load_motion_heading_frame", 2 * self.load_history_steps))
         return blocks
 
     def world(self) -> str:
