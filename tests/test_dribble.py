@@ -336,6 +336,13 @@ def test_uturn_measures_on_a_synthetic_turn():
     first = lambda ramp, turn: min(t for t in t_mid if t >= turn and 90 * (1 - (t - turn) / ramp) <= 20) - turn  # noqa
     assert m["turn_latency_s"] == pytest.approx([first(1.0, 9.6), first(2.0, 18.1)])
     assert m["direction_ok"] and m["latency_ok"] and m["ball_kept"] and m["passed"]
+    # the robot's heading: facing the ball's direction, then walking sideways (90 deg clockwise) all the way
+    facing = np.arctan2(vel[:, 1], vel[:, 0])
+    assert uturn_measures(suite, t_mid, vel, robot, ball, 0.4, False, yaw=facing)["heading_err_deg"] == (
+        pytest.approx(0.0, abs=1e-9))
+    side = uturn_measures(suite, t_mid, vel, robot, ball, 0.4, False, yaw=facing - np.pi / 2)
+    assert side["heading_err_deg"] == pytest.approx(90.0) and side["passed"]  # the ball's measures do not see it
+    assert "heading_err_deg" not in m
 
 
 def test_uturn_measures_fail_what_they_should():
@@ -365,6 +372,8 @@ def test_tracking_measures_and_summary():
     assert m["vel_samples"] == int((age >= 3.0).sum()) == m["direction_samples"]
     assert m["vel_sq_sum"] / m["vel_samples"] == pytest.approx(0.1)
     assert m["direction_err_deg_sum"] / m["direction_samples"] == pytest.approx(math.degrees(math.atan2(0.3, 0.4)))
+    turned = tracking_measures(suite, command, age, vel, 0.6, False, yaw=np.full(k, -np.pi / 4))  # 45 deg clockwise
+    assert turned["heading_err_deg_sum"] / turned["direction_samples"] == pytest.approx(45.0)
     lost = tracking_measures(suite, command * [0.0, 1.0], age, vel, max_dist=1.5, fell=True)
     assert lost["ball_lost"] and lost["direction_samples"] == 0  # a zero command has no direction
     rows = [{**m, "fell": False, "max_ball_dist_m": 0.6, "robot_ball_dist_mean_m": 0.4},
@@ -373,6 +382,9 @@ def test_tracking_measures_and_summary():
     assert out["ball_vel_rmse_m_s"] == pytest.approx(math.sqrt((m["vel_sq_sum"] + lost["vel_sq_sum"]) / (2 * 28)))
     assert out["ball_lost_rate_successes"] == 1 and out["falls"] == 1 and out["attempts"] == 2
     assert 0 < out["ball_lost_rate_ci_low"] < 0.5 < out["ball_lost_rate_ci_high"] < 1
+    assert out["robot_heading_error_deg"] is None  # rows without the robot's heading
+    with_heading = summarize_tracking(suite, [{**rows[0], **turned}, {**rows[1], "heading_err_deg_sum": 0.0}])
+    assert with_heading["robot_heading_error_deg"] == pytest.approx(45.0)  # pooled over the direction samples
 
 
 # ---------------------------------------------------------------- registry and spec

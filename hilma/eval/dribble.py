@@ -13,6 +13,7 @@ import numpy as np
 
 from hilma.envs.dribble import DribbleDomain, DribbleEnv, DribbleEpisode, Schedule, make_dribble_env
 from hilma.envs.dribble_terms import direction_error, moving
+from hilma.envs.frames import wrap_angle
 from hilma.envs.recording import AttemptRecorder
 from hilma.errors import HilmaUserError
 from hilma.eval.plots import save_figure
@@ -148,11 +149,12 @@ def _episode_row(suite: DribbleSuiteBase, ep: DribbleEpisode, samples: list[dict
                            "ball_path": ball[::PATH_EVERY].round(4).tolist(), "path_dt_s": PATH_EVERY * dt_ctrl}
     t_mid = np.array([s["t_s"] - s["step_s"] / 2 for s in samples])
     vel = np.array([s["vel"] for s in samples]).reshape(-1, 2)
+    yaw = np.array([s["yaw"] for s in samples])
     if isinstance(suite, DribbleUTurnSuite):
-        row.update(uturn_measures(suite, t_mid, vel, robot, ball, max_dist, fell))
+        row.update(uturn_measures(suite, t_mid, vel, robot, ball, max_dist, fell, yaw=yaw))
     else:
         row.update(tracking_measures(suite, np.array([s["command"] for s in samples]).reshape(-1, 2),
-                                     np.array([s["command_age_s"] for s in samples]), vel, max_dist, fell))
+                                     np.array([s["command_age_s"] for s in samples]), vel, max_dist, fell, yaw=yaw))
         row["robot_ball_dist_mean_m"] = float(np.mean([s["dist_m"] for s in samples])) if samples else None
     return row
 
@@ -160,26 +162,37 @@ def _episode_row(suite: DribbleSuiteBase, ep: DribbleEpisode, samples: list[dict
 # ---------------------------------------------------------------- measures (plain functions of one episode)
 
 
+def heading_error_deg(yaw: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """|wrap(robot heading - commanded ball direction)| in degrees: 0 for a robot facing where it dribbles, ~90 for
+    one that pushes the ball with its side (a way of dribbling the ball's own measures do not see)."""
+    return np.degrees(np.abs(wrap_angle(yaw - angle)))
+
+
 def tracking_measures(suite: DribbleTrackingSuite, command: np.ndarray, command_age_s: np.ndarray, vel: np.ndarray,
-                      max_dist: float, fell: bool) -> dict[str, Any]:
+                      max_dist: float, fell: bool, yaw: np.ndarray | None = None) -> dict[str, Any]:
     """One tracking episode's sums: squared ball-velocity errors from settle_s after each command on, direction
-    errors where both the ball and the commanded velocity move (|v_x| + |v_y| >= moving_l1_m_s), ball lost."""
+    errors where both the ball and the commanded velocity move (|v_x| + |v_y| >= moving_l1_m_s), ball lost; with
+    the robot's heading `yaw` (per sample), its error from the command over the direction's samples."""
     cmd_vel = command[:, :1] * np.stack([np.cos(command[:, 1]), np.sin(command[:, 1])], axis=1)
     settled = command_age_s >= suite.settle_s
     sq = np.sum(np.square(vel - cmd_vel), axis=1)[settled]
     dirs = settled & moving(vel, suite.moving_l1_m_s) & moving(cmd_vel, suite.moving_l1_m_s)
     err = np.degrees(direction_error(vel[dirs], command[dirs, 1]))
-    return {"vel_sq_sum": float(sq.sum()), "vel_samples": int(sq.size), "direction_err_deg_sum": float(err.sum()),
-            "direction_samples": int(err.size), "ball_lost": bool(max_dist > suite.lost_ball_m)}
+    out = {"vel_sq_sum": float(sq.sum()), "vel_samples": int(sq.size), "direction_err_deg_sum": float(err.sum()),
+           "direction_samples": int(err.size), "ball_lost": bool(max_dist > suite.lost_ball_m)}
+    if yaw is not None:
+        out["heading_err_deg_sum"] = float(heading_error_deg(yaw[dirs], command[dirs, 1]).sum())
+    return out
 
 
 def uturn_measures(suite: DribbleUTurnSuite, t_mid: np.ndarray, vel: np.ndarray, robot_xy: np.ndarray,
-                   ball_xy: np.ndarray, max_dist: float, fell: bool) -> dict[str, Any]:
+                   ball_xy: np.ndarray, max_dist: float, fell: bool, yaw: np.ndarray | None = None) -> dict[str, Any]:
     """Fig. 5's measures of one U-turn: the width of the ball's path along the second segment's direction (and of
     the robot's and ball's paths together, beside it); per segment the mean ball direction error over
     its second half; per turn the latency until the direction stays within max_direction_error_deg; the ball
     kept; no fall. The direction counts only while the ball moves (|v_x| + |v_y| >= moving_l1_m_s); t_mid: each
-    velocity sample's time (the middle of its planner step)."""
+    velocity sample's time (the middle of its planner step). With the robot's heading `yaw` (per sample), its mean
+    error from each segment's command over the samples of the direction errors."""
     starts = [t for t, _ in suite.segments]
     ends = starts[1:] + [suite.end_s]
     angles = np.radians([a for _, a in suite.segments])
@@ -193,10 +206,13 @@ def uturn_measures(suite: DribbleUTurnSuite, t_mid: np.ndarray, vel: np.ndarray,
     band = suite.max_direction_error_deg
     seg_err: list[float | None] = []
     latency: list[float | None] = []
+    heading: list[np.ndarray] = []
     for j, (a, b) in enumerate(zip(starts, ends)):
         err = np.degrees(direction_error(vel, np.full(len(vel), angles[j]))) if len(vel) else np.zeros(0)
         half = go & (t_mid >= (a + b) / 2) & (t_mid < b)
         seg_err.append(float(err[half].mean()) if half.any() else None)
+        if yaw is not None:
+            heading.append(heading_error_deg(yaw[half], angles[j]))
         if j == 0:
             continue
         inside = np.nonzero(go & (t_mid >= a) & (t_mid < b))[0]
@@ -209,10 +225,14 @@ def uturn_measures(suite: DribbleUTurnSuite, t_mid: np.ndarray, vel: np.ndarray,
     direction_ok = all(e is not None and e <= band for e in seg_err)
     latency_ok = all(x is not None and x <= suite.max_turn_latency_s for x in latency)
     width_ok, kept = width <= suite.max_width_m, max_dist <= suite.lost_ball_m
-    return {"width_m": round(width, 3), "paths_width_m": round(paths_width, 3), "segment_direction_err_deg": seg_err,
-            "turn_latency_s": latency,
-            "width_ok": bool(width_ok), "direction_ok": bool(direction_ok), "latency_ok": bool(latency_ok),
-            "ball_kept": bool(kept), "passed": bool(width_ok and direction_ok and latency_ok and kept and not fell)}
+    out = {"width_m": round(width, 3), "paths_width_m": round(paths_width, 3), "segment_direction_err_deg": seg_err,
+           "turn_latency_s": latency,
+           "width_ok": bool(width_ok), "direction_ok": bool(direction_ok), "latency_ok": bool(latency_ok),
+           "ball_kept": bool(kept), "passed": bool(width_ok and direction_ok and latency_ok and kept and not fell)}
+    if yaw is not None:
+        errs = np.concatenate(heading) if heading else np.zeros(0)
+        out["heading_err_deg"] = float(errs.mean()) if errs.size else None
+    return out
 
 
 # ---------------------------------------------------------------- summaries
@@ -229,6 +249,8 @@ def summarize_tracking(suite: DribbleTrackingSuite, rows: list[dict[str, Any]]) 
         "attempts": n,
         "ball_vel_rmse_m_s": math.sqrt(sum(r["vel_sq_sum"] for r in rows) / vel_n) if vel_n else None,
         "direction_error_deg": sum(r["direction_err_deg_sum"] for r in rows) / dir_n if dir_n else None,
+        "robot_heading_error_deg": (sum(r["heading_err_deg_sum"] for r in rows) / dir_n
+                                    if dir_n and all("heading_err_deg_sum" in r for r in rows) else None),
         "robot_ball_dist_mean_m": float(np.mean(dists)) if dists else None,
         "robot_ball_dist_max_m": max((r["max_ball_dist_m"] for r in rows), default=None),
         **rate_fields("ball_lost_rate", [r["ball_lost"] for r in rows]),
@@ -257,6 +279,8 @@ def summarize_uturn(suite: DribbleUTurnSuite, rows: list[dict[str, Any]]) -> dic
     out["width_mean_m"] = float(np.mean(widths)) if widths else None
     out["width_max_m"] = float(np.max(widths)) if widths else None
     out["paths_width_max_m"] = max((r["paths_width_m"] for r in rows), default=None)
+    heading = [r["heading_err_deg"] for r in rows if r.get("heading_err_deg") is not None]
+    out["robot_heading_error_deg"] = float(np.mean(heading)) if heading else None
     for j in range(len(suite.segments)):
         errs = [r["segment_direction_err_deg"][j] for r in rows if r["segment_direction_err_deg"][j] is not None]
         out[f"segment{j}_direction_error_deg"] = float(np.mean(errs)) if errs else None
@@ -282,11 +306,12 @@ def report_table(results: list[dict[str, Any]]) -> str:
     out = []
     tracking = [r for r in results if r["protocol"] == "dribble_tracking"]
     if tracking:
-        lines = ["| method | suite | domain | ball velocity RMSE (m/s) | direction error (deg) | robot-ball distance "
-                 "mean / max (m) | ball lost | falls |", "|" + "---|" * 8]
+        lines = ["| method | suite | domain | ball velocity RMSE (m/s) | direction error (deg) | robot heading error "
+                 "(deg) | robot-ball distance mean / max (m) | ball lost | falls |", "|" + "---|" * 9]
         for r in tracking:
             lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | {_num(r['ball_vel_rmse_m_s'], '.3f')} | "
-                         f"{_num(r['direction_error_deg'], '.1f')} | {_num(r['robot_ball_dist_mean_m'], '.2f')} / "
+                         f"{_num(r['direction_error_deg'], '.1f')} | {_num(r.get('robot_heading_error_deg'), '.1f')} | "
+                         f"{_num(r['robot_ball_dist_mean_m'], '.2f')} / "
                          f"{_num(r['robot_ball_dist_max_m'], '.2f')} | {rate_cell(r, 'ball_lost_rate')} | "
                          f"{rate_cell(r, 'fall_rate')} |")
         out.append("\n".join(lines) + "\n")
@@ -295,15 +320,16 @@ def report_table(results: list[dict[str, Any]]) -> str:
         segs = sorted({k for r in uturn for k in r if k.startswith("segment") and k.endswith("_deg")})
         turns = sorted({k for r in uturn for k in r if k.startswith("turn") and k.endswith("_latency_s")})
         head = (["method", "suite", "domain", "passed", "width <= bar", "ball's width mean / max (m)", "robot + ball width max (m)"]
-                + [f"{k.split('_')[0]} direction error (deg)" for k in segs] + [f"{k.split('_')[0]} latency (s)"
-                                                                               for k in turns]
+                + [f"{k.split('_')[0]} direction error (deg)" for k in segs] + ["robot heading error (deg)"]
+                + [f"{k.split('_')[0]} latency (s)" for k in turns]
                 + ["direction", "latency", "ball kept", "falls"])
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in uturn:
             cells = [r["policy"], r["suite"], r["domain"], rate_cell(r, "uturn_pass_rate"), rate_cell(r, "width_pass_rate"),
                      f"{_num(r['width_mean_m'], '.2f')} / {_num(r['width_max_m'], '.2f')}",
                      _num(r.get("paths_width_max_m"), ".2f")]
-            cells += [_num(r.get(k), ".1f") for k in segs] + [_num(r.get(k), ".2f") for k in turns]
+            cells += [_num(r.get(k), ".1f") for k in segs] + [_num(r.get("robot_heading_error_deg"), ".1f")]
+            cells += [_num(r.get(k), ".2f") for k in turns]
             cells += [rate_cell(r, "direction_pass_rate"), rate_cell(r, "latency_pass_rate"), rate_cell(r, "ball_kept_rate"),
                       rate_cell(r, "fall_rate")]
             lines.append("| " + " | ".join(cells) + " |")
