@@ -320,7 +320,8 @@ def test_eval_checks_every_suite_before_evaluating_any(tmp_path):
                         (["--suite", "controller-tracking", "--video", str(tmp_path / "v.mp4"), "--video-attempt", "1"],
                          "not attempts"),
                         (["--suite", "dribble-tracking"],
-                         "pretrained:navload_base: a navload policy, and suite dribble-tracking evaluates dribble")):
+                         "pretrained:navload_base: a navload policy, and suite dribble-tracking evaluates dribble"),
+                        (["--suite", "controller-tracking"], "is not a controller (train_controller) job")):
         bad = hilma("eval", "--suite", "gazebo-like", *extra, "--policy", "pretrained:navload_base", "--smoke",
                     "--no-track", "--plots", plots, timeout=120)
         assert bad.returncode == 2 and says in bad.stderr and "Traceback" not in bad.stderr, bad.stderr[-2000:]

@@ -16,7 +16,7 @@ from hilma.compile import compile_experiment, spaces
 from hilma.envs import dribble_terms as dt
 from hilma.envs.dribble import DribbleDomain, DribbleEpisode, make_dribble_env
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
-from hilma.eval.dribble import summarize_tracking, tracking_measures, uturn_measures
+from hilma.eval.dribble import summarize_tracking, summarize_uturn, tracking_measures, uturn_measures
 from hilma.eval.policy_ref import load_controller
 from hilma.registry import planner_task_for_suite, task_entry
 from hilma.sim.batch import BatchedSim
@@ -338,11 +338,14 @@ def test_uturn_measures_on_a_synthetic_turn():
     assert m["direction_ok"] and m["latency_ok"] and m["ball_kept"] and m["passed"]
     # the robot's heading: facing the ball's direction, then walking sideways (90 deg clockwise) all the way
     facing = np.arctan2(vel[:, 1], vel[:, 0])
-    assert uturn_measures(suite, t_mid, vel, robot, ball, 0.4, False, yaw=facing)["heading_err_deg"] == (
-        pytest.approx(0.0, abs=1e-9))
+    ahead = uturn_measures(suite, t_mid, vel, robot, ball, 0.4, False, yaw=facing)
+    assert ahead["heading_samples"] > 0 and ahead["heading_err_deg_sum"] == pytest.approx(0.0, abs=1e-9)
     side = uturn_measures(suite, t_mid, vel, robot, ball, 0.4, False, yaw=facing - np.pi / 2)
-    assert side["heading_err_deg"] == pytest.approx(90.0) and side["passed"]  # the ball's measures do not see it
-    assert "heading_err_deg" not in m
+    assert side["heading_err_deg_sum"] / side["heading_samples"] == pytest.approx(90.0)
+    assert side["passed"]  # the ball's measures do not see it
+    assert "heading_samples" not in m
+    rows = [{**side, "fell": False}, {**ahead, "fell": False, "heading_samples": 3 * side["heading_samples"]}]
+    assert summarize_uturn(suite, rows)["robot_heading_error_deg"] == pytest.approx(22.5)  # pooled: 90 x 1/4
 
 
 def test_uturn_measures_fail_what_they_should():

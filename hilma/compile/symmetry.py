@@ -33,8 +33,9 @@ _OBS_BLOCK_SIGNS = {
     "goal_pos": _PLANAR,
     "load_minus_robot_heading_frame": _PLANAR,
     "goal_minus_load_heading_frame": _PLANAR,
-    "load_motion_heading_frame": _PLANAR,  # one (x, y) per history step
+    "load_motion_heading_frame": _PLANAR,  # one (x, y) per history step (_PER_STEP_PLANAR_BLOCKS)
 }
+_PER_STEP_PLANAR_BLOCKS = {"load_motion_heading_frame"}  # H planar vectors, the block's signs repeated H times
 _BEZIER_SIGNS = tuple(-1.0 if name.endswith("_y") else 1.0 for name in BEZIER_PARAM_NAMES)
 _COMMAND_SIGNS = (1.0, -1.0, -1.0)  # vx, vy, yaw rate
 
@@ -62,8 +63,12 @@ def planner_obs_mirror(task, obs: ObservationSpec) -> SignedPermutation:
     unknown = [name for name, _ in layout.blocks if name not in _OBS_BLOCK_SIGNS]
     if unknown:
         raise NotImplementedInHilma(f"no mirror for observation block(s) {', '.join(unknown)}")
-    signs = [s for name, n in layout.blocks for s in _OBS_BLOCK_SIGNS[name] * (n // len(_OBS_BLOCK_SIGNS[name]))]
-    assert len(signs) == layout.size, "a block's sign tuple and its size disagree"
+    signs: list[float] = []
+    for name, n in layout.blocks:
+        block = _OBS_BLOCK_SIGNS[name] * (n // 2 if name in _PER_STEP_PLANAR_BLOCKS else 1)
+        if len(block) != n:
+            raise ValueError(f"observation block {name}: {n} values, its mirror has {len(block)} signs")
+        signs += block
     return SignedPermutation(np.arange(layout.size), np.asarray(signs))
 
 

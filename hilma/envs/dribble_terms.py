@@ -61,7 +61,8 @@ def close_ball(s: DribbleState, sigma_per_m: float) -> np.ndarray:
 def robot_ball_yaw(s: DribbleState, sigma: float) -> np.ndarray:
     """exp(-sigma ((1 - u . c) + (1 - u . h))): DribbleBot's dribbling_robot_ball_yaw, with u the unit vector from
     the base to the ball, c the commanded direction's and h the robot's heading's. 1 with the robot behind the ball
-    as the command sees it and facing it; a robot pushing the ball sideways (u . h = 0) gets at most exp(-sigma)."""
+    as the command sees it and facing it; a robot pushing the ball sideways (u . h = 0) gets at most exp(-sigma).
+    The command's angle counts at any commanded speed (DribbleBot's unit vector of a zero command is 0/0)."""
     u = s.robot_to_ball_xy / np.maximum(np.linalg.norm(s.robot_to_ball_xy, axis=1, keepdims=True), 1e-6)
     behind = u[:, 0] * np.cos(s.command_angle) + u[:, 1] * np.sin(s.command_angle)
     facing = u[:, 0] * np.cos(s.robot_yaw) + u[:, 1] * np.sin(s.robot_yaw)

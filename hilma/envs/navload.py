@@ -277,13 +277,14 @@ class NavLoadEnv:
     # ------------------------------------------------------------------ checkpoints
 
     STATE_ARRAYS = ("goal", "steps", "elapsed_s", "prev_dist", "episode_ids")
-    # Kept since end_at_rest (episodes that end on the attempt's measures): a checkpoint from before lacks them and
-    # resumes with the distances recomputed and the attempts' measures restarted.
+    # Kept since end_at_rest (episodes that end on the attempt's measures) and load_history_steps (the load's
+    # sightings): a checkpoint from before lacks them and resumes with the distances recomputed, the attempts'
+    # measures restarted and the history restarted at the next observation.
     LATER_ARRAYS = ("prev_robot_load_dist", "load_history", "load_history_fresh")
 
     def state_dict(self) -> dict:
-        """This env's own state (goals, step counts, times, distances, episode ids, the next fixed episode, the
-        rng of its starts and noise) and its controller env's (ControllerEnv.state_dict), as tensors. (The
+        """This env's own state (goals, step counts, times, distances, episode ids, the load's sightings, the next
+        fixed episode, the rng of its starts and noise) and its controller env's (ControllerEnv.state_dict), as tensors. (The
         evaluation protocol's per-attempt noise streams are not in it: an evaluation is never resumed mid-way.)"""
         return {"num_envs": self.num_envs,
                 "arrays": {k: array_state(getattr(self, k)) for k in self.STATE_ARRAYS + self.LATER_ARRAYS},

@@ -38,10 +38,10 @@ def per_suite_plots(path: Path | None, suite: str, many: bool) -> Path | None:
 
 def check_suites(suites: list[str], video: Path | None, video_attempt: int | None,
                  policies: list[str] = (), artifacts: Path = Path("artifacts")) -> None:
-    """Every suite of a `hilma eval` loads and takes the options and the planner policies given, before any is
-    evaluated (a bad second suite, or a Dribble planner on a NavLoad suite, is not found after the first one's
-    minutes), and no two are the same suite (their files would clash)."""
-    from hilma.eval.policy_ref import resolve_planner_ref
+    """Every suite of a `hilma eval` loads and takes the options and the policies given, before any is evaluated (a
+    bad second suite, or a Dribble planner on a NavLoad suite, is not found after the first one's minutes), and no
+    two are the same suite (their files would clash)."""
+    from hilma.eval.policy_ref import resolve_planner_ref, resolve_policy_ref
     from hilma.spec.catalog import load_suite
 
     seen: dict[str, str] = {}
@@ -52,9 +52,11 @@ def check_suites(suites: list[str], video: Path | None, video_attempt: int | Non
         seen[spec.name] = name
         _check_video_options(spec, video, video_attempt)
         task = planner_task_for_suite(spec.kind)
-        if task is not None:
-            for ref in policies:
+        for ref in policies:
+            if task is not None:
                 resolve_planner_ref(ref, ArtifactStore(artifacts), _policy_kinds(task), task.kind, spec.name)
+            else:  # a controller suite
+                resolve_policy_ref(ref, artifacts)
 
 
 def _policy_kinds(task) -> tuple[str, ...]:

@@ -164,7 +164,8 @@ def _episode_row(suite: DribbleSuiteBase, ep: DribbleEpisode, samples: list[dict
 
 def heading_error_deg(yaw: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """|wrap(robot heading - commanded ball direction)| in degrees: 0 for a robot facing where it dribbles, ~90 for
-    one that pushes the ball with its side (a way of dribbling the ball's own measures do not see)."""
+    one that pushes the ball with its side (a way of dribbling the ball's own measures do not see). The heading is
+    the one at a planner step's end, the ball's velocity that step's mean: near a turn it lags by half a step."""
     return np.degrees(np.abs(wrap_angle(yaw - angle)))
 
 
@@ -231,7 +232,7 @@ def uturn_measures(suite: DribbleUTurnSuite, t_mid: np.ndarray, vel: np.ndarray,
            "ball_kept": bool(kept), "passed": bool(width_ok and direction_ok and latency_ok and kept and not fell)}
     if yaw is not None:
         errs = np.concatenate(heading) if heading else np.zeros(0)
-        out["heading_err_deg"] = float(errs.mean()) if errs.size else None
+        out["heading_err_deg_sum"], out["heading_samples"] = float(errs.sum()), int(errs.size)
     return out
 
 
@@ -279,8 +280,9 @@ def summarize_uturn(suite: DribbleUTurnSuite, rows: list[dict[str, Any]]) -> dic
     out["width_mean_m"] = float(np.mean(widths)) if widths else None
     out["width_max_m"] = float(np.max(widths)) if widths else None
     out["paths_width_max_m"] = max((r["paths_width_m"] for r in rows), default=None)
-    heading = [r["heading_err_deg"] for r in rows if r.get("heading_err_deg") is not None]
-    out["robot_heading_error_deg"] = float(np.mean(heading)) if heading else None
+    heading_n = sum(r.get("heading_samples", 0) for r in rows)  # pooled over the samples, as the tracking summary
+    out["robot_heading_error_deg"] = (sum(r["heading_err_deg_sum"] for r in rows if "heading_samples" in r) / heading_n
+                                      if heading_n else None)
     for j in range(len(suite.segments)):
         errs = [r["segment_direction_err_deg"][j] for r in rows if r["segment_direction_err_deg"][j] is not None]
         out[f"segment{j}_direction_error_deg"] = float(np.mean(errs)) if errs else None
