@@ -107,6 +107,20 @@ def test_env_state_round_trip_is_exact(graph, controller, tmp_path):
     a.close(), b.close()
 
 
+def test_an_episode_ends_when_the_base_leaves_the_course(graph, controller):
+    """StepOStoneTask.course_half_width_m: a base beyond it across the course ends its episode (terminated, not a
+    fall), and the evaluation's trial row says so; one on the line walks on."""
+    spec = graph.job("stepostone_planner").spec
+    env = _env(spec, controller)
+    env.ctrl.sim.qpos[0, 1] += spec.stage.task.course_half_width_m + 0.1  # env 0 beside the course
+    _, terminated, truncated, info = env.advance(np.zeros((2, spaces.planner_action_layout().size)))
+    assert list(info["left_course"]) == [True, False] and list(terminated) == [True, False]
+    assert not info["fell"].any() and not truncated.any()
+    assert abs(info["base_xy"][0, 1]) > spec.stage.task.course_half_width_m  # where it ended, before the restart
+    assert abs(env.ctrl.sim.qpos[0, 1]) < 0.05  # restarted on the line
+    env.close()
+
+
 @pytest.mark.parametrize("protocol", [True, False])
 def test_a_trial_does_not_depend_on_the_trials_beside_it(graph, controller, protocol):
     """The evaluation protocol's envs (fixed courses) draw the depth camera's noise and missing pixels and the
@@ -249,7 +263,7 @@ def test_spec_compiles_the_depth_planner_its_ablation_and_table_ii(graph):
     assert depth.spec.stage.algorithm.actor_hidden == (64, 32) and depth.hash != state.hash
     assert graph.job("controller").hash == "0f093d17fde1"  # pretrained:go1_trot's, cached
     ev = graph.job("evaluate").spec
-    assert set(ev.suites) == {"stepostone", "stepostone-gazebo-like"}
+    assert set(ev.suites) == {"stepostone", "stepostone-16", "stepostone-gazebo-like"}
     gz = ev.suites["stepostone-gazebo-like"]
     assert gz.physics.explicit_pd and gz.physics.depth_missing_prob > 0 and gz.trials == 4
     cam = StepOStoneDomain.of_suite(gz, depth.spec).camera(depth.spec.stage.observation.depth)

@@ -225,6 +225,10 @@ class StepOStoneEnv(PPOPlannerEnv):
         """(N,) the base's distance along the course from its start."""
         return self.ctrl.sim.qpos[:, 0] - COURSE_START[0]
 
+    def course_offset(self) -> np.ndarray:
+        """(N,) the base's offset across the course's line (left positive), metres."""
+        return self.ctrl.sim.qpos[:, 1] - COURSE_START[1]
+
     def hind_feet_along(self) -> np.ndarray:
         """(N,) the hind foot least far along the course (both hind feet are at least this far)."""
         return self.ctrl.sensordata_feet[:, self.hind, 0].min(axis=1) - COURSE_START[0]
@@ -236,7 +240,7 @@ class StepOStoneEnv(PPOPlannerEnv):
         rel = COURSE_HEADING - rpy[:, 2]
         parts = common_observation(c, rpy, "phase_sin_cos" in self.obs_layout.slices())
         parts += [np.stack([np.full(self.num_envs, self.task.forward_speed_m_s), np.sin(rel), np.cos(rel)], axis=1),
-                  (c.sim.qpos[:, 1] - COURSE_START[1])[:, None], c.lin_vel_yaw[:, :2]]
+                  self.course_offset()[:, None], c.lin_vel_yaw[:, :2]]
         return np.concatenate(parts, axis=1).astype(np.float32)
 
     def depth_images(self) -> np.ndarray:
@@ -315,20 +319,23 @@ class StepOStoneEnv(PPOPlannerEnv):
             self._sums[k] += parts[name]
         self.contact_steps += state.touched | state.stepped
         end_of_course = ~fell & (along >= self.task.course_length_m)
-        terminated = fell | end_of_course
+        left_course = ~fell & ~end_of_course & (np.abs(self.course_offset()) > self.task.course_half_width_m)
+        terminated = fell | end_of_course | left_course
         truncated = ~terminated & (self.steps >= self.max_episode_length)
         done = terminated | truncated
-        info = {"fell": fell, "end_of_course": end_of_course, "touched": state.touched, "stepped": state.stepped,
-                "along_m": along, "elapsed_s": self.elapsed_s.copy(), "hit": self.hit.copy(),
+        info = {"fell": fell, "end_of_course": end_of_course, "left_course": left_course, "touched": state.touched,
+                "stepped": state.stepped, "along_m": along, "base_xy": self.ctrl.sim.qpos[:, :2].copy(),
+                "elapsed_s": self.elapsed_s.copy(), "hit": self.hit.copy(),
                 "passed": self.passed.copy(), "course_ids": self.course_ids.copy(), "reward_terms": parts,
-                "log": self._episode_log(done, fell, end_of_course)}
+                "log": self._episode_log(done, fell, end_of_course, left_course)}
         if done.any():
             ids = np.nonzero(done)[0]
             self.ctrl.reset_envs(ids[~fell[ids]])  # fallen envs were already reset by the controller
             self._start(ids)
         return reward, terminated, truncated, info
 
-    def _episode_log(self, done: np.ndarray, fell: np.ndarray, end_of_course: np.ndarray) -> dict:
+    def _episode_log(self, done: np.ndarray, fell: np.ndarray, end_of_course: np.ndarray,
+                     left_course: np.ndarray) -> dict:
         """Per-term reward rates (per second) and how the episodes ending now ended (rsl-rl's extras["log"])."""
         ids = np.nonzero(done)[0]
         if not len(ids):
@@ -336,6 +343,7 @@ class StepOStoneEnv(PPOPlannerEnv):
         log = self.reward_rates(ids)
         log["Episode_StepOStone/fell"] = torch.tensor(float(fell[ids].mean()))
         log["Episode_StepOStone/end_of_course"] = torch.tensor(float(end_of_course[ids].mean()))
+        log["Episode_StepOStone/left_course"] = torch.tensor(float(left_course[ids].mean()))
         log["Episode_StepOStone/stones_passed"] = torch.tensor(float(self.passed[ids].sum(axis=1).mean()))
         log["Episode_StepOStone/contact_step_rate"] = torch.tensor(
             float(np.mean(self.contact_steps[ids] / np.maximum(self.steps[ids], 1))))

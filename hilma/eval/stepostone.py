@@ -76,10 +76,12 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "avoided_pct_trial_mean": float(np.mean(avoided)) if avoided else None,
         **rate_fields("met_not_hit_rate", pooled),
         **rate_fields("fall_rate", [r["fell"] for r in rows]),
+        **rate_fields("left_course_rate", [r.get("left_course", False) for r in rows]),
         "falls": int(sum(r["fell"] for r in rows)), "trials": rows,
     }
     out["summary"] = (f"stones passed {_num(out['stones_passed_mean'], '.1f')}, hit {_num(out['stones_hit_mean'], '.1f')}"
-                      f" per trial, {_num(out['avoided_pct'], '.1f')}% avoided over {n} trials, {out['falls']}/{n} robot falls")
+                      f" per trial, {_num(out['avoided_pct'], '.1f')}% avoided over {n} trials, {out['falls']}/{n} robot falls"
+                      f", {out['left_course_rate_successes']}/{n} left the course")
     return out
 
 
@@ -121,11 +123,13 @@ def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module,
         qpos_before = env.ctrl.sim.qpos[:, :2].copy()
         _, terminated, truncated, info = env.advance(action)
         for i in np.nonzero(active)[0]:
-            paths[i].append((qpos_before[i] if info["fell"][i] else env.ctrl.sim.qpos[i, :2]).round(4).tolist())
+            # where the step ended (a trial that ended was restarted by then; a fall, reset mid-step, from before)
+            paths[i].append((qpos_before[i] if info["fell"][i] else info["base_xy"][i]).round(4).tolist())
             if terminated[i] or truncated[i]:
                 hit, passed = info["hit"][i][:len(courses[i].yaw)], info["passed"][i][:len(courses[i].yaw)]
                 rows[i] = {"trial": int(i), **trial_counts(hit, passed), "fell": bool(info["fell"][i]),
-                           "end_of_course": bool(info["end_of_course"][i]), "t_s": float(info["elapsed_s"][i]),
+                           "end_of_course": bool(info["end_of_course"][i]),
+                           "left_course": bool(info["left_course"][i]), "t_s": float(info["elapsed_s"][i]),
                            "along_m": float(info["along_m"][i]), "met_hit": hit[met(hit, passed)].tolist(),
                            "hit": hit.tolist(), "passed": passed.tolist(), "path": paths[i][::PATH_EVERY],
                            "stones": {"centre_xy": courses[i].centre_xy.round(4).tolist(),
@@ -167,16 +171,18 @@ def report_table(results: list[dict[str, Any]]) -> str:
     """Markdown Table II (the paper's columns, and the robot's falls): a row per trial and an average row per
     (policy, suite)."""
     head = ["method", "suite", "domain", "trial", "stones passed", "stepped on or hit", "% hit", "% avoided",
-            "robot fell"]
+            "robot fell", "left the course"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
         for t in r["trials"]:
             lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | {t['trial'] + 1} | {t['stones_passed']} | "
                          f"{t['stones_hit']} | {_num(t['hit_pct'], '.1f')} | {_num(t['avoided_pct'], '.1f')} | "
-                         f"{'yes' if t['fell'] else 'no'} |")
+                         f"{'yes' if t['fell'] else 'no'} | {'yes' if t.get('left_course') else 'no'} |")
+        left = r.get("left_course_rate_successes")
         lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | **average** | "
                      f"{_num(r['stones_passed_mean'], '.1f')} | {_num(r['stones_hit_mean'], '.1f')} | "
-                     f"{_num(r['hit_pct'], '.1f')} | {_num(r['avoided_pct'], '.1f')} | {r['falls']}/{r['attempts']} |")
+                     f"{_num(r['hit_pct'], '.1f')} | {_num(r['avoided_pct'], '.1f')} | {r['falls']}/{r['attempts']} | "
+                     f"{'-' if left is None else left}/{r['attempts']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -190,6 +196,7 @@ def plot_result(result: dict[str, Any], path: Path, suite: StepOStoneSuite) -> N
     from matplotlib.patches import Polygon
 
     trials = result["trials"][:4]
+    half_width_m = result.get("course_half_width_m")
     fig, axes = plt.subplots(len(trials) or 1, 1, figsize=(12, 1.9 * max(len(trials), 1) + 0.8), squeeze=False)
     for ax, t in zip(axes[:, 0], trials):
         s = t["stones"]
@@ -201,11 +208,24 @@ def plot_result(result: dict[str, Any], path: Path, suite: StepOStoneSuite) -> N
         p = np.asarray(t["path"]).reshape(-1, 2)
         ax.plot(p[:, 0], p[:, 1], color="tab:blue", lw=1.5)
         ax.plot(p[-1:, 0], p[-1:, 1], "x" if t["fell"] else "o", color="tab:blue")
+        width = half_width_m
+        if width is not None:  # the corridor the base must keep to (StepOStoneTask.course_half_width_m)
+            ax.axhspan(-width, width, color="tab:green", alpha=0.08, lw=0)
         ax.set_aspect("equal")
-        ax.set_ylim(-0.6, 0.6)
+        reach = max(0.6, float(np.abs(p[:, 1]).max()) + 0.1)  # the whole path, also one that left the course
+        ax.set_ylim(-reach, reach)
         ax.set_xlim(-0.2, max(float(p[:, 0].max()) + 0.5, 2.0))
         ax.set_title(f"trial {t['trial'] + 1}: {t['stones_passed']} passed, {t['stones_hit']} hit"
-                     + (", fell" if t["fell"] else ""), fontsize=9)
+                     + (", fell" if t["fell"] else "") + (", left the course" if t.get("left_course") else ""),
+                     fontsize=9)
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color="tab:red", label="stepped on or hit"), Patch(color="0.45", label="passed"),
+               Patch(color="0.8", label="not reached"), Line2D([], [], color="tab:blue", label="base path")]
+    if half_width_m is not None:
+        handles.append(Patch(color="tab:green", alpha=0.25, label=f"course (+-{half_width_m:g} m)"))
+    axes[0, 0].legend(handles=handles, loc="upper right", fontsize=7, ncol=len(handles))
     axes[-1, 0].set_xlabel("along the course (m)")
     fig.suptitle(f"{result['policy']} on {result['suite']} ({result['domain']}): {result.get('summary', '')}",
                  fontsize=10)
@@ -232,4 +252,5 @@ def evaluate_stepostone(planner: JobResult, store: ArtifactStore, suite: StepOSt
     out["domain"] = domain
     out["wall_s"] = round(time.time() - t0, 2)
     out["depth"] = spec.stage.observation.depth is not None
+    out["course_half_width_m"] = task.course_half_width_m
     return out

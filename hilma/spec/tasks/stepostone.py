@@ -33,6 +33,12 @@ class StepOStoneTask(TaskWithTerms):
     yaw_jitter_deg: NonNegFloat = Field(default=15.0, le=90, description="Stones lie across the course, turned by "
                                         "up to this much either way.")
     course_length_m: PositiveFloat = 8.0
+    course_half_width_m: PositiveFloat = Field(
+        default=0.15, description="[choice] The base this far off the course's line ends the episode (terminated: "
+        "the robot left the course; an evaluation trial ends there, with the stones met so far). Without it both "
+        "planners, the state-only one too, learnt to walk round the stones, which avoided all of them. 0.15 m: the "
+        "feet (0.13 m either side of the base) still cross every stone's span about the line, with room for the "
+        "controller's drift.")
     forward_speed_m_s: NonNegFloat = 0.4
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
