@@ -121,6 +121,23 @@ def test_a_longer_budget_continues_the_shorter_job(tmp_path, capsys):
     assert short["iterations"] == 2 and longer["iterations"] == 3
 
 
+def test_a_job_written_before_a_field_existed_is_not_of_the_lineage(tmp_path, capsys):
+    """A shorter job whose spec.json lacks a field the task has now (a field added since, not an added_field) was
+    not trained with that field's default: a longer budget does not continue it but starts over."""
+    from hilma.storage import read_json
+
+    task = TASKS["dribble"]
+    root = tmp_path / "art"
+    short_ctx = planner_ctx(task, root, ["budget.iterations=2"])
+    run_planner_job(task, short_ctx)
+    stored = read_json(short_ctx.dir / "spec.json")
+    del stored["stage"]["task"]["lose_ball_m"]  # as if written before the field existed
+    atomic_write_json(short_ctx.dir / "spec.json", stored)
+    capsys.readouterr()
+    longer = run_planner_job(task, planner_ctx(task, root, ["budget.iterations=3"]))
+    assert "continuing job" not in capsys.readouterr().out and longer["iterations"] == 3
+
+
 if __name__ == "__main__":  # python tests/test_ppo_planner_resume.py TASK ROOT TORCH_THREADS
     torch.set_num_threads(int(sys.argv[3]))  # the parent's: the same arithmetic as its straight run
     _interrupted(TASKS[sys.argv[1]], Path(sys.argv[2]))

@@ -32,6 +32,12 @@ def _iterations_done(checkpoint: Path) -> int | None:
         return None
 
 
+def _written_as_read(job_dir: Path, spec) -> bool:
+    """Whether a job's spec.json is what its spec reads as now. A field added since with a default it was not
+    trained under (not an added_field) reads back at that default: the job would pass for one of the new lineage."""
+    return read_json(job_dir / "spec.json") == spec.dump()
+
+
 def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None:
     """Copy the furthest checkpoint (<= target) of a job of the same kind and lineage (the same spec but its
     budget's duration fields: hilma.spec.hashing.lineage_hash) into this job; that job's folder or None."""
@@ -45,7 +51,7 @@ def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None
             spec = read_job_spec(d)
         except Exception:  # another hilma version's job: not of this lineage
             continue
-        if spec.kind != ctx.spec.kind or lineage_hash(spec) != mine:
+        if spec.kind != ctx.spec.kind or lineage_hash(spec) != mine or not _written_as_read(d, spec):
             continue
         it = _iterations_done(ckpt)
         if it is None:
