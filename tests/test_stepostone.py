@@ -107,6 +107,19 @@ def test_env_state_round_trip_is_exact(graph, controller, tmp_path):
     a.close(), b.close()
 
 
+def test_the_planner_walks_at_the_commanded_speed(graph, controller):
+    """forward_speed_fixed: the controller's forward command is the task's speed whatever the planner asks (its
+    lateral and yaw commands pass), so a planner cannot stand before the stones."""
+    spec = graph.job("stepostone_planner").spec
+    env = _env(spec, controller)
+    action = np.zeros((2, spaces.planner_action_layout().size))
+    action[:, 14], action[:, 15] = -1.0, 0.5  # full reverse, some lateral speed
+    env.advance(action)
+    assert env.ctrl.command[:, 0] == pytest.approx(spec.stage.task.forward_speed_m_s)
+    assert (env.ctrl.command[:, 1] > 0).all()
+    env.close()
+
+
 def test_an_episode_ends_when_the_base_leaves_the_course(graph, controller):
     """StepOStoneTask.course_half_width_m: a base beyond it across the course ends its episode (terminated, not a
     fall), and the evaluation's trial row says so; one on the line walks on."""

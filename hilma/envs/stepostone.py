@@ -301,6 +301,8 @@ class StepOStoneEnv(PPOPlannerEnv):
         """One planner step (the controller over one swing phase): (reward, terminated, truncated, info). Ended
         envs start their next episode; info holds the step's measures from before that."""
         pairs, cmd = self.action_to_goal(action)
+        if self.task.forward_speed_fixed:
+            cmd[:, 0] = self.task.forward_speed_m_s
         self.step_touched[:] = False
         self.step_stepped[:] = False
         start = self.along()

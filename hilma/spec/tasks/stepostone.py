@@ -40,6 +40,11 @@ class StepOStoneTask(TaskWithTerms):
         "feet (0.13 m either side of the base) still cross every stone's span about the line, with room for the "
         "controller's drift.")
     forward_speed_m_s: NonNegFloat = 0.4
+    forward_speed_fixed: bool = Field(
+        default=True, description="[choice] The CPG command's forward speed is forward_speed_m_s whatever the planner "
+        "outputs (its Bezier points, lateral speed and yaw rate stay its own): the paper's trials walk at the "
+        "commanded speed. A planner free to slow down learnt to stand before the first stone, where no stone is "
+        "touched and the course is never left (BENCHMARKS.md, \"StepOStone planners\").")
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "no_leg_contact": term(0.7),  # 0 if any leg/calf touches a stone, else 1
