@@ -137,6 +137,8 @@ def _planner_refs_of_latest_run(store: ArtifactStore, kinds: tuple[str, ...] = (
                                 task: str | None = None) -> list[tuple[str, JobResult]]:
     """(job name, result) of every completed planner (or job of `kinds`) of the most recent `hilma run` with one
     under this root (of planners of `task`, where given)."""
+    from hilma.eval.policy_ref import planner_task_of
+
     records = [r for r in (read_json(p) for p in store.root.glob("experiments/*/last_run.json")) if r]
     records = [r for r in records if any(j["kind"] in kinds for j in r["jobs"])]
     if task is not None:  # runs with a planner of that task (a job spec names the task)
