@@ -44,6 +44,7 @@ def check_suites(suites: list[str], video: Path | None, video_attempt: int | Non
     from hilma.eval.policy_ref import resolve_planner_ref, resolve_policy_ref
     from hilma.spec.catalog import load_suite
 
+    store = ArtifactStore(artifacts)
     seen: dict[str, str] = {}
     for name in suites:
         spec = load_suite(name)
@@ -54,7 +55,7 @@ def check_suites(suites: list[str], video: Path | None, video_attempt: int | Non
         task = planner_task_for_suite(spec.kind)
         for ref in policies:
             if task is not None:
-                resolve_planner_ref(ref, ArtifactStore(artifacts), _policy_kinds(task), task.kind, spec.name)
+                resolve_planner_ref(ref, store, _policy_kinds(task), task.kind, spec.name)
             else:  # a controller suite
                 resolve_policy_ref(ref, artifacts)
 

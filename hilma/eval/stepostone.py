@@ -208,9 +208,8 @@ def plot_result(result: dict[str, Any], path: Path, suite: StepOStoneSuite) -> N
         p = np.asarray(t["path"]).reshape(-1, 2)
         ax.plot(p[:, 0], p[:, 1], color="tab:blue", lw=1.5)
         ax.plot(p[-1:, 0], p[-1:, 1], "x" if t["fell"] else "o", color="tab:blue")
-        width = half_width_m
-        if width is not None:  # the corridor the base must keep to (StepOStoneTask.course_half_width_m)
-            ax.axhspan(-width, width, color="tab:green", alpha=0.08, lw=0)
+        if half_width_m is not None:  # the corridor the base must keep to (StepOStoneTask.course_half_width_m)
+            ax.axhspan(-half_width_m, half_width_m, color="tab:green", alpha=0.08, lw=0)
         ax.set_aspect("equal")
         reach = max(0.6, float(np.abs(p[:, 1]).max()) + 0.1)  # the whole path, also one that left the course
         ax.set_ylim(-reach, reach)
