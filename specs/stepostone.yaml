@@ -12,7 +12,8 @@ stages:
     controller: controller
     # StepOStoneTask's defaults (hilma/spec/tasks/stepostone.py): 24 stones 0.03-0.05 m wide, 0.05-0.10 m tall,
     # 0.2-0.5 m long across the course, 0.22-0.32 m apart from 0.6 m ahead, +-0.1 m off the line, turned +-15 deg;
-    # 0.4 m/s commanded; 20 s episodes; the reward 0.7 no_leg_contact + 0.3 no_stepping + 1.0 progress.
+    # 0.4 m/s commanded; 20 s episodes; the reward 0.7 no_leg_contact + 0.3 no_stepping + 1.0 progress; the course
+    # steered by its line (course_steering: the planner sets the swing feet); a stone hit is knocked down.
     task: {kind: stepostone}
     # The planner acts once per swing phase (planner_interval: swing_phase). The state: attitude, angular
     # velocity, phase, the command, the offset across the course, the base's planar velocity; the depth camera

@@ -107,17 +107,28 @@ def test_env_state_round_trip_is_exact(graph, controller, tmp_path):
     a.close(), b.close()
 
 
-def test_the_planner_walks_at_the_commanded_speed(graph, controller):
-    """forward_speed_fixed: the controller's forward command is the task's speed whatever the planner asks (its
-    lateral and yaw commands pass), so a planner cannot stand before the stones."""
+def test_the_planner_walks_at_the_commanded_speed_along_the_course(graph, controller):
+    """forward_speed_fixed: the controller's forward command is the task's speed whatever the planner asks, so a
+    planner cannot stand before the stones; course_steering: the lateral speed and yaw rate steer back toward the
+    course's line and heading, whatever the planner's last three action numbers say (its swing feet stay its own)."""
     spec = graph.job("stepostone_planner").spec
+    task = spec.stage.task
     env = _env(spec, controller)
+    env.ctrl.sim.qpos[0, 1] += 0.05  # env 0 left of the line; env 1 on it
     action = np.zeros((2, spaces.planner_action_layout().size))
-    action[:, 14], action[:, 15] = -1.0, 0.5  # full reverse, some lateral speed
+    action[:, 14], action[:, 15], action[:, 16] = -1.0, 1.0, 1.0  # full reverse, full left, full left turn
+    steer = env.steering_command()
+    assert steer[0, 0] == pytest.approx(-task.steering_gain_lateral * env.course_offset()[0])
     env.advance(action)
-    assert env.ctrl.command[:, 0] == pytest.approx(spec.stage.task.forward_speed_m_s)
-    assert (env.ctrl.command[:, 1] > 0).all()
-    env.close()
+    assert env.ctrl.command[:, 0] == pytest.approx(task.forward_speed_m_s)
+    assert env.ctrl.command[:, 1:] == pytest.approx(steer)  # the command set at the step's start
+    assert env.ctrl.command[0, 1] < -0.05 and abs(env.ctrl.command[1, 1]) < 0.05  # back to the line, not left
+    assert (np.abs(env.ctrl.command[:, 2]) < 0.2).all()  # no full-left turn
+    free = task.model_copy(update={"course_steering": False})
+    env2 = make_stepostone_env(spec, controller, StepOStoneDomain.training(spec.sim), free, spec.stage.observation, 2)
+    env2.advance(action)
+    assert (env2.ctrl.command[:, 1] == pytest.approx(env2.ctrl.cmd_high[1])) and (env2.ctrl.command[:, 2] > 0.9).all()
+    env.close(), env2.close()
 
 
 def test_an_episode_ends_when_the_base_leaves_the_course(graph, controller):
@@ -132,6 +143,37 @@ def test_an_episode_ends_when_the_base_leaves_the_course(graph, controller):
     assert abs(info["base_xy"][0, 1]) > spec.stage.task.course_half_width_m  # where it ended, before the restart
     assert abs(env.ctrl.sim.qpos[0, 1]) < 0.05  # restarted on the line
     env.close()
+
+
+def test_a_hit_stone_is_knocked_down_once_and_stays_down_through_a_restore(graph, controller, tmp_path):
+    """knock_down_hit_stones: a tall stone right before the front feet is hit by the nominal swing, counted once and
+    taken off the course (parked: out of the physics and the depth image); the robot walks on over where it stood.
+    An env restored from a checkpoint has it off its course too; with knock-down off the stone stays."""
+    spec = graph.job("stepostone_planner").spec
+    stones = Stones(centre_xy=np.array([[0.3, 0.0], [3.0, 0.0]]), yaw=np.zeros(2),
+                    half_size=np.array([[0.02, 0.25, 0.05], [0.02, 0.25, 0.05]]))
+    zero = np.zeros((1, spaces.planner_action_layout().size))
+
+    def walk(task, steps=12):
+        env = make_stepostone_env(spec, controller, StepOStoneDomain.training(spec.sim), task, spec.stage.observation,
+                                  1)
+        env._set_course(0, stones)
+        for _ in range(steps):
+            env.advance(zero)
+        return env
+
+    env = walk(spec.stage.task)
+    geoms = stone_geoms(env.ctrl.sim.models[0])
+    assert env.hit[0, :2].tolist() == [True, False] and env.passed[0, 0]
+    assert env.ctrl.sim.models[0].geom_pos[geoms[0], 0] > 100 and env.ctrl.sim.models[0].geom_pos[geoms[1], 0] == 3.0
+    assert env.along()[0] > 0.6  # walked on past it
+    torch.save(env.state_dict(), tmp_path / "env.pt")
+    restored = _env(spec, controller, n=1)
+    restored.load_state_dict(torch.load(tmp_path / "env.pt", weights_only=True))
+    np.testing.assert_array_equal(restored.ctrl.sim.models[0].geom_pos[geoms], env.ctrl.sim.models[0].geom_pos[geoms])
+    standing = walk(spec.stage.task.model_copy(update={"knock_down_hit_stones": False}))
+    assert standing.ctrl.sim.models[0].geom_pos[geoms[0], 0] == pytest.approx(0.3)
+    env.close(), restored.close(), standing.close()
 
 
 @pytest.mark.parametrize("protocol", [True, False])

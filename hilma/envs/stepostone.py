@@ -17,11 +17,11 @@ import torch
 from hilma.compile import spaces
 from hilma.envs import stepostone_terms as terms
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
-from hilma.envs.frames import quat_to_rpy
+from hilma.envs.frames import quat_to_rpy, wrap_angle
 from hilma.envs.recording import AttemptRecorder
 from hilma.envs.planner_step import GoalMap, PPOPlannerEnv, common_observation, run_swing_phase
-from hilma.envs.stepostone_course import (Stones, add_stones, draw_course, far_faces, nearest_stone, passed_now,
-                                          place_stones, stone_contact, stone_contact_sensors, stone_geoms,
+from hilma.envs.stepostone_course import (Stones, add_stones, draw_course, far_faces, knock_down, nearest_stone,
+                                          passed_now, place_stones, stone_contact, stone_contact_sensors, stone_geoms,
                                           stones_in_contact)
 from hilma.envs.streams import PerEnvStreams
 from hilma.learn.controller_policy import ControllerPolicy
@@ -87,7 +87,7 @@ class StepOStoneEnv(PPOPlannerEnv):
     Each episode draws a course (draw_course) into its env's own MjModel: at random in training, or from the
     fixed `course_seeds` of an evaluation protocol (one per trial, in order). `count_stones`: which stones each
     episode hit (data.contact when the stone sensors fire) and passed, for Table II's counts; the reward needs
-    only the sensors, so training leaves the per-stone attribution out."""
+    only the sensors, so training attributes hits to stones only to knock them down (knock_down_hit_stones)."""
 
     device = "cpu"  # rsl-rl reads env.device; the env is numpy on the CPU
 
@@ -113,7 +113,7 @@ class StepOStoneEnv(PPOPlannerEnv):
         self.stone_half = np.zeros((n, k, 3))
         self.far_face = np.full((n, k), np.inf)  # along the course; inf: parked, never passed
         self.on_course = np.zeros((n, k), dtype=bool)
-        self.hit = np.zeros((n, k), dtype=bool)  # touched or stepped on, this episode (count_stones)
+        self.hit = np.zeros((n, k), dtype=bool)  # touched or stepped on (knocked down), this episode
         self.passed = np.zeros((n, k), dtype=bool)  # both hind feet beyond its far face, this episode
         self.course_ids = np.full(n, -1)
         self._ready = False  # the controller env's constructor resets once before this env is set up
@@ -233,6 +233,14 @@ class StepOStoneEnv(PPOPlannerEnv):
         """(N,) the hind foot least far along the course (both hind feet are at least this far)."""
         return self.ctrl.sensordata_feet[:, self.hind, 0].min(axis=1) - COURSE_START[0]
 
+    def steering_command(self) -> np.ndarray:
+        """(N, 2) the operator's lateral speed and yaw rate toward the course's line and heading
+        (StepOStoneTask.course_steering), within the gait's command ranges."""
+        t, c = self.task, self.ctrl
+        heading_error = wrap_angle(COURSE_HEADING - quat_to_rpy(c.sim.qpos[:, 3:7])[:, 2])
+        steer = np.stack([-t.steering_gain_lateral * self.course_offset(), t.steering_gain_yaw * heading_error], axis=1)
+        return np.clip(steer, c.cmd_low[1:], c.cmd_high[1:])
+
     def observe(self) -> np.ndarray:
         """The planner's state observation, in the order of planner_obs_layout (StepOStoneTask.observation_blocks)."""
         c = self.ctrl
@@ -259,10 +267,10 @@ class StepOStoneEnv(PPOPlannerEnv):
 
     def critic_observation(self) -> np.ndarray:
         """The critic's privileged blocks, in the order of planner_critic_layout (StepOStoneTask.critic_blocks):
-        the next CRITIC_STONES stones not yet passed, from the base (along, across, half extent along), zeros
+        the next CRITIC_STONES stones not yet passed or knocked down, from the base (along, across, half extent along), zeros
         past the course's end; the base height."""
         n, qpos = self.num_envs, self.ctrl.sim.qpos
-        ahead = self.on_course & ~self.passed
+        ahead = self.on_course & ~self.passed & ~(self.hit if self.task.knock_down_hit_stones else False)
         order = np.argsort(~ahead, axis=1, kind="stable")[:, :CRITIC_STONES]  # courses are drawn in order
         valid = np.take_along_axis(ahead, order, axis=1)
         rows = np.arange(n)[:, None]
@@ -281,9 +289,12 @@ class StepOStoneEnv(PPOPlannerEnv):
         self.step_touched |= touched
         self.step_stepped |= stepped
         self.passed |= live[:, None] & passed_now(self.hind_feet_along(), self.far_face)
-        if self.count_stones:
+        if self.count_stones or self.task.knock_down_hit_stones:
             for i in np.nonzero(touched | stepped)[0]:
-                self.hit[i, self._stones_hit(i)] = True
+                found = self._stones_hit(i)
+                self.hit[i, found] = True
+                if self.task.knock_down_hit_stones:
+                    knock_down(self.ctrl.sim.models[i], found)
         self.elapsed_s += self.dt_ctrl
         if self.recorder is not None:
             self.recorder.record(self.ctrl.sim.qpos, live)
@@ -303,6 +314,8 @@ class StepOStoneEnv(PPOPlannerEnv):
         pairs, cmd = self.action_to_goal(action)
         if self.task.forward_speed_fixed:
             cmd[:, 0] = self.task.forward_speed_m_s
+        if self.task.course_steering:
+            cmd[:, 1:] = self.steering_command()
         self.step_touched[:] = False
         self.step_stepped[:] = False
         start = self.along()
@@ -347,6 +360,8 @@ class StepOStoneEnv(PPOPlannerEnv):
         log["Episode_StepOStone/end_of_course"] = torch.tensor(float(end_of_course[ids].mean()))
         log["Episode_StepOStone/left_course"] = torch.tensor(float(left_course[ids].mean()))
         log["Episode_StepOStone/stones_passed"] = torch.tensor(float(self.passed[ids].sum(axis=1).mean()))
+        if self.count_stones or self.task.knock_down_hit_stones:  # hits attributed to stones
+            log["Episode_StepOStone/stones_hit"] = torch.tensor(float(self.hit[ids].sum(axis=1).mean()))
         log["Episode_StepOStone/contact_step_rate"] = torch.tensor(
             float(np.mean(self.contact_steps[ids] / np.maximum(self.steps[ids], 1))))
         return log
@@ -382,7 +397,8 @@ class StepOStoneEnv(PPOPlannerEnv):
             setattr(self, k, arrays[k])
         self.steps[...] = arrays["steps"]
         for i in range(self.num_envs):
-            place_stones(self.ctrl.sim.models[i], self.stones_of(i))
+            place_stones(self.ctrl.sim.models[i], self.stones_of(i),
+                         knocked=self.hit[i, :int(self.on_course[i].sum())] if self.task.knock_down_hit_stones else None)
         self.next_course = int(state["next_course"])
         set_rng_state(self.rng, state["rng"])
         set_rng_state(self.depth_rng, state["depth_rng"])

@@ -27,9 +27,10 @@ REDUCE_MINDIST = 1  # a contact sensor's `reduce` attribute: keep the nearest co
 
 
 def add_stones(spec: mujoco.MjSpec, num: int, robot: RobotSpec) -> None:
-    """[choice] Stones are static geoms of one world-welded body, not light free bodies: a hit is then a hit (a
-    stone never tips out of the way to be counted again or not at all), they cost no degrees of freedom, and one
-    contact sensor per foot and one for the robot cover every stone. Contacts are read at the end of each policy
+    """[choice] Stones are static geoms of one world-welded body, not light free bodies: 24 resting free boxes
+    made a physics step ~7x dearer (BENCHMARKS.md, "StepOStone planners"), and one contact sensor per foot and one
+    for the robot cover every stone. A light block tips out of the way when hit; a static one does not, so a hit
+    stone is taken off the course instead (knock_down). Contacts are read at the end of each policy
     step (50 Hz), so a touch shorter than 20 ms can be missed; a foot on a stone stays there for its stance."""
     body = spec.worldbody.add_body(name=STONES_BODY)
     for k in range(num):
@@ -77,9 +78,10 @@ def draw_course(rng: np.random.Generator, task: StepOStoneTask, start_xy: np.nda
     return Stones(centre_xy=xy[keep], yaw=yaw[keep], half_size=half[keep])
 
 
-def place_stones(model: mujoco.MjModel, stones: Stones) -> None:
+def place_stones(model: mujoco.MjModel, stones: Stones, knocked: np.ndarray | None = None) -> None:
     """Write a course into `model` (an env's own copy): pose and size of the first K stone geoms, the rest
-    parked. Sizes change per episode, so each geom's bounding sphere and box follow."""
+    parked, and the `knocked` ones (K,) bool, knocked down already, gone (knock_down). Sizes change per episode,
+    so each geom's bounding sphere and box follow."""
     geoms = stone_geoms(model)
     k = len(stones.yaw)
     if k > len(geoms):
@@ -98,6 +100,14 @@ def place_stones(model: mujoco.MjModel, stones: Stones) -> None:
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, STONES_BODY)
     nodes = slice(model.body_bvhadr[body], model.body_bvhadr[body] + model.body_bvhnum[body])
     model.bvh_aabb[nodes] = [0.0, 0.0, 0.0, *[COURSE_BOUND_M] * 3]
+    if knocked is not None:
+        knock_down(model, np.flatnonzero(knocked))
+
+
+def knock_down(model: mujoco.MjModel, stones: np.ndarray) -> None:
+    """Take these stones (indices into the course) off the course in `model` (an env's own copy): parked, out of
+    the physics and the depth image (StepOStoneTask.knock_down_hit_stones)."""
+    model.geom_pos[stone_geoms(model)[stones]] = [*PARKED_XY, 0.04]
 
 
 @dataclass(frozen=True)

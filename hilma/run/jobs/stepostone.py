@@ -44,16 +44,28 @@ def policy_contract(env, stage) -> dict[str, Any]:
         "inputs": inputs,
         "outputs": {"actions": spaces.planner_action_layout().names()},
         "recurrent": depth is not None,
-        "action_to_goal": "clip(action, -1, 1) mapped linearly onto the Bezier residual ranges (14) and the CPG "
-                          "command ranges (vx, vy, yaw rate) of the frozen controller",
+        "action_to_goal": _action_to_goal(stage.task),
         "planner_hz": 1.0 / env.swing_period, "task": "stepostone",
         "observation_normalization": "inside the exported model (empirical mean/std)",
         "units": "m, rad, m/s, rad/s; the course runs along the robot's start heading",
     }
 
 
+def _action_to_goal(task) -> str:
+    """What the controller gets from an action, as the task overrides the planner's command (deployment must too)."""
+    text = ("clip(action, -1, 1) mapped linearly onto the Bezier residual ranges (14) and the CPG command ranges "
+            "(vx, vy, yaw rate) of the frozen controller")
+    if task.forward_speed_fixed:
+        text += f"; vx is then set to {task.forward_speed_m_s} m/s"
+    if task.course_steering:
+        text += (f"; vy = -{task.steering_gain_lateral} x the offset across the course (m) and yaw rate = "
+                 f"{task.steering_gain_yaw} x the heading error (rad), each clipped to its range")
+    return text
+
+
 _train_stats = stats_line(("progress", "Episode_Reward/progress"),
                           ("stones passed", "Episode_StepOStone/stones_passed"),
+                          ("hit", "Episode_StepOStone/stones_hit"),
                           ("contact steps", "Episode_StepOStone/contact_step_rate"), ("fell", "Episode_StepOStone/fell"))
 
 

@@ -45,6 +45,21 @@ class StepOStoneTask(TaskWithTerms):
         "outputs (its Bezier points, lateral speed and yaw rate stay its own): the paper's trials walk at the "
         "commanded speed. A planner free to slow down learnt to stand before the first stone, where no stone is "
         "touched and the course is never left (BENCHMARKS.md, \"StepOStone planners\").")
+    course_steering: bool = Field(
+        default=True, description="[choice] The CPG command's lateral speed and yaw rate hold the course's line (an "
+        "operator's joystick: -steering_gain_lateral x the offset across it, steering_gain_yaw x the heading error), "
+        "and the planner sets the swing feet (its Bezier points) alone, as the paper's robot \"sidesteps obstacles by "
+        "adjusting its swing legs\". A planner that also steered left the 0.15 m course in ~90% of its episodes "
+        "after 50 iterations, ~7 s in (BENCHMARKS.md, \"StepOStone planners\").")
+    steering_gain_lateral: PositiveFloat = Field(default=2.0, le=20, description="[choice] Lateral speed per metre "
+                                                 "off the line, 1/s: 0.1 m off -> 0.2 m/s back.")
+    steering_gain_yaw: PositiveFloat = Field(default=2.0, le=20, description="[choice] Yaw rate per radian of "
+                                             "heading error, 1/s.")
+    knock_down_hit_stones: bool = Field(
+        default=True, description="[choice] A stone the robot touches or steps on is knocked down: counted as hit "
+        "once and taken off the course, as the paper's light wood blocks fell (Table II counts stones fell). A "
+        "static stone stopped the robot instead: with the residual's highest swing the toes still caught the "
+        "blocks, and the robot slid along them off the course (BENCHMARKS.md, \"StepOStone planners\").")
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "no_leg_contact": term(0.7),  # 0 if any leg/calf touches a stone, else 1
