@@ -508,6 +508,9 @@ def test_registry_keeps_baselines_out_of_the_planner_union():
         BaselineStage(name="a", algorithm=RewardShapingSpec(), motion_dataset="m")
     with pytest.raises(ValueError, match="a planner observation; the baselines do not take it"):
         BaselineStage(name="a", algorithm=RewardShapingSpec(), task=NavLoadTask(load_history_steps=2))
+    with pytest.raises(ValueError, match="the baselines' does not draw it"):
+        BaselineStage(name="a", algorithm=RewardShapingSpec(),
+                      task=NavLoadTask(load_floor_friction={"low": 0.3, "high": 0.9}))
 
 
 def test_table1_spec_budgets_and_cached_hilma_jobs():

@@ -242,3 +242,31 @@ def test_protocol_is_table_one():
     md, csv = results_table([{"policy": "a", "domain": "train", "success_rate": 1.0, "avg_time_s": 20.0},
                              {"policy": "a", "domain": "gazebo-like", "success_rate": 0.875, "avg_time_s": None}])
     assert "| a | 100.0% | 20.0 | 87.5% | - |" in md and csv.splitlines()[1] == "a,1.0000,20.00,0.8750,"
+
+
+def test_training_sim_draws_the_load_floor_friction_per_episode_and_a_low_one_slides_further():
+    """NavLoadTask.load_floor_friction: each training episode's load-floor pair takes a friction from the range, in
+    its env's own model and in the env state; a load launched at 0.6 m/s slides further at the range's low end."""
+    task = NavLoadTask(load_floor_friction={"low": 0.3, "high": 0.9})
+    env = make_env(task=task, num_envs=8)
+    pair = env._load_floor_pair
+    mus = np.array([m.pair_friction[pair, 0] for m in env.ctrl.sim.models])
+    assert pair >= 0 and ((mus >= 0.3) & (mus <= 0.9)).all() and mus.std() > 0.05
+    np.testing.assert_array_equal(mus, env.load_floor_mu)
+    twin = make_env(task=task, num_envs=8, seed=5)
+    twin.load_state_dict(env.state_dict())
+    np.testing.assert_array_equal([m.pair_friction[pair, 0] for m in twin.ctrl.sim.models], mus)
+    env.ctrl.reset_envs(np.array([0]))
+    assert env.load_floor_mu[0] != mus[0]  # a new episode, a new draw
+    assert make_env().ctrl.model.npair == 0  # without the field: the scene as before, no pair
+
+    def slid(mu):  # the physics alone for 0.5 s, the robot's PD holding its stance
+        e = make_env(task=task, num_envs=1)
+        e._set_load_floor_friction(0, mu)
+        sim, start = e.ctrl.sim, e.load_xy()[0].copy()
+        sim.qvel[:, e.load_dof] = 0.6
+        sim.step(np.tile(e.ctrl.default_q + e.ctrl.q_gravity_offset, (1, 1)), int(round(0.5 / sim.models[0].opt.timestep)))
+        return float(np.linalg.norm(sim.qpos[0, e.load_qpos:e.load_qpos + 2] - start))
+
+    low, high = slid(0.3), slid(0.9)
+    assert low > 1.8 * high  # v^2 / (2 mu g): 0.061 m against 0.020 m

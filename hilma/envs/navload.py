@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+import mujoco
 import numpy as np
 import torch
 
@@ -54,10 +55,16 @@ class NavLoadDomain:
     trunk_contact_is_fall: bool = True  # the controller's base_contact termination (training: as trained)
     load_solref: tuple[float, float] | None = None  # the load's contact stiffness (None: MuJoCo's default)
     load_floor_friction: float | None = None  # the load-floor contact's friction (None: the larger of the two geoms')
+    load_floor_friction_range: tuple[float, float] | None = None  # drawn per episode instead (the training sim's)
 
     @classmethod
     def training(cls, sim: SimSpec, task: NavLoadTask) -> "NavLoadDomain":
-        return cls("train", sim, task.load_size_m, task.load_mass_kg, task.load_friction)
+        drawn = task.load_floor_friction
+        if drawn is None:
+            return cls("train", sim, task.load_size_m, task.load_mass_kg, task.load_friction)
+        # the scene gets the load-floor pair (at the range's top) that each episode then sets in its env's model
+        return cls("train", sim, task.load_size_m, task.load_mass_kg, task.load_friction,
+                   load_floor_friction=drawn.high, load_floor_friction_range=drawn.as_tuple())
 
     @classmethod
     def named(cls, name: str, spec: JobSpec, task: NavLoadTask, suite: NavLoadSuite | None = None) -> "NavLoadDomain":
@@ -191,7 +198,7 @@ class NavLoadEnv:
             objects=(domain.load_object(),), explicit_pd=domain.explicit_pd,
             zero_torque_speed_rad_s=domain.zero_torque_speed_rad_s, stall_torque_scale=domain.stall_torque_scale,
             latency_s=domain.latency_s, resample_goals=False, shared_clock=True, place_objects=self._place,
-            per_env_streams=episodes is not None))
+            per_env_streams=episodes is not None, per_env_models=domain.load_floor_friction_range is not None))
         m = self.ctrl.model
         jid = m.joint(f"{LOAD}_root").id
         self.load_qpos = int(m.jnt_qposadr[jid])
@@ -210,6 +217,9 @@ class NavLoadEnv:
         self.prev_dist = np.zeros(n)
         self.prev_robot_load_dist = np.zeros(n)
         self.episode_ids = np.full(n, -1)
+        self._load_floor_pair = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_PAIR, f"{LOAD}_floor")
+                                 if domain.load_floor_friction_range is not None else -1)
+        self.load_floor_mu = np.full(n, np.nan)  # each env's episode's load-floor friction (load_floor_friction_range)
         # NavLoadTask.load_history_steps: the load as observed at the last H returned observations (world frame,
         # newest first); an episode's first observation fills its rows (load_history_fresh)
         self.load_history = np.zeros((n, task.load_history_steps, 2))
@@ -245,6 +255,14 @@ class NavLoadEnv:
                 self.episode_ids[i] = (self.next_episode - 1) % len(self.episodes)
             place_episode(qpos[j], ep, self.load_qpos, self.domain.load_size_m[2])
             self.goal[i] = ep.goal_xy
+            if self._load_floor_pair >= 0:
+                self._set_load_floor_friction(i, self.rng.uniform(*self.domain.load_floor_friction_range))
+
+    def _set_load_floor_friction(self, i: int, mu: float) -> None:
+        """Env i's load-floor contact slides at friction `mu` (both tangential directions) in its own model."""
+        self.load_floor_mu[i] = mu
+        if np.isfinite(mu):
+            self.ctrl.sim.models[i].pair_friction[self._load_floor_pair, :2] = mu
 
     def close(self) -> None:
         self.ctrl.sim.close()
@@ -280,7 +298,7 @@ class NavLoadEnv:
     # Kept since end_at_rest (episodes that end on the attempt's measures) and load_history_steps (the load's
     # sightings): a checkpoint from before lacks them and resumes with the distances recomputed, the attempts'
     # measures restarted and the history restarted at the next observation.
-    LATER_ARRAYS = ("prev_robot_load_dist", "load_history", "load_history_fresh")
+    LATER_ARRAYS = ("prev_robot_load_dist", "load_history", "load_history_fresh", "load_floor_mu")
 
     def state_dict(self) -> dict:
         """This env's own state (goals, step counts, times, distances, episode ids, the load's sightings, the next
@@ -314,6 +332,9 @@ class NavLoadEnv:
             self.prev_robot_load_dist = self.robot_load_dist()
         if "load_history" not in arrays:  # a checkpoint from before the history: it restarts at the next observation
             self.load_history_fresh[:] = True
+        if self._load_floor_pair >= 0:
+            for i in range(self.num_envs):
+                self._set_load_floor_friction(i, self.load_floor_mu[i])
         self.next_episode = next_episode
         set_rng_state(self.rng, rng)
 

@@ -192,6 +192,9 @@ class BaselineStage(StageBase):
             raise ValueError("motion_dataset is only used by the amp baseline")
         if getattr(self.task, "load_history_steps", 0):
             raise FieldPathError(("task", "load_history_steps"), "a planner observation; the baselines do not take it")
+        if getattr(self.task, "load_floor_friction", None) is not None:
+            raise FieldPathError(("task", "load_floor_friction"), "a planner's training sim; the baselines' does not "
+                                 "draw it (not built)")
         return self
 
 

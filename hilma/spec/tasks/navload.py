@@ -54,6 +54,13 @@ class NavLoadTask(TaskWithTerms):
         "whether a load that slides after a push is still moving, and a noisy tag is seen once per step. 0: the "
         "paper's observation (no history). A planner's observation only; the baselines do not take it.",
     )
+    load_floor_friction: Range | None = added_field(
+        None,
+        description="[choice] The load-floor contact's sliding friction in the training sim, drawn per episode from "
+        "this range (an explicit contact pair): with the floor's 1.0 a load stops the moment it is not pushed, so a "
+        "planner never meets the load that slides on after a push (real-like's 0.35). None: the larger of the load's "
+        "and the floor's frictions, as before. Training only; suites set their own.",
+    )
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "move_load": term(10.0),  # d_{k-1} - d_k, metres per planner step
