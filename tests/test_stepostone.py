@@ -323,3 +323,22 @@ def test_spec_compiles_the_depth_planner_its_ablation_and_table_ii(graph):
     assert gz.physics.explicit_pd and gz.physics.depth_missing_prob > 0 and gz.trials == 4
     cam = StepOStoneDomain.of_suite(gz, depth.spec).camera(depth.spec.stage.observation.depth)
     assert cam.noise_std_m == gz.physics.depth_noise_std_m and cam.missing_prob == gz.physics.depth_missing_prob
+
+
+def test_the_video_draws_a_hit_stone_knocked_down_from_the_step_that_hit_it():
+    """The video's stones are decorations: standing until the row the evaluation recorded for its hit, then lying
+    on its side just beyond where it stood (its height along the course), in the knocked-down colour."""
+    from hilma.eval.stepostone_video import KNOCKED_RGBA, FilmedTrial, StepOStoneDecorations, stone_geoms_at
+    from hilma.envs.stepostone_course import STONE_RGBA
+
+    course = _course()
+    standing = stone_geoms_at(course, np.zeros(3, bool))
+    assert [g.pos for g in standing][0] == pytest.approx((1.0, 0.0, 0.04)) and standing[0].rgba == STONE_RGBA
+    assert standing[0].size == pytest.approx((0.02, 0.2, 0.04))
+    trial = FilmedTrial(index=0, qpos=np.zeros((10, 19)), depth=[], outcome="", stones=course,
+                        knocked_row=np.array([-1, 4, -1]))
+    deco = StepOStoneDecorations(title="t", trial=trial, dt_s=0.02, floor=[])
+    assert deco.knocked(3).tolist() == [False, False, False] and deco.knocked(4).tolist() == [False, True, False]
+    fallen = stone_geoms_at(course, deco.knocked(9))[1]
+    assert fallen.rgba == KNOCKED_RGBA and fallen.size == pytest.approx((0.04, 0.2, 0.02))
+    assert fallen.pos == pytest.approx((2.06, 0.05, 0.02))  # tipped forward: centre + (half width + half height)

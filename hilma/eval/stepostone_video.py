@@ -1,6 +1,6 @@
-"""StepOStone's evaluation video: one trial from a camera tracking the robot over its course of stones, the
-planner's depth image inset (what the policy saw at each planner step), and a text line (method, suite, trial,
-time, distance along the course, and how the trial ended)."""
+"""StepOStone's evaluation video: one trial from a camera tracking the robot over its course of stones (a stone hit
+drawn knocked down from then on), the planner's depth image inset (what the policy saw at each planner step), and a
+text line (method, suite, trial, time, distance along the course, stones hit so far, and how the trial ended)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
+import math
+
 import mujoco
 import numpy as np
 
 from hilma.envs.stepostone import COURSE_START
+from hilma.envs.stepostone_course import STONE_RGBA, Stones
+from hilma.envs.stepostone_course import stone_geoms as course_stone_geoms
 from hilma.eval.video import Clip, Decorations, Frame, RenderedVideo, SceneGeom, TrackingCamera, write_clips
 from hilma.eval.video.geoms import floor_grid
 
@@ -21,15 +25,36 @@ HOLD_END_S = 1.5
 DISTANCE_M, AZIMUTH_DEG, ELEVATION_DEG = 2.0, 135.0, -35.0
 
 
+KNOCKED_RGBA = (0.78, 0.24, 0.18, 1.0)  # a stone the robot hit, lying where it fell
+
+
 @dataclass(frozen=True, eq=False)
 class FilmedTrial:
     """One recorded trial: its index, qpos rows at the controller rate, the depth images the planner saw (the
-    recorded row each was taken at, the image; none for a state-only planner), and how it ended."""
+    recorded row each was taken at, the image; none for a state-only planner), how it ended, its course and the
+    row from which each stone is knocked down (-1: never hit; the end of the planner step that hit it)."""
 
     index: int
     qpos: np.ndarray
     depth: Sequence[tuple[int, np.ndarray]]
     outcome: str
+    stones: Stones
+    knocked_row: np.ndarray
+
+
+def stone_geoms_at(stones: Stones, knocked: np.ndarray) -> list[SceneGeom]:
+    """The course as drawn at one frame: each stone standing, or where `knocked` (K,) lying on its side, tipped
+    forward about its long axis, in KNOCKED_RGBA (the env took it off the course: knock_down_hit_stones)."""
+    out = []
+    for (x, y), yaw, (w, l, h), down in zip(stones.centre_xy, stones.yaw, stones.half_size, knocked):
+        c, s = math.cos(yaw), math.sin(yaw)
+        mat = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+        if down:  # its height now lies along the course, its width is its height
+            out.append(SceneGeom("box", (x + c * (w + h), y + s * (w + h), w), (h, l, w), KNOCKED_RGBA, mat,
+                                 shadow=True))
+        else:
+            out.append(SceneGeom("box", (x, y, h), (w, l, h), STONE_RGBA, mat, shadow=True))
+    return out
 
 
 class StepOStoneDecorations(Decorations):
@@ -42,8 +67,12 @@ class StepOStoneDecorations(Decorations):
         self.title, self.trial, self.dt, self.floor = title, trial, dt_s, tuple(floor)
         self.rows = np.array([r for r, _ in trial.depth], dtype=np.int64)
 
+    def knocked(self, step: int) -> np.ndarray:
+        k = self.trial.knocked_row
+        return (k >= 0) & (k <= step)
+
     def geoms(self, frame: Frame) -> Sequence[SceneGeom]:
-        return self.floor
+        return (*self.floor, *stone_geoms_at(self.trial.stones, self.knocked(frame.step)))
 
     def inset(self, frame: Frame) -> np.ndarray | None:
         if not len(self.rows):
@@ -53,7 +82,8 @@ class StepOStoneDecorations(Decorations):
 
     def text(self, frame: Frame) -> Sequence[str]:
         along = float(self.trial.qpos[min(frame.step, len(self.trial.qpos) - 1), 0] - COURSE_START[0])
-        line = f"t {frame.time_s:5.1f} s   along the course {along:5.2f} m"
+        line = (f"t {frame.time_s:5.1f} s   along the course {along:5.2f} m   "
+                f"stones hit {int(self.knocked(frame.step).sum())} (red: knocked down)")
         if frame.final and self.trial.outcome:
             line += f"   |   {self.trial.outcome}"
         return self.title, line
@@ -61,9 +91,11 @@ class StepOStoneDecorations(Decorations):
 
 def write_stepostone_video(model: mujoco.MjModel, trial: FilmedTrial, total: int, method: str, suite: str,
                            path: Path, *, dt_s: float) -> RenderedVideo:
-    """`model`: a copy of the trial's own model (its stones); its visual statistics are set here."""
+    """`model`: a copy of the trial's own model; its visual statistics are set here, and its stone geoms hidden:
+    the decorations draw the stones as they stood or fell at each frame."""
     from hilma.eval.video import FPS, HEIGHT, WIDTH
 
+    model.geom_rgba[course_stone_geoms(model), 3] = 0.0
     xy = trial.qpos[:, :2]
     # The parked stones (PARKED_XY, a kilometre away) make the compiled model's extent ~1 km, and the renderer's
     # clipping planes scale with it: nothing near the robot would be drawn. The rendered scene is the course's.
