@@ -259,6 +259,21 @@ def test_training_sim_draws_the_load_floor_friction_per_episode_and_a_low_one_sl
     env.ctrl.reset_envs(np.array([0]))
     assert env.load_floor_mu[0] != mus[0]  # a new episode, a new draw
     assert make_env().ctrl.model.npair == 0  # without the field: the scene as before, no pair
+    # with the training spec's dynamics randomization (latency, per-env PD; friction [1, 1]) the draw is the same
+    from hilma.spec.randomization import RandomizationSpec
+    rand = RandomizationSpec.model_validate({"dynamics": {"enabled": True, "kp_scale": [0.9, 1.1], "friction": [1, 1],
+                                                          "latency_s": [0.0, 0.02], "push_max_vel_m_s": 0.0}})
+    randomized = make_env(task=task, num_envs=8, randomization=rand)
+    np.testing.assert_array_equal([m.pair_friction[pair, 0] for m in randomized.ctrl.sim.models], mus)
+    # an evaluation's training sim is every planner's: no draw, no pair
+    protocol = make_env(NavLoadDomain.training(SimSpec(), task, protocol=True), task=task)
+    assert protocol.ctrl.model.npair == 0 and np.isnan(protocol.load_floor_mu).all()
+    with pytest.raises(ValueError, match="must be > 0"):
+        NavLoadTask(load_floor_friction={"low": 0.0, "high": 0.9})
+    from hilma.spec.experiment import PlannerStage
+    with pytest.raises(ValueError, match="randomization.dynamics.friction does not scale"):
+        PlannerStage(name="p", controller="c", task=task, algorithm={"kind": "droq"},
+                     randomization={"dynamics": {"enabled": True, "friction": [0.5, 1.25]}})
 
     def slid(mu):  # the physics alone for 0.5 s, the robot's PD holding its stance
         e = make_env(task=task, num_envs=1)

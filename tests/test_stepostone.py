@@ -154,9 +154,9 @@ def test_a_hit_stone_is_knocked_down_once_and_stays_down_through_a_restore(graph
                     half_size=np.array([[0.02, 0.25, 0.05], [0.02, 0.25, 0.05]]))
     zero = np.zeros((1, spaces.planner_action_layout().size))
 
-    def walk(task, steps=12):
+    def walk(task, steps=12, **options):
         env = make_stepostone_env(spec, controller, StepOStoneDomain.training(spec.sim), task, spec.stage.observation,
-                                  1)
+                                  1, **options)
         env._set_course(0, stones)
         for _ in range(steps):
             env.advance(zero)
@@ -164,6 +164,7 @@ def test_a_hit_stone_is_knocked_down_once_and_stays_down_through_a_restore(graph
 
     env = walk(spec.stage.task)
     geoms = stone_geoms(env.ctrl.sim.models[0])
+    assert np.isnan(env.hit_at_s[0]).all()  # hit times are the evaluation's (count_stones)
     assert env.hit[0, :2].tolist() == [True, False] and env.passed[0, 0]
     assert env.ctrl.sim.models[0].geom_pos[geoms[0], 0] > 100 and env.ctrl.sim.models[0].geom_pos[geoms[1], 0] == 3.0
     assert env.along()[0] > 0.6  # walked on past it
@@ -171,9 +172,12 @@ def test_a_hit_stone_is_knocked_down_once_and_stays_down_through_a_restore(graph
     restored = _env(spec, controller, n=1)
     restored.load_state_dict(torch.load(tmp_path / "env.pt", weights_only=True))
     np.testing.assert_array_equal(restored.ctrl.sim.models[0].geom_pos[geoms], env.ctrl.sim.models[0].geom_pos[geoms])
+    counted = walk(spec.stage.task, count_stones=True)  # the evaluation's: when each stone was hit
+    assert 0 < counted.hit_at_s[0, 0] < 0.5 and np.isnan(counted.hit_at_s[0, 1])  # met within the first 0.3 m
+    assert counted.hit[0].tolist()[:2] == env.hit[0].tolist()[:2]
     standing = walk(spec.stage.task.model_copy(update={"knock_down_hit_stones": False}))
     assert standing.ctrl.sim.models[0].geom_pos[geoms[0], 0] == pytest.approx(0.3)
-    env.close(), restored.close(), standing.close()
+    env.close(), restored.close(), standing.close(), counted.close()
 
 
 @pytest.mark.parametrize("protocol", [True, False])
@@ -327,8 +331,9 @@ def test_spec_compiles_the_depth_planner_its_ablation_and_table_ii(graph):
 
 def test_the_video_draws_a_hit_stone_knocked_down_from_the_step_that_hit_it():
     """The video's stones are decorations: standing until the row the evaluation recorded for its hit, then lying
-    on its side just beyond where it stood (its height along the course), in the knocked-down colour."""
-    from hilma.eval.stepostone_video import KNOCKED_RGBA, FilmedTrial, StepOStoneDecorations, stone_geoms_at
+    on its side just beyond where it stood (its height along the course), in the hit colour; where the task keeps hit
+    stones standing, they stand in that colour."""
+    from hilma.eval.stepostone_video import HIT_RGBA, FilmedTrial, StepOStoneDecorations, stone_geoms_at
     from hilma.envs.stepostone_course import STONE_RGBA
 
     course = _course()
@@ -336,9 +341,11 @@ def test_the_video_draws_a_hit_stone_knocked_down_from_the_step_that_hit_it():
     assert [g.pos for g in standing][0] == pytest.approx((1.0, 0.0, 0.04)) and standing[0].rgba == STONE_RGBA
     assert standing[0].size == pytest.approx((0.02, 0.2, 0.04))
     trial = FilmedTrial(index=0, qpos=np.zeros((10, 19)), depth=[], outcome="", stones=course,
-                        knocked_row=np.array([-1, 4, -1]))
+                        hit_row=np.array([-1, 4, -1]))
     deco = StepOStoneDecorations(title="t", trial=trial, dt_s=0.02, floor=[])
-    assert deco.knocked(3).tolist() == [False, False, False] and deco.knocked(4).tolist() == [False, True, False]
-    fallen = stone_geoms_at(course, deco.knocked(9))[1]
-    assert fallen.rgba == KNOCKED_RGBA and fallen.size == pytest.approx((0.04, 0.2, 0.02))
+    assert deco.hit(3).tolist() == [False, False, False] and deco.hit(4).tolist() == [False, True, False]
+    fallen = stone_geoms_at(course, deco.hit(9))[1]
+    assert fallen.rgba == HIT_RGBA and fallen.size == pytest.approx((0.04, 0.2, 0.02))
     assert fallen.pos == pytest.approx((2.06, 0.05, 0.02))  # tipped forward: centre + (half width + half height)
+    kept = stone_geoms_at(course, deco.hit(9), knocked_down=False)[1]
+    assert kept.rgba == HIT_RGBA and kept.pos == pytest.approx((2.0, 0.05, 0.04))

@@ -58,8 +58,10 @@ class NavLoadDomain:
     load_floor_friction_range: tuple[float, float] | None = None  # drawn per episode instead (the training sim's)
 
     @classmethod
-    def training(cls, sim: SimSpec, task: NavLoadTask) -> "NavLoadDomain":
-        drawn = task.load_floor_friction
+    def training(cls, sim: SimSpec, task: NavLoadTask, protocol: bool = False) -> "NavLoadDomain":
+        """The training sim of `task`; `protocol`: as an evaluation meets it, the same for every planner (no
+        load-floor friction drawn: the load meets the floor as a planner trained without the draw met it)."""
+        drawn = None if protocol else task.load_floor_friction
         if drawn is None:
             return cls("train", sim, task.load_size_m, task.load_mass_kg, task.load_friction)
         # the scene gets the load-floor pair (at the range's top) that each episode then sets in its env's model
@@ -67,10 +69,12 @@ class NavLoadDomain:
                    load_floor_friction=drawn.high, load_floor_friction_range=drawn.as_tuple())
 
     @classmethod
-    def named(cls, name: str, spec: JobSpec, task: NavLoadTask, suite: NavLoadSuite | None = None) -> "NavLoadDomain":
-        """The training sim of a planner job's `spec` ('train'), or a suite's domain (given, or the spec's own)."""
+    def named(cls, name: str, spec: JobSpec, task: NavLoadTask, suite: NavLoadSuite | None = None,
+              protocol: bool = False) -> "NavLoadDomain":
+        """The training sim of a planner job's `spec` ('train'; `protocol`: as evaluations meet it), or a suite's
+        domain (given, or the spec's own)."""
         if name == TRAIN_DOMAIN:
-            return cls.training(spec.sim, task)
+            return cls.training(spec.sim, task, protocol)
         return cls.from_suite(suite or spec.suite(name))
 
     @classmethod
@@ -295,13 +299,14 @@ class NavLoadEnv:
     # ------------------------------------------------------------------ checkpoints
 
     STATE_ARRAYS = ("goal", "steps", "elapsed_s", "prev_dist", "episode_ids")
-    # Kept since end_at_rest (episodes that end on the attempt's measures) and load_history_steps (the load's
-    # sightings): a checkpoint from before lacks them and resumes with the distances recomputed, the attempts'
-    # measures restarted and the history restarted at the next observation.
+    # Kept since end_at_rest (episodes that end on the attempt's measures), load_history_steps (the load's
+    # sightings) and load_floor_friction (each env's draw): a checkpoint from before lacks them and resumes with the
+    # distances recomputed, the attempts' measures restarted and the history restarted at the next observation.
     LATER_ARRAYS = ("prev_robot_load_dist", "load_history", "load_history_fresh", "load_floor_mu")
 
     def state_dict(self) -> dict:
-        """This env's own state (goals, step counts, times, distances, episode ids, the load's sightings, the next
+        """This env's own state (goals, step counts, times, distances, episode ids, the load's sightings, each
+        episode's load-floor friction, the next
         fixed episode, the rng of its starts and noise) and its controller env's (ControllerEnv.state_dict), as tensors. (The
         evaluation protocol's per-attempt noise streams are not in it: an evaluation is never resumed mid-way.)"""
         return {"num_envs": self.num_envs,

@@ -1,5 +1,5 @@
-"""The StepOStone planner env: a planner sets Bezier points + CPG command once per swing phase; a frozen controller
-walks a course of stones straight ahead without touching them. An rsl-rl VecEnv (PPO steps the whole batch at once)
+"""The StepOStone planner env: a planner sets Bezier points (and, unless the task sets it, the CPG command) once per
+swing phase; a frozen controller walks a course of stones straight ahead without touching them. An rsl-rl VecEnv (PPO steps the whole batch at once)
 whose observation is the state ("policy"), the depth image ("depth", (N, 1, H, W)) and the critic's privileged
 blocks ("privileged")."""
 
@@ -82,12 +82,14 @@ class StepOStoneDomain:
 
 
 class StepOStoneEnv(PPOPlannerEnv):
-    """Batched StepOStone planner env. Actions in [-1, 1]^17 map linearly onto the residual and command ranges.
+    """Batched StepOStone planner env. Actions in [-1, 1]^17 map linearly onto the residual and command ranges; the
+    task then sets the forward speed (forward_speed_fixed) and the lateral speed and yaw rate (course_steering).
 
     Each episode draws a course (draw_course) into its env's own MjModel: at random in training, or from the
     fixed `course_seeds` of an evaluation protocol (one per trial, in order). `count_stones`: which stones each
-    episode hit (data.contact when the stone sensors fire) and passed, for Table II's counts; the reward needs
-    only the sensors, so training attributes hits to stones only to knock them down (knock_down_hit_stones)."""
+    episode hit (data.contact when the stone sensors fire), when (`hit_at_s`, for the video; not in checkpoints)
+    and passed, for Table II's counts; the reward needs only the sensors, so training attributes hits to stones
+    only to knock them down (knock_down_hit_stones)."""
 
     device = "cpu"  # rsl-rl reads env.device; the env is numpy on the CPU
 
@@ -114,6 +116,7 @@ class StepOStoneEnv(PPOPlannerEnv):
         self.far_face = np.full((n, k), np.inf)  # along the course; inf: parked, never passed
         self.on_course = np.zeros((n, k), dtype=bool)
         self.hit = np.zeros((n, k), dtype=bool)  # touched or stepped on (knocked down), this episode
+        self.hit_at_s = np.full((n, k), np.nan)  # the episode time of each stone's first hit (count_stones)
         self.passed = np.zeros((n, k), dtype=bool)  # both hind feet beyond its far face, this episode
         self.course_ids = np.full(n, -1)
         self._ready = False  # the controller env's constructor resets once before this env is set up
@@ -211,6 +214,7 @@ class StepOStoneEnv(PPOPlannerEnv):
         self.steps[ids] = 0
         self.elapsed_s[ids] = 0.0
         self.hit[ids] = False
+        self.hit_at_s[ids] = np.nan
         self.passed[ids] = False
         self.contact_steps[ids] = 0.0
         self._sums[:, ids] = 0.0
@@ -270,7 +274,9 @@ class StepOStoneEnv(PPOPlannerEnv):
         the next CRITIC_STONES stones not yet passed or knocked down, from the base (along, across, half extent along), zeros
         past the course's end; the base height."""
         n, qpos = self.num_envs, self.ctrl.sim.qpos
-        ahead = self.on_course & ~self.passed & ~(self.hit if self.task.knock_down_hit_stones else False)
+        ahead = self.on_course & ~self.passed
+        if self.task.knock_down_hit_stones:
+            ahead &= ~self.hit
         order = np.argsort(~ahead, axis=1, kind="stable")[:, :CRITIC_STONES]  # courses are drawn in order
         valid = np.take_along_axis(ahead, order, axis=1)
         rows = np.arange(n)[:, None]
@@ -292,6 +298,9 @@ class StepOStoneEnv(PPOPlannerEnv):
         if self.count_stones or self.task.knock_down_hit_stones:
             for i in np.nonzero(touched | stepped)[0]:
                 found = self._stones_hit(i)
+                if self.count_stones:
+                    first = found[~self.hit[i, found]]
+                    self.hit_at_s[i, first] = self.elapsed_s[i] + self.dt_ctrl  # the end of this controller step
                 self.hit[i, found] = True
                 if self.task.knock_down_hit_stones:
                     knock_down(self.ctrl.sim.models[i], found)
@@ -301,12 +310,21 @@ class StepOStoneEnv(PPOPlannerEnv):
 
     def _stones_hit(self, i: int) -> np.ndarray:
         """The stones env i's robot is in contact with now: from data.contact at its current state, or, where the
-        sensors' contact (one physics step older) has just ended, the stone nearest its feet."""
+        sensors' contact (one physics step older) has just ended, the stone nearest its feet among those still on
+        the course (a knocked-down stone is gone)."""
         data = self.ctrl.sim.data_at(i)
         found = stones_in_contact(data, self.stone_of_geom)
         if len(found):
             return found
-        return nearest_stone(self.ctrl.sensordata_feet[i, :, :2], self.stones_of(i))
+        stones = self.stones_of(i)
+        standing = np.arange(len(stones.yaw))
+        if self.task.knock_down_hit_stones:
+            standing = standing[~self.hit[i, standing]]
+        if not len(standing):
+            return standing
+        near = nearest_stone(self.ctrl.sensordata_feet[i, :, :2],
+                             Stones(stones.centre_xy[standing], stones.yaw[standing], stones.half_size[standing]))
+        return standing[near]
 
     def advance(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
         """One planner step (the controller over one swing phase): (reward, terminated, truncated, info). Ended
@@ -340,7 +358,7 @@ class StepOStoneEnv(PPOPlannerEnv):
         done = terminated | truncated
         info = {"fell": fell, "end_of_course": end_of_course, "left_course": left_course, "touched": state.touched,
                 "stepped": state.stepped, "along_m": along, "base_xy": self.ctrl.sim.qpos[:, :2].copy(),
-                "elapsed_s": self.elapsed_s.copy(), "hit": self.hit.copy(),
+                "elapsed_s": self.elapsed_s.copy(), "hit": self.hit.copy(), "hit_at_s": self.hit_at_s.copy(),
                 "passed": self.passed.copy(), "course_ids": self.course_ids.copy(), "reward_terms": parts,
                 "log": self._episode_log(done, fell, end_of_course, left_course)}
         if done.any():

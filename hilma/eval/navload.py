@@ -293,7 +293,7 @@ def evaluate_planner(planner: JobResult, store: ArtifactStore, suite: NavLoadSui
     spec = read_job_spec(planner.path)
     act = load_planner(planner.path, spec)
     task, observation = spec.stage.task, spec.stage.observation
-    dom = NavLoadDomain.named(domain, spec, task, suite if domain != TRAIN_DOMAIN else None)
+    dom = NavLoadDomain.named(domain, spec, task, suite if domain != TRAIN_DOMAIN else None, protocol=True)
     make_env = partial(make_navload_env, spec, load_controller(controller_of(planner, store)), dom, task, observation,
                        sim_threads=sim_threads)
     return run_protocol(make_env, act, suite, name, domain, video, hold_ended)

@@ -107,7 +107,7 @@ def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module,
     film_model = copy.copy(env.ctrl.sim.models[filmed]) if filmed is not None else None  # its stones
     recorder = env.recorder = AttemptRecorder(env.ctrl.sim.qpos, [filmed]) if filmed is not None else None
     depth_frames: list[tuple[int, np.ndarray]] = []  # (recorded row, image) at each planner step of the filmed trial
-    knocked_row = np.full(env.task.num_stones, -1)  # the filmed trial's row at the end of the step that hit each stone
+    hit_at_s = np.full(env.task.num_stones, np.nan)  # when the filmed trial hit each stone
     if getattr(actor, "is_recurrent", False):
         actor.reset()
     n = env.num_envs
@@ -124,7 +124,7 @@ def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module,
         qpos_before = env.ctrl.sim.qpos[:, :2].copy()
         _, terminated, truncated, info = env.advance(action)
         if recorder is not None and filmed in recorder.open:
-            knocked_row[info["hit"][filmed] & (knocked_row < 0)] = len(recorder.rows[filmed]) - 1
+            hit_at_s = info["hit_at_s"][filmed]
         for i in np.nonzero(active)[0]:
             # where the step ended (a trial that ended was restarted by then; a fall, reset mid-step, from before)
             paths[i].append((qpos_before[i] if info["fell"][i] else info["base_xy"][i]).round(4).tolist())
@@ -151,8 +151,11 @@ def run_protocol(make_env: Callable[..., StepOStoneEnv], actor: torch.nn.Module,
         outcome = (f"{row['stones_passed']} stones passed, {row['stones_hit']} hit"
                    + (", fell" if row["fell"] else "")) if row is not None else ""
         k = len(courses[filmed].yaw)
+        # the row recorded at the end of the controller step that hit it (row 0: the start state)
+        hit_row = np.where(np.isfinite(hit_at_s[:k]), np.round(np.nan_to_num(hit_at_s[:k]) / env.dt_ctrl), -1)
         film = FilmedTrial(index=filmed, qpos=recorder.qpos(filmed), depth=depth_frames, outcome=outcome,
-                           stones=courses[filmed], knocked_row=knocked_row[:k])
+                           stones=courses[filmed], hit_row=hit_row.astype(np.int64),
+                           knocked_down=env.task.knock_down_hit_stones)
         try:
             video_file = str(write_stepostone_video(film_model, film, suite.trials, policy_name, suite.name,
                                                     video.path, dt_s=env.dt_ctrl).path)

@@ -25,41 +25,43 @@ HOLD_END_S = 1.5
 DISTANCE_M, AZIMUTH_DEG, ELEVATION_DEG = 2.0, 135.0, -35.0
 
 
-KNOCKED_RGBA = (0.78, 0.24, 0.18, 1.0)  # a stone the robot hit, lying where it fell
+HIT_RGBA = (0.78, 0.24, 0.18, 1.0)  # a stone the robot hit (lying where it fell, where the task knocks it down)
 
 
 @dataclass(frozen=True, eq=False)
 class FilmedTrial:
     """One recorded trial: its index, qpos rows at the controller rate, the depth images the planner saw (the
-    recorded row each was taken at, the image; none for a state-only planner), how it ended, its course and the
-    row from which each stone is knocked down (-1: never hit; the end of the planner step that hit it)."""
+    recorded row each was taken at, the image; none for a state-only planner), how it ended, its course, the row
+    from which each stone counts as hit (-1: never; the end of the controller step that hit it) and whether the
+    task knocked hit stones down (StepOStoneTask.knock_down_hit_stones)."""
 
     index: int
     qpos: np.ndarray
     depth: Sequence[tuple[int, np.ndarray]]
     outcome: str
     stones: Stones
-    knocked_row: np.ndarray
+    hit_row: np.ndarray
+    knocked_down: bool = True
 
 
-def stone_geoms_at(stones: Stones, knocked: np.ndarray) -> list[SceneGeom]:
-    """The course as drawn at one frame: each stone standing, or where `knocked` (K,) lying on its side, tipped
-    forward about its long axis, in KNOCKED_RGBA (the env took it off the course: knock_down_hit_stones)."""
+def stone_geoms_at(stones: Stones, hit: np.ndarray, knocked_down: bool = True) -> list[SceneGeom]:
+    """The course as drawn at one frame: each stone standing, or where `hit` (K,) in HIT_RGBA, lying on its side
+    (tipped forward about its long axis) where `knocked_down` (the env took it off the course)."""
     out = []
-    for (x, y), yaw, (w, l, h), down in zip(stones.centre_xy, stones.yaw, stones.half_size, knocked):
+    for (x, y), yaw, (w, l, h), was_hit in zip(stones.centre_xy, stones.yaw, stones.half_size, hit):
         c, s = math.cos(yaw), math.sin(yaw)
         mat = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
-        if down:  # its height now lies along the course, its width is its height
-            out.append(SceneGeom("box", (x + c * (w + h), y + s * (w + h), w), (h, l, w), KNOCKED_RGBA, mat,
-                                 shadow=True))
+        if was_hit and knocked_down:  # its height now lies along the course, its width is its height
+            out.append(SceneGeom("box", (x + c * (w + h), y + s * (w + h), w), (h, l, w), HIT_RGBA, mat, shadow=True))
         else:
-            out.append(SceneGeom("box", (x, y, h), (w, l, h), STONE_RGBA, mat, shadow=True))
+            out.append(SceneGeom("box", (x, y, h), (w, l, h), HIT_RGBA if was_hit else STONE_RGBA, mat, shadow=True))
     return out
 
 
 class StepOStoneDecorations(Decorations):
-    """A floor grid, the latest depth image as the inset, two text lines: who and which trial, then time and the
-    distance along the course, and at the end the outcome."""
+    """A floor grid, the course's stones as they stood or fell at each frame (the model's own are hidden), the
+    latest depth image as the inset, two text lines: who and which trial, then time, the distance along the course
+    and the stones hit so far, and at the end the outcome."""
 
     text_lines = 2
 
@@ -67,12 +69,13 @@ class StepOStoneDecorations(Decorations):
         self.title, self.trial, self.dt, self.floor = title, trial, dt_s, tuple(floor)
         self.rows = np.array([r for r, _ in trial.depth], dtype=np.int64)
 
-    def knocked(self, step: int) -> np.ndarray:
-        k = self.trial.knocked_row
+    def hit(self, step: int) -> np.ndarray:
+        """(K,) the stones hit by recorded row `step`."""
+        k = self.trial.hit_row
         return (k >= 0) & (k <= step)
 
     def geoms(self, frame: Frame) -> Sequence[SceneGeom]:
-        return (*self.floor, *stone_geoms_at(self.trial.stones, self.knocked(frame.step)))
+        return (*self.floor, *stone_geoms_at(self.trial.stones, self.hit(frame.step), self.trial.knocked_down))
 
     def inset(self, frame: Frame) -> np.ndarray | None:
         if not len(self.rows):
@@ -82,10 +85,11 @@ class StepOStoneDecorations(Decorations):
 
     def text(self, frame: Frame) -> Sequence[str]:
         along = float(self.trial.qpos[min(frame.step, len(self.trial.qpos) - 1), 0] - COURSE_START[0])
-        line = (f"t {frame.time_s:5.1f} s   along the course {along:5.2f} m   "
-                f"stones hit {int(self.knocked(frame.step).sum())} (red: knocked down)")
+        line = f"t {frame.time_s:5.1f} s   along the course {along:5.2f} m"
         if frame.final and self.trial.outcome:
             line += f"   |   {self.trial.outcome}"
+        else:  # the outcome says how many at the end; the line has no room for both
+            line += f"   stones hit {int(self.hit(frame.step).sum())} (red)"
         return self.title, line
 
 

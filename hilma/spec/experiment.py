@@ -120,6 +120,11 @@ class PlannerStage(StageBase):
         if self.domain != TRAIN_DOMAIN and self.randomization.dynamics.enabled:
             raise ValueError(f"randomization.dynamics: a planner trained in {self.domain!r} meets that domain's "
                              "physics as it is; set randomization.dynamics.enabled: false")
+        drawn = getattr(self.task, "load_floor_friction", None)
+        dyn = self.randomization.dynamics
+        if drawn is not None and dyn.enabled and dyn.friction.as_tuple() != (1.0, 1.0):
+            raise FieldPathError(("task", "load_floor_friction"), "sets the load-floor contact by an explicit pair, "
+                                 "which randomization.dynamics.friction does not scale: set that to [1, 1]")
         return self
 
 

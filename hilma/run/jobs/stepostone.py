@@ -58,8 +58,9 @@ def _action_to_goal(task) -> str:
     if task.forward_speed_fixed:
         text += f"; vx is then set to {task.forward_speed_m_s} m/s"
     if task.course_steering:
-        text += (f"; vy = -{task.steering_gain_lateral} x the offset across the course (m) and yaw rate = "
-                 f"{task.steering_gain_yaw} x the heading error (rad), each clipped to its range")
+        text += (f"; vy (the base frame's, left positive) = -{task.steering_gain_lateral} x the base's offset left "
+                 f"of the course's line (m) and yaw rate (counter-clockwise positive) = {task.steering_gain_yaw} x "
+                 "(the course's heading - the base's yaw, wrapped to [-pi, pi]) (rad), each clipped to its range")
     return text
 
 

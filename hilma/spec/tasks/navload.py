@@ -78,6 +78,12 @@ class NavLoadTask(TaskWithTerms):
                                  "true")
         return self
 
+    @model_validator(mode="after")
+    def _load_floor_friction_positive(self):
+        if self.load_floor_friction is not None and self.load_floor_friction.low <= 0:
+            raise FieldPathError(("load_floor_friction",), "a sliding friction must be > 0")
+        return self
+
     def observation_blocks(self) -> list[tuple[str, int]]:
         # Global frame, no history (Sec. V-A3): robot pose (x, y, sin yaw, cos yaw), load xy, goal xy.
         blocks = [("robot_pose", 4), ("load_pos", 2), ("goal_pos", 2)]
