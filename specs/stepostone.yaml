@@ -10,8 +10,8 @@ stages:
   - name: stepostone_planner
     kind: train_planner
     controller: controller
-    # StepOStoneTask's defaults (hilma/spec/tasks/stepostone.py): 24 stones 0.03-0.05 m wide, 0.05-0.10 m tall,
-    # 0.2-0.5 m long across the course, 0.22-0.32 m apart from 0.6 m ahead, +-0.1 m off the line, turned +-15 deg;
+    # StepOStoneTask's defaults (hilma/spec/tasks/stepostone.py): 24 blocks 0.03-0.05 m wide, 0.05-0.10 m tall,
+    # 0.05-0.10 m long across the course, 0.22-0.32 m apart from 0.6 m ahead, +-0.2 m off the line, turned +-15 deg;
     # 0.4 m/s commanded; 20 s episodes; the reward 0.7 no_leg_contact + 0.3 no_stepping + 1.0 progress; the course
     # steered by its line (course_steering: the planner sets the swing feet); a stone hit is knocked down.
     task: {kind: stepostone}
@@ -27,10 +27,8 @@ stages:
     # The paper's head MLP [64, 32] ELU after the GRU (hilma/learn/depth_gru.py); [choice] gamma 0.95 per planner
     # step (~0.25 s): a 5 s horizon, ~2 m of course at 0.4 m/s.
     algorithm: {kind: ppo, gamma: 0.95, actor_hidden: [64, 32], critic_hidden: [128, 64, 32]}
-    # [choice] 128 envs x 24 planner steps x 200 iterations = 614k planner steps (~7,500 episodes of 20 s), ~20 s
-    # an iteration on the 2-core machine (~1.1 h). Sized first at 500 iterations (~2.8 h there); cut to 200 from
-    # the training curve alone, whose contact rate had fallen from 30% to ~1% of planner steps by iteration 36,
-    # so that both planners train in one session (BENCHMARKS.md, "StepOStone planners"). A longer budget
+    # [choice] 128 envs x 24 planner steps x 200 iterations = 614k planner steps (~7,500 episodes of 20 s), ~22 s
+    # an iteration on the 2-core machine (~1.2 h), so that both planners train in one session. A longer budget
     # continues this job's last checkpoint, as a controller's does.
     budget: {num_envs: 128, iterations: 200, checkpoint_every: 50}
   - name: stepostone_state_only

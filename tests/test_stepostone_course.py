@@ -55,7 +55,10 @@ def test_course_lies_ahead_across_the_path_and_inside_its_length():
     assert 20 <= len(stones.yaw) <= task.num_stones  # >= 20 stones in a trial's path (the paper's 19-22)
     along = stones.centre_xy[:, 1] - 2.0
     assert along[0] == pytest.approx(task.first_stone_m) and np.all(np.diff(along) >= task.stone_spacing_m.low - 1e-9)
-    assert np.all(along <= task.course_length_m) and np.all(np.abs(stones.centre_xy[:, 0] - 1.0) <= 0.1 + 1e-9)
+    across = stones.centre_xy[:, 0] - 1.0  # heading +y: left of the line is -x
+    assert np.all(along <= task.course_length_m) and np.all(np.abs(across) <= task.lateral_offset_m.high + 1e-9)
+    assert across.min() < -0.1 and across.max() > 0.1  # both sides of the path
+    assert np.all((stones.half_size[:, 1] >= 0.025) & (stones.half_size[:, 1] <= 0.05))  # small blocks
     assert np.all(np.abs(np.degrees(stones.yaw - math.pi / 2)) <= task.yaw_jitter_deg)
     assert np.all((stones.half_size[:, 0] >= 0.015) & (stones.half_size[:, 0] <= 0.025))
 

@@ -21,15 +21,22 @@ class StepOStoneTask(TaskWithTerms):
     episode_length_s: PositiveFloat = 20.0
     stone_width_m: Range = rng(0.03, 0.05)
     stone_height_m: Range = rng(0.05, 0.10)
-    stone_length_m: Range = rng(0.2, 0.5)
+    stone_length_m: Range = Field(
+        default=rng(0.05, 0.10), description="[choice] Each block's length across the course: small blocks, as the "
+        "paper's \"small cluttered stones\" (Fig. 2). ViNL's 0.2-0.5 m bars lay across both feet's tracks, and a "
+        "one-swing lookahead over 31 of the residual's Bezier choices (the best a planner could do swing by swing) "
+        "still touched 98% of them (BENCHMARKS.md, \"StepOStone planners\").")
     num_stones: PositiveInt = Field(default=24, le=1_000, description="Static stone geoms in each env's scene.")
     first_stone_m: PositiveFloat = Field(default=0.6, description="Course start to the first stone, along the "
                                          "robot's heading (the robot starts beside no stone).")
     stone_spacing_m: Range = Field(default=rng(0.22, 0.32), description="[choice] Gap between successive stones "
                                    "along the course: 24 stones over ~6 m, so a 20 s trial at 0.4 m/s meets >= 20 "
                                    "(the paper's trials passed 19-22).")
-    lateral_offset_m: Range = Field(default=rng(-0.1, 0.1), description="Stone centre off the course's line: the "
-                                    "shortest stone (0.2 m) still lies under the trunk (0.19 m wide with its legs).")
+    lateral_offset_m: Range = Field(default=rng(-0.2, 0.2), description="[choice] Stone centre off the course's "
+                                    "line (left positive): across the robot's path, its feet 0.13 m either side of "
+                                    "the base. Blocks between the feet's tracks pass under the trunk untouched: the "
+                                    "nominal gait avoids ~43% of such a course, the floor a planner is measured "
+                                    "against (and the state-only ablation beside it).")
     yaw_jitter_deg: NonNegFloat = Field(default=15.0, le=90, description="Stones lie across the course, turned by "
                                         "up to this much either way.")
     course_length_m: PositiveFloat = 8.0
