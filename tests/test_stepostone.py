@@ -349,3 +349,16 @@ def test_the_video_draws_a_hit_stone_knocked_down_from_the_step_that_hit_it():
     assert fallen.pos == pytest.approx((2.06, 0.05, 0.02))  # tipped forward: centre + (half width + half height)
     kept = stone_geoms_at(course, deco.hit(9), knocked_down=False)[1]
     assert kept.rgba == HIT_RGBA and kept.pos == pytest.approx((2.0, 0.05, 0.04))
+
+
+def test_the_policy_contract_says_what_the_task_sets_of_the_command():
+    """A deployment must set what the env set: the forward speed, and the steering with its gains and signs."""
+    from hilma.run.jobs.stepostone import _action_to_goal
+
+    from hilma.spec.tasks.stepostone import StepOStoneTask
+
+    task = StepOStoneTask()
+    text = _action_to_goal(task)
+    assert "vx is then set to 0.4 m/s" in text and "-2.0 x the base's offset left of the course's line" in text
+    free = _action_to_goal(task.model_copy(update={"course_steering": False, "forward_speed_fixed": False}))
+    assert "vx is then" not in free and "vy" not in free.split("frozen controller")[1]
