@@ -306,9 +306,9 @@ class NavLoadEnv:
 
     def state_dict(self) -> dict:
         """This env's own state (goals, step counts, times, distances, episode ids, the load's sightings, each
-        episode's load-floor friction, the next
-        fixed episode, the rng of its starts and noise) and its controller env's (ControllerEnv.state_dict), as tensors. (The
-        evaluation protocol's per-attempt noise streams are not in it: an evaluation is never resumed mid-way.)"""
+        episode's load-floor friction, the next fixed episode, the rng of its starts and noise) and its controller
+        env's (ControllerEnv.state_dict), as tensors. (The evaluation protocol's per-attempt noise streams are not in
+        it: an evaluation is never resumed mid-way.)"""
         return {"num_envs": self.num_envs,
                 "arrays": {k: array_state(getattr(self, k)) for k in self.STATE_ARRAYS + self.LATER_ARRAYS},
                 "attempt": {k: array_state(getattr(self.attempt, k)) for k in AttemptMeasures.STATE},

@@ -1,7 +1,7 @@
 """The StepOStone planner env: a planner sets Bezier points (and, unless the task sets it, the CPG command) once per
-swing phase; a frozen controller walks a course of stones straight ahead without touching them. An rsl-rl VecEnv (PPO steps the whole batch at once)
-whose observation is the state ("policy"), the depth image ("depth", (N, 1, H, W)) and the critic's privileged
-blocks ("privileged")."""
+swing phase; a frozen controller walks a course of stones straight ahead without touching them. An rsl-rl VecEnv
+(PPO steps the whole batch at once) whose observation is the state ("policy"), the depth image ("depth",
+(N, 1, H, W)) and the critic's privileged blocks ("privileged")."""
 
 from __future__ import annotations
 
@@ -108,6 +108,7 @@ class StepOStoneEnv(PPOPlannerEnv):
         self.depth_streams = PerEnvStreams(seed, DEPTH_STREAM, n) if course_seeds is not None else None
         self.policy = controller_policy
         self.course_seeds, self.count_stones = course_seeds, count_stones
+        self.attributes_hits = count_stones or task.knock_down_hit_stones  # which stone each contact is (data.contact)
         self.next_course = 0
         k = task.num_stones
         self.stone_xy = np.zeros((n, k, 2))
@@ -271,8 +272,8 @@ class StepOStoneEnv(PPOPlannerEnv):
 
     def critic_observation(self) -> np.ndarray:
         """The critic's privileged blocks, in the order of planner_critic_layout (StepOStoneTask.critic_blocks):
-        the next CRITIC_STONES stones not yet passed or knocked down, from the base (along, across, half extent along), zeros
-        past the course's end; the base height."""
+        the next CRITIC_STONES stones not yet passed or knocked down, from the base (along, across, half extent
+        along), zeros past the course's end; the base height."""
         n, qpos = self.num_envs, self.ctrl.sim.qpos
         ahead = self.on_course & ~self.passed
         if self.task.knock_down_hit_stones:
@@ -295,7 +296,7 @@ class StepOStoneEnv(PPOPlannerEnv):
         self.step_touched |= touched
         self.step_stepped |= stepped
         self.passed |= live[:, None] & passed_now(self.hind_feet_along(), self.far_face)
-        if self.count_stones or self.task.knock_down_hit_stones:
+        if self.attributes_hits:
             for i in np.nonzero(touched | stepped)[0]:
                 found = self._stones_hit(i)
                 if self.count_stones:
@@ -378,7 +379,7 @@ class StepOStoneEnv(PPOPlannerEnv):
         log["Episode_StepOStone/end_of_course"] = torch.tensor(float(end_of_course[ids].mean()))
         log["Episode_StepOStone/left_course"] = torch.tensor(float(left_course[ids].mean()))
         log["Episode_StepOStone/stones_passed"] = torch.tensor(float(self.passed[ids].sum(axis=1).mean()))
-        if self.count_stones or self.task.knock_down_hit_stones:  # hits attributed to stones
+        if self.attributes_hits:
             log["Episode_StepOStone/stones_hit"] = torch.tensor(float(self.hit[ids].sum(axis=1).mean()))
         log["Episode_StepOStone/contact_step_rate"] = torch.tensor(
             float(np.mean(self.contact_steps[ids] / np.maximum(self.steps[ids], 1))))
@@ -415,8 +416,9 @@ class StepOStoneEnv(PPOPlannerEnv):
             setattr(self, k, arrays[k])
         self.steps[...] = arrays["steps"]
         for i in range(self.num_envs):
-            place_stones(self.ctrl.sim.models[i], self.stones_of(i),
-                         knocked=self.hit[i, :int(self.on_course[i].sum())] if self.task.knock_down_hit_stones else None)
+            stones = self.stones_of(i)
+            knocked = self.hit[i, :len(stones.yaw)] if self.task.knock_down_hit_stones else None
+            place_stones(self.ctrl.sim.models[i], stones, knocked=knocked)
         self.next_course = int(state["next_course"])
         set_rng_state(self.rng, state["rng"])
         set_rng_state(self.depth_rng, state["depth_rng"])

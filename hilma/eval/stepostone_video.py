@@ -4,11 +4,10 @@ text line (method, suite, trial, time, distance along the course, stones hit so 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
-
-import math
 
 import mujoco
 import numpy as np

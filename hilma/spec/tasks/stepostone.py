@@ -50,8 +50,9 @@ class StepOStoneTask(TaskWithTerms):
     forward_speed_fixed: bool = Field(
         default=True, description="[choice] The CPG command's forward speed is forward_speed_m_s whatever the planner "
         "outputs (its Bezier points stay its own, and its lateral speed and yaw rate unless course_steering sets "
-        "them): the paper's trials walk at the commanded speed. A planner free to slow down learnt to stand before the first stone, where no stone is "
-        "touched and the course is never left (BENCHMARKS.md, \"StepOStone planners\").")
+        "them): the paper's trials walk at the commanded speed. A planner free to slow down learnt to stand before "
+        "the first stone, where no stone is touched and the course is never left (BENCHMARKS.md, \"StepOStone "
+        "planners\").")
     course_steering: bool = Field(
         default=True, description="[choice] The CPG command's lateral speed and yaw rate hold the course's line (an "
         "operator's joystick: -steering_gain_lateral x the offset across it, steering_gain_yaw x the heading error), "
