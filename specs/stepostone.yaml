@@ -48,3 +48,5 @@ stages:
     policies: [stepostone_planner, stepostone_state_only]
     # Table II's 4 trials, the same protocol over 16 courses (tighter intervals), and the gazebo-like domain.
     domains: [stepostone, stepostone-16, stepostone-gazebo-like]
+    # The frozen controller's nominal gait (a zero residual, no planner) on the same trials: the floor of Table II.
+    nominal_gait_row: true

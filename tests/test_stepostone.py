@@ -362,3 +362,33 @@ def test_the_policy_contract_says_what_the_task_sets_of_the_command():
     assert "vx is then set to 0.4 m/s" in text and "-2.0 x the base's offset left of the course's line" in text
     free = _action_to_goal(task.model_copy(update={"course_steering": False, "forward_speed_fixed": False}))
     assert "vx is then" not in free and "vy" not in free.split("frozen controller")[1]
+
+
+def test_the_nominal_gait_row_is_a_zero_residual_at_the_tasks_speed(graph, controller):
+    """NominalGait's action maps (through the env's own GoalMap) onto a zero Bezier residual and the task's forward
+    speed, not onto the ranges' middles the action's zero would give (p0_x and p2_x are asymmetric)."""
+    from tensordict import TensorDict
+
+    from hilma.eval.stepostone import NominalGait
+
+    spec = graph.job("stepostone_state_only").spec
+    env = _env(spec, controller, n=3)
+    try:
+        action = NominalGait(spec, spec.stage.task)(TensorDict({}, batch_size=[3])).numpy()
+        pairs, cmd = env.action_to_goal(action)
+        middles, _ = env.action_to_goal(np.zeros_like(action))
+    finally:
+        env.close()
+    assert action.shape == (3, 17) and np.abs(action).max() <= 1.0
+    np.testing.assert_allclose(pairs, 0.0, atol=1e-6)
+    np.testing.assert_allclose(cmd, [[spec.stage.task.forward_speed_m_s, 0.0, 0.0]] * 3, atol=1e-6)
+    assert np.abs(middles).max() > 0.01  # the zero action is not the nominal gait
+
+
+def test_the_nominal_gait_row_is_asked_for_stepostone_evaluations_only(graph):
+    from hilma.errors import HilmaUserError
+
+    assert graph.job("evaluate").spec.stage.nominal_gait_row
+    exp, suites = load_experiment(SPECS / "navload_rlpd.yaml", ["stages.evaluate.nominal_gait_row=true"])
+    with pytest.raises(HilmaUserError, match="nominal_gait_row is a row of StepOStone evaluations.*navload"):
+        compile_experiment(exp, suites)

@@ -13,6 +13,7 @@ from hilma.tracking import default_tracking_uri
 
 SUITES = ("stepostone", "stepostone-16", "stepostone-gazebo-like")
 PLANNERS = ("stepostone_planner", "stepostone_state_only")
+ROWS = (*PLANNERS, "nominal_gait")  # the spec's nominal_gait_row: the controller's nominal gait after the planners
 
 
 def test_stepostone_smoke_run(tmp_path):
@@ -38,7 +39,8 @@ def test_stepostone_smoke_run(tmp_path):
     assert "| stones passed | stepped on or hit | % hit | % avoided | robot fell |" in table
     results = json.loads((evaluate / "results.json").read_text())["results"]
     assert [(r["policy"], r["suite"], r["domain"]) for r in results] == [
-        (p, s, "gazebo-like" if s.endswith("gazebo-like") else "train") for p in PLANNERS for s in SUITES]
+        (p, s, "gazebo-like" if s.endswith("gazebo-like") else "train") for p in ROWS for s in SUITES]
+    assert all(not r["depth"] for r in results if r["policy"] == "nominal_gait")
     for r in results:
         assert (evaluate / "plots" / f"{r['policy']}_{r['suite']}.png").stat().st_size > 10_000
         assert r["attempts"] == len(r["trials"]) == 1 and {"stones_passed", "stones_hit"} <= set(r["trials"][0])
@@ -51,7 +53,9 @@ def test_stepostone_smoke_run(tmp_path):
     evals = [r for r in runs if r.data.tags["hilma.kind"] == "evaluation"
              and r.data.tags["mlflow.parentRunId"] == ev_job.info.run_id]
     assert sorted((r.data.params["method"], r.data.params["suite"]) for r in evals) == sorted(
-        (p, s) for p in PLANNERS for s in SUITES)
+        (p, s) for p in ROWS for s in SUITES)
+    nominal = [r for r in evals if r.data.params["method"] == "nominal_gait"][0]
+    assert nominal.data.params["policy_kind"] == "train_controller"
     assert {"stones_passed_mean", "stones_hit_mean", "fall_rate_ci_low", "met_not_hit_rate"} <= set(evals[0].data.metrics)
 
     planner = art / "jobs" / jobs["stepostone_planner"]

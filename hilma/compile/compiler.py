@@ -242,6 +242,9 @@ def compile_experiment(exp: Experiment, suites: Mapping[str, Suite], smoke: bool
         used_suites = sorted(n for n in referenced_suites(exp.model_copy(update={"stages": (stage,)})))
         protocols = {suites[n].kind for n in used_suites} if stage.kind == "evaluate" else set()
         versions = {k: v for k, v in sorted(PROTOCOL_VERSIONS.items()) if k in protocols and v > 1}
+        if stage.kind == "evaluate" and stage.nominal_gait_row and protocols != {"stepostone"}:
+            raise HilmaUserError(f"stage {stage.name}: nominal_gait_row is a row of StepOStone evaluations, and its "
+                                 f"domains name {', '.join(sorted(protocols - {'stepostone'})) or 'no'} suites")
         spec = JobSpec(schema_version=CODE_SCHEMA, kind=stage.kind, code_version=CODE_VERSIONS[stage.kind],
                        protocol_versions=versions,
                        stage=inherited_seed(stage, exp.seed), robot=exp.robot, sim=exp.sim, gait=exp.gait,

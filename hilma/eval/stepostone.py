@@ -22,6 +22,7 @@ from hilma.eval.video.clip import VideoRequest
 from hilma.learn.planner_policy import load_ppo_planner_actor
 from hilma.progress import Progress
 from hilma.spec.algorithm import PPOSpec
+from hilma.spec.job import JobSpec
 from hilma.spec.suite import StepOStoneSuite
 from hilma.spec.tasks.stepostone import StepOStoneTask
 from hilma.store import ArtifactStore, JobResult, read_job_spec
@@ -243,21 +244,49 @@ def plot_result(result: dict[str, Any], path: Path, suite: StepOStoneSuite) -> N
 # ---------------------------------------------------------------- one planner on one suite
 
 
+NOMINAL_GAIT = "nominal_gait"  # the name of Table II's floor row (the evaluate stage's nominal_gait_row)
+
+
+class NominalGait(torch.nn.Module):
+    """The planner action whose goal is the frozen controller's nominal gait: a zero Bezier residual (the action's
+    zero is not one: it maps to each range's middle, and p0_x and p2_x are asymmetric, -0.02 and +0.02 m) and the
+    task's forward speed, straight ahead (the task's own overrides still apply: course_steering sets vy and the yaw
+    rate). What the controller alone avoids on a course: the floor a planner's row is read against."""
+
+    def __init__(self, spec: JobSpec, task: StepOStoneTask):
+        super().__init__()
+        gait = (spec.gait.vx_m_s, spec.gait.vy_m_s, spec.gait.yaw_rate_rad_s)
+        low = np.r_[np.tile(spec.residual.lows(), 2), [r.low for r in gait]]
+        high = np.r_[np.tile(spec.residual.highs(), 2), [r.high for r in gait]]
+        goal = np.r_[np.zeros(14), task.forward_speed_m_s, 0.0, 0.0]
+        self.register_buffer("action", torch.as_tensor(2.0 * (goal - low) / (high - low) - 1.0, dtype=torch.float32))
+
+    def forward(self, obs) -> torch.Tensor:
+        return self.action.expand(obs.batch_size[0], -1)
+
+
 def evaluate_stepostone(planner: JobResult, store: ArtifactStore, suite: StepOStoneSuite, domain: str, name: str,
-                        video: VideoRequest | None = None, video_optional: bool = False) -> dict[str, Any]:
-    """Table II's protocol for one planner in the suite's domain (its physics, or the planner's training sim)."""
+                        video: VideoRequest | None = None, video_optional: bool = False,
+                        nominal_gait: bool = False) -> dict[str, Any]:
+    """Table II's protocol for one planner in the suite's domain (its physics, or the planner's training sim).
+    `nominal_gait`: the planner's controller and task with the NominalGait action instead of the planner (no depth
+    image is cast: nothing reads it)."""
     t0 = time.time()
     spec = read_job_spec(planner.path)
     task = spec.stage.task
     if not isinstance(task, StepOStoneTask) or not isinstance(spec.stage.algorithm, PPOSpec):
         raise HilmaUserError(f"{name}: a {task.kind} planner, not a stepostone PPO one: suite {suite.name} "
                              "evaluates stepostone planners")
-    actor = load_ppo_planner_actor(planner.path, spec, spec.stage.algorithm)
+    observation = spec.stage.observation
+    if nominal_gait:
+        actor, observation = NominalGait(spec, task), observation.model_copy(update={"depth": None})
+    else:
+        actor = load_ppo_planner_actor(planner.path, spec, spec.stage.algorithm)
     make_env = partial(make_stepostone_env, spec, load_controller(controller_of(planner, store)),
-                       StepOStoneDomain.of_suite(suite, spec), task, spec.stage.observation)
+                       StepOStoneDomain.of_suite(suite, spec), task, observation)
     out = run_protocol(make_env, actor, suite, name, video, video_optional)
     out["domain"] = domain
     out["wall_s"] = round(time.time() - t0, 2)
-    out["depth"] = spec.stage.observation.depth is not None
+    out["depth"] = observation.depth is not None
     out["course_half_width_m"] = task.course_half_width_m
     return out

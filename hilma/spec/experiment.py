@@ -225,6 +225,12 @@ class EvaluateStage(StageBase):
         "`table1` = Table I as the paper lays it out (sim-to-sim rows, then the rows of the domain RLPD trained "
         "in; one row per method and domain, the training-sim success and the paper's figures beside).",
     )
+    nominal_gait_row: bool = added_field(
+        False,
+        description="StepOStone suites: a row for the frozen controller's nominal gait (a zero Bezier residual, no "
+        "planner; hilma.eval.stepostone.NominalGait) on the same trials after the planners': the floor their rows "
+        "are read against.",
+    )
     video: Literal["none", "first", "all"] = added_field(
         "none",
         description="A video per (policy, domain) as a job artifact (videos/POLICY_DOMAIN.mp4, also in its MLflow "

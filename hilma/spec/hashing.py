@@ -32,10 +32,10 @@ CODE_VERSIONS: dict[str, int] = {
 # An evaluation protocol's own code version, per suite kind, where it is above 1: an evaluate job over such suites
 # carries these (JobSpec.protocol_versions), so changing one task's evaluation leaves the other tasks' evaluate
 # hashes (and caches) as they are. 2: each episode (Dribble) or trial (StepOStone) draws its random numbers from
-# streams of its own (hilma.envs.streams).
+# streams of its own (hilma.envs.streams). 3 (Dribble): the robot's heading error from the command is reported.
 PROTOCOL_VERSIONS: dict[str, int] = {
-    "dribble_tracking": 2,
-    "dribble_uturn": 2,
+    "dribble_tracking": 3,
+    "dribble_uturn": 3,
     "stepostone": 2,
 }
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from hilma.errors import HilmaUserError
-from hilma.eval.policy_ref import policy_identity
+from hilma.eval.policy_ref import controller_of, identity_of_job_dir, policy_identity
 from hilma.eval.stats import results_csv
 from hilma.eval.video.clip import VideoRequest
 from hilma.learn.ppo import train_config
@@ -76,11 +76,15 @@ def train_ppo_planner(ctx: JobContext, env, controller, contract: dict[str, Any]
 
 def evaluate_on_suites(ctx: JobContext, suite_type: type, task: str, training_suite: str, evaluate: Callable,
                        plot_result: Callable, report_table: Callable[[list], str],
-                       video_for: Callable[[Path, Any], VideoRequest | None], per_episode_key: str) -> dict[str, Any]:
+                       video_for: Callable[[Path, Any], VideoRequest | None], per_episode_key: str,
+                       reference: tuple[str, Callable] | None = None) -> dict[str, Any]:
     """Every policy on every suite the stage names (`domains`: the task's suites, each naming its physics), a plot
     and an MLflow child run per (policy, suite), and the tables. `video_for(path, suite)`: the video asked for
-    (at `path`, videos/POLICY_SUITE.mp4 in the job's folder), if any; where offscreen rendering is unavailable the job says so in one line and goes on. The per-episode rows
-    (`per_episode_key`) stay in results.json, out of result.json."""
+    (at `path`, videos/POLICY_SUITE.mp4 in the job's folder), if any; where offscreen rendering is unavailable the
+    job says so in one line and goes on. The per-episode rows (`per_episode_key`) stay in results.json, out of
+    result.json. `reference` (NAME, evaluate): a row on every suite after the policies' that needs no policy of
+    its own (StepOStone's nominal gait), evaluated with the first policy's job (its controller and task), as
+    `evaluate` is, and named in MLflow as that controller."""
     stage = ctx.stage
     suites = []
     for name in stage.domains:
@@ -89,13 +93,16 @@ def evaluate_on_suites(ctx: JobContext, suite_type: type, task: str, training_su
             raise HilmaUserError(f"stage {stage.name}: domains names {name!r}; {task} planners are evaluated on "
                                  f"{task} suites (they name their physics: {training_suite} is the training sim)")
         suites.append(suite)
+    rows = [(name, ctx.inputs[name], evaluate) for name in stage.policies]
+    if reference is not None:
+        rows.append((reference[0], ctx.inputs[stage.policies[0]], reference[1]))
     results = []
-    for name in stage.policies:
-        inp = ctx.inputs[name]
-        identity = policy_identity(name, inp.hash, read_job_spec(inp.path, name))
+    for name, inp, evaluate_row in rows:
+        identity = (identity_of_job_dir(name, controller_of(inp, ctx.store)) if evaluate_row is not evaluate
+                    else policy_identity(name, inp.hash, read_job_spec(inp.path, name)))
         for suite in suites:
             video = video_for(ctx.dir / "videos" / f"{name}_{suite.name}.mp4", suite)
-            res = evaluate(inp, ctx.store, suite, suite.domain_name(), name, video, video_optional=True)
+            res = evaluate_row(inp, ctx.store, suite, suite.domain_name(), name, video, video_optional=True)
             ctx.log(f"{name} on {suite.name} ({suite.domain_name()}): {res['summary']}")
             if res.get("video_error"):
                 ctx.log(f"no video: {res['video_error']}")

@@ -3,6 +3,7 @@ on the state only), evaluate planners on the StepOStone suites (Table II)."""
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import torch
@@ -10,7 +11,7 @@ import torch
 from hilma.compile import spaces
 from hilma.envs.stepostone import StepOStoneDomain, make_stepostone_env
 from hilma.eval.policy_ref import load_controller
-from hilma.eval.stepostone import evaluate_stepostone, plot_result, report_table
+from hilma.eval.stepostone import NOMINAL_GAIT, evaluate_stepostone, plot_result, report_table
 from hilma.eval.video.clip import VideoRequest
 from hilma.learn.ppo import with_depth_actor
 from hilma.run.context import JobContext
@@ -82,7 +83,9 @@ def _train(ctx: JobContext, env, controller) -> dict[str, Any]:
 
 
 def run_evaluate_job(ctx: JobContext) -> dict[str, Any]:
-    """Every policy on every StepOStone suite the stage names (ppo_planner.evaluate_on_suites): Table II, and a
-    video of each suite's first trial with the depth image inset (hilma.eval.stepostone_video)."""
+    """Every policy on every StepOStone suite the stage names (ppo_planner.evaluate_on_suites): Table II (with the
+    stage's nominal_gait_row, the controller's nominal gait below the planners), and a video of each suite's first
+    trial with the depth image inset (hilma.eval.stepostone_video)."""
+    reference = (NOMINAL_GAIT, partial(evaluate_stepostone, nominal_gait=True)) if ctx.stage.nominal_gait_row else None
     return evaluate_on_suites(ctx, StepOStoneSuite, "stepostone", "stepostone", evaluate_stepostone, plot_result,
-                              report_table, lambda path, suite: VideoRequest(path, 1), "trials")
+                              report_table, lambda path, suite: VideoRequest(path, 1), "trials", reference)
