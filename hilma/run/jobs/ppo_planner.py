@@ -93,13 +93,15 @@ def evaluate_on_suites(ctx: JobContext, suite_type: type, task: str, training_su
             raise HilmaUserError(f"stage {stage.name}: domains names {name!r}; {task} planners are evaluated on "
                                  f"{task} suites (they name their physics: {training_suite} is the training sim)")
         suites.append(suite)
-    rows = [(name, ctx.inputs[name], evaluate) for name in stage.policies]
+    rows = [(name, ctx.inputs[name], evaluate, policy_identity(name, ctx.inputs[name].hash,
+                                                                read_job_spec(ctx.inputs[name].path, name)))
+            for name in stage.policies]
     if reference is not None:
-        rows.append((reference[0], ctx.inputs[stage.policies[0]], reference[1]))
+        first = ctx.inputs[stage.policies[0]]
+        controller = controller_of(first, ctx.store)
+        rows.append((reference[0], first, reference[1], identity_of_job_dir(reference[0], controller)))
     results = []
-    for name, inp, evaluate_row in rows:
-        identity = (identity_of_job_dir(name, controller_of(inp, ctx.store)) if evaluate_row is not evaluate
-                    else policy_identity(name, inp.hash, read_job_spec(inp.path, name)))
+    for name, inp, evaluate_row, identity in rows:
         for suite in suites:
             video = video_for(ctx.dir / "videos" / f"{name}_{suite.name}.mp4", suite)
             res = evaluate_row(inp, ctx.store, suite, suite.domain_name(), name, video, video_optional=True)
