@@ -27,11 +27,11 @@ stages:
     # The paper's head MLP [64, 32] ELU after the GRU (hilma/learn/depth_gru.py); [choice] gamma 0.95 per planner
     # step (~0.25 s): a 5 s horizon, ~2 m of course at 0.4 m/s.
     algorithm: {kind: ppo, gamma: 0.95, actor_hidden: [64, 32], critic_hidden: [128, 64, 32]}
-    # [choice] 128 envs x 24 planner steps x 400 iterations = 1.2M planner steps (~15,000 episodes of 20 s), ~21 s
-    # an iteration on the 2-core machine (~2.3 h). Chosen on the training curve, not on the evaluation suites: at
-    # 200 iterations the stones hit per training episode were still falling (BENCHMARKS.md, "StepOStone
-    # planners"). A longer budget continues this job's last checkpoint, as a controller's does.
-    budget: {num_envs: 128, iterations: 400, checkpoint_every: 50}
+    # [choice] 128 envs x 24 planner steps x 200 iterations = 614k planner steps (~7,500 episodes of 20 s), ~21 s
+    # an iteration on the 2-core machine (~1.2 h). Chosen on stepostone-tune (never reported) over 400 iterations,
+    # for both planners (BENCHMARKS.md, "StepOStone planners"). A longer budget continues this job's last
+    # checkpoint, as a controller's does.
+    budget: {num_envs: 128, iterations: 200, checkpoint_every: 50}
   - name: stepostone_state_only
     # The ablation row: the same planner without the depth camera (state only, an MLP [64, 32]) on the same budget;
     # the env alone runs ~3x faster without the images and the update has no CNN.
@@ -43,7 +43,7 @@ stages:
       dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
                  push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
     algorithm: {kind: ppo, gamma: 0.95, actor_hidden: [64, 32], critic_hidden: [128, 64, 32]}
-    budget: {num_envs: 128, iterations: 400, checkpoint_every: 50}
+    budget: {num_envs: 128, iterations: 200, checkpoint_every: 50}
   - name: evaluate
     kind: evaluate
     policies: [stepostone_planner, stepostone_state_only]
