@@ -53,6 +53,20 @@ def test_action_mapping_spans_and_clips_to_the_residual_ranges():
     np.testing.assert_allclose(env.ctrl.bezier_pairs[0], np.stack([hi, hi]))  # the controller got it
 
 
+def test_goal_map_action_of_inverts_the_mapping_and_refuses_goals_outside_the_ranges():
+    from hilma.envs.planner_step import GoalMap
+
+    goal_map = GoalMap(ResidualSpec(), GaitSpec())
+    action = np.random.default_rng(3).uniform(-1, 1, (5, 17))
+    np.testing.assert_allclose(goal_map.action_of(*goal_map(action)), action, atol=1e-12)
+    zero = goal_map.action_of(np.zeros((1, 2, 7)), [[0.4, 0.0, 0.0]])
+    pairs, cmd = goal_map(zero)
+    np.testing.assert_allclose(pairs, 0.0, atol=1e-12)
+    np.testing.assert_allclose(cmd, [[0.4, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="outside"):
+        goal_map.action_of(np.zeros((1, 2, 7)), [[5.0, 0.0, 0.0]])
+
+
 def test_planner_step_lasts_one_swing_and_observes_the_layout():
     env = make_env()
     obs = env.reset()

@@ -134,7 +134,7 @@ class DribbleEnv(PPOPlannerEnv):
         self.ball_qpos, self.ball_dof = int(m.jnt_qposadr[jid]), int(m.jnt_dofadr[jid])
         self.drag = PlanarDrag(self.ball_body, self.ball_dof, n)
         self.ctrl.sim.set_substep_force(self.drag)
-        self.action_to_goal = GoalMap(self.ctrl)
+        self.action_to_goal = GoalMap(self.ctrl.cfg.residual, self.ctrl.cfg.gait)
         self.obs_layout = spaces.planner_obs_layout(task, observation)
         self.critic_layout = spaces.planner_critic_layout(task, observation)
         self.obs_dim, self.act_dim = self.obs_layout.size, spaces.planner_action_layout().size

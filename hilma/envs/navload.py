@@ -207,7 +207,7 @@ class NavLoadEnv:
         jid = m.joint(f"{LOAD}_root").id
         self.load_qpos = int(m.jnt_qposadr[jid])
         self.load_dof = int(m.jnt_dofadr[jid])
-        self.action_to_goal = GoalMap(self.ctrl)
+        self.action_to_goal = GoalMap(self.ctrl.cfg.residual, self.ctrl.cfg.gait)
         self.obs_layout = spaces.planner_obs_layout(task, observation)
         self.act_dim = spaces.planner_action_layout().size
         self.obs_dim = self.obs_layout.size

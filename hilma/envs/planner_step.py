@@ -10,15 +10,19 @@ import torch
 from tensordict import TensorDict
 
 from hilma.envs.controller import ControllerEnv
+from hilma.spec.gait import GaitSpec
+from hilma.spec.residual import ResidualSpec
 
 
 class GoalMap:
     """[-1, 1]^17 -> the controller's goal: Bezier points (N, 2, 7) of both diagonal pairs and the CPG command
-    (N, 3), each mapped linearly onto its range (the residual's and the gait's), so clipped to it."""
+    (N, 3), each mapped linearly onto its range (the residual's and the gait's), so clipped to it. `action_of` is
+    its inverse."""
 
-    def __init__(self, ctrl: ControllerEnv):
-        self.res_low, self.res_high = ctrl.res_low, ctrl.res_high
-        self.cmd_low, self.cmd_high = ctrl.cmd_low, ctrl.cmd_high
+    def __init__(self, residual: ResidualSpec, gait: GaitSpec):
+        self.res_low, self.res_high = np.asarray(residual.lows()), np.asarray(residual.highs())
+        ranges = (gait.vx_m_s, gait.vy_m_s, gait.yaw_rate_rad_s)
+        self.cmd_low, self.cmd_high = np.array([r.low for r in ranges]), np.array([r.high for r in ranges])
 
     def __call__(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
@@ -26,6 +30,17 @@ class GoalMap:
         pairs = self.res_low + u[:, :14].reshape(-1, 2, 7) * (self.res_high - self.res_low)
         cmd = self.cmd_low + u[:, 14:] * (self.cmd_high - self.cmd_low)
         return pairs, cmd
+
+    def action_of(self, pairs: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+        """The (N, 17) action whose goal is (pairs (N, 2, 7), cmd (N, 3)); a goal outside the ranges raises (no
+        action maps onto it)."""
+        pairs, cmd = np.asarray(pairs, dtype=np.float64), np.asarray(cmd, dtype=np.float64)
+        res_u = (pairs - self.res_low) / (self.res_high - self.res_low)
+        cmd_u = (cmd - self.cmd_low) / (self.cmd_high - self.cmd_low)
+        u = np.concatenate([res_u.reshape(len(pairs), 14), cmd_u], axis=1)
+        if (u < -1e-9).any() or (u > 1.0 + 1e-9).any():
+            raise ValueError("the goal lies outside the residual's or the gait's ranges")
+        return 2.0 * u - 1.0
 
 
 def run_swing_phase(ctrl: ControllerEnv, policy: Callable[[torch.Tensor], torch.Tensor], pairs: np.ndarray,

@@ -142,7 +142,7 @@ class StepOStoneEnv(PPOPlannerEnv):
                         if self.camera_spec is not None else [])
         self._scratch = mujoco.MjData(self.ctrl.model)
         self._depth: np.ndarray | None = None  # this step's images, cast on first read
-        self.action_to_goal = GoalMap(self.ctrl)
+        self.action_to_goal = GoalMap(self.ctrl.cfg.residual, self.ctrl.cfg.gait)
         self.obs_layout = spaces.planner_obs_layout(task, observation)
         self.critic_layout = spaces.planner_critic_layout(task, observation)
         self.obs_dim, self.act_dim = self.obs_layout.size, spaces.planner_action_layout().size

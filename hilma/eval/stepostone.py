@@ -12,6 +12,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
+from hilma.envs.planner_step import GoalMap
 from hilma.envs.recording import AttemptRecorder
 from hilma.envs.stepostone import StepOStoneDomain, StepOStoneEnv, make_stepostone_env
 from hilma.errors import HilmaUserError
@@ -255,11 +256,8 @@ class NominalGait(torch.nn.Module):
 
     def __init__(self, spec: JobSpec, task: StepOStoneTask):
         super().__init__()
-        gait = (spec.gait.vx_m_s, spec.gait.vy_m_s, spec.gait.yaw_rate_rad_s)
-        low = np.r_[np.tile(spec.residual.lows(), 2), [r.low for r in gait]]
-        high = np.r_[np.tile(spec.residual.highs(), 2), [r.high for r in gait]]
-        goal = np.r_[np.zeros(14), task.forward_speed_m_s, 0.0, 0.0]
-        self.register_buffer("action", torch.as_tensor(2.0 * (goal - low) / (high - low) - 1.0, dtype=torch.float32))
+        action = GoalMap(spec.residual, spec.gait).action_of(np.zeros((1, 2, 7)), [[task.forward_speed_m_s, 0.0, 0.0]])
+        self.register_buffer("action", torch.as_tensor(action[0], dtype=torch.float32))
 
     def forward(self, obs) -> torch.Tensor:
         return self.action.expand(obs.batch_size[0], -1)
