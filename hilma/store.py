@@ -57,6 +57,9 @@ class JobResult(BaseModel):
     dir: str | None = None
     pretrained: str | None = None
     url: str | None = None
+    # Set when a --policy REF names one of the job's checkpoints, never written: the file an evaluation loads the
+    # policy from instead of the job's exported one (hilma.eval.policy_ref.resolve_planner_ref).
+    checkpoint: str | None = None
 
     @property
     def path(self) -> Path:
@@ -68,7 +71,11 @@ class JobResult(BaseModel):
         return (self.model_extra or {}).get(name, default)
 
     def dump(self) -> dict[str, Any]:
-        return self.model_dump(mode="json", exclude={"dir", "pretrained", "url"}, exclude_none=False)
+        return self.model_dump(mode="json", exclude={"dir", "pretrained", "url", "checkpoint"}, exclude_none=False)
+
+    @property
+    def checkpoint_file(self) -> Path | None:
+        return None if self.checkpoint is None else Path(self.checkpoint)
 
     @property
     def where(self) -> str:

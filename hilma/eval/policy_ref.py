@@ -8,7 +8,7 @@ from pathlib import Path
 from hilma.errors import HilmaUserError
 from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
 from hilma.spec.job import JobSpec
-from hilma.store import CHECKPOINT_DIR, RESULT_FILE, ArtifactStore, JobResult, read_job_spec, read_result
+from hilma.store import CHECKPOINT_DIR, RESULT_FILE, SPEC_FILE, ArtifactStore, JobResult, read_job_spec, read_result
 
 
 @dataclass(frozen=True)
@@ -57,19 +57,48 @@ def load_controller(job_dir: Path, name: str | None = None) -> tuple[ControllerP
 
 def resolve_planner_ref(ref: str, store: ArtifactStore, kinds: tuple[str, ...] = ("train_planner",),
                         task: str | None = None, suite: str | None = None) -> JobResult:
-    """A --policy REF to a completed planner job (pretrained:NAME, a job folder, or a job hash); `kinds`: the job
-    kinds accepted (a NavLoad suite also takes end-to-end baselines, train_baseline); `task`: the task kind its
-    planner must have been trained for (the task of `suite`, named in the error)."""
+    """A --policy REF to a completed planner job (pretrained:NAME, a job folder, or a job hash), or to one of a PPO
+    planner's or baseline's checkpoints (a job still training, parked, or a finished one's earlier state: the result
+    then has `checkpoint` set); `kinds`: the job kinds accepted (a NavLoad suite also takes end-to-end baselines,
+    train_baseline); `task`: the task kind its planner must have been trained for (the task of `suite`, named in
+    the error)."""
     job_dir, checkpoint = store.resolve(ref)
-    res = read_result(job_dir)
-    if checkpoint is not None or res is None or res.kind not in kinds:
-        what = "a checkpoint file" if checkpoint is not None else (
-            f"a {res.kind} job" if res is not None else f"no completed job ({RESULT_FILE} missing or unfinished)")
-        noun = "a trained planner" if kinds == ("train_planner",) else "a trained planner or baseline"
-        raise HilmaUserError(f"{ref}: not {noun} ({what}; expected pretrained:NAME, a job folder, or its hash)")
+    noun = "a trained planner" if kinds == ("train_planner",) else "a trained planner or baseline"
+    res = read_result(job_dir) if checkpoint is None else _checkpoint_result(ref, job_dir, checkpoint, kinds, noun)
+    if res is None or res.kind not in kinds:
+        from hilma.learn.ppo import latest_checkpoint
+
+        what = f"a {res.kind} job" if res is not None else f"no completed job ({RESULT_FILE} missing or unfinished)"
+        latest = latest_checkpoint(job_dir / CHECKPOINT_DIR) if res is None else None
+        hint = f"; its latest checkpoint evaluates: {latest}" if latest is not None else ""
+        raise HilmaUserError(f"{ref}: not {noun} ({what}; expected pretrained:NAME, a job folder, its hash, or a "
+                             f"checkpoint file){hint}")
     if task is not None and (trained_for := planner_task_of(res)) != task:
         raise HilmaUserError(f"{ref}: a {trained_for} policy, and suite {suite or '?'} evaluates {task} policies")
     return res
+
+
+def _checkpoint_result(ref: str, job_dir: Path, checkpoint: Path, kinds: tuple[str, ...], noun: str) -> JobResult:
+    """The job a checkpoint REF belongs to, as a result whose policy is that checkpoint: the job's own result where
+    it finished, else one made from its spec (no samples, wall time or report of its own)."""
+    from hilma.spec.algorithm import PPOSpec
+    from hilma.spec.hashing import job_hash
+
+    if not (job_dir / SPEC_FILE).exists():
+        raise HilmaUserError(f"{ref}: {job_dir} is not a job directory ({SPEC_FILE} missing)")
+    spec = read_job_spec(job_dir, ref)
+    if spec.kind not in kinds:
+        raise HilmaUserError(f"{ref}: not {noun} (a checkpoint of a {spec.kind} job)")
+    algorithm = spec.stage.algorithm
+    if spec.kind == "train_planner" and not isinstance(algorithm, PPOSpec):
+        raise HilmaUserError(f"{ref}: evaluating a {algorithm.kind} planner's checkpoint is not implemented (it holds "
+                             f"the learner's whole state); evaluate the finished job, {job_dir}")
+    res = read_result(job_dir)
+    if res is None:
+        controller = getattr(spec.stage, "controller", None)
+        res = JobResult(job=spec.stage.name, kind=spec.kind, hash=job_hash(spec), status="checkpoint",
+                        controller_hash=spec.inputs.get(controller) if controller else None, dir=str(job_dir))
+    return res.model_copy(update={"checkpoint": str(checkpoint.resolve())})
 
 
 def planner_task_of(res: JobResult) -> str | None:

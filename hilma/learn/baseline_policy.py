@@ -38,11 +38,12 @@ def build_baseline_actor(spec: JobSpec, ref: str = "policy"):
     return build_ppo_actor(stage.algorithm, baseline_obs_dim(spec), len(spec.robot.joint_names))
 
 
-def load_baseline(job_dir: Path, spec: JobSpec, ref: str | None = None) -> Callable[[np.ndarray], np.ndarray]:
+def load_baseline(job_dir: Path, spec: JobSpec, ref: str | None = None,
+                  weights: Path | None = None) -> Callable[[np.ndarray], np.ndarray]:
     """The deterministic act function (obs (N, obs_dim) -> joint-target actions (N, 12)) of the baseline job in
-    `job_dir` (whose typed spec is `spec`)."""
+    `job_dir` (whose typed spec is `spec`); `weights`: one of its rsl-rl checkpoints instead of its exported actor."""
     ref = ref or str(job_dir)
-    actor = load_weights(build_baseline_actor(spec, ref), Path(job_dir) / ACTOR_FILE, ref)
+    actor = load_weights(build_baseline_actor(spec, ref), weights or Path(job_dir) / ACTOR_FILE, ref)
 
     def act(obs: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
