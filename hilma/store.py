@@ -59,7 +59,7 @@ class JobResult(BaseModel):
     url: str | None = None
     # Set when a --policy REF names one of the job's checkpoints, never written: the file an evaluation loads the
     # policy from instead of the job's exported one (hilma.eval.policy_ref.resolve_planner_ref).
-    checkpoint: str | None = None
+    checkpoint: Path | None = None
 
     @property
     def path(self) -> Path:
@@ -72,10 +72,6 @@ class JobResult(BaseModel):
 
     def dump(self) -> dict[str, Any]:
         return self.model_dump(mode="json", exclude={"dir", "pretrained", "url", "checkpoint"}, exclude_none=False)
-
-    @property
-    def checkpoint_file(self) -> Path | None:
-        return None if self.checkpoint is None else Path(self.checkpoint)
 
     @property
     def where(self) -> str:

@@ -12,6 +12,7 @@ import pytest
 from hilma.errors import HilmaUserError
 from hilma.eval.cli_eval import evaluate_cli
 from hilma.eval.policy_ref import resolve_planner_ref
+from hilma.learn.ppo import checkpoints
 from hilma.store import ArtifactStore, pretrained_dir
 
 DRIBBLE = pretrained_dir("dribble")
@@ -33,7 +34,7 @@ def _unfinished_copy(tmp_path: Path, job: Path, checkpoint: str) -> Path:
 
 
 def test_a_finished_jobs_last_checkpoint_evaluates_as_its_exported_policy(tmp_path):
-    last = sorted((DRIBBLE / "checkpoints").glob("model_*.pt"))[-1]
+    last = checkpoints(DRIBBLE / "checkpoints")[0]
     shipped = evaluate_cli("dribble-tracking", ["pretrained:dribble"], tmp_path, smoke=True)
     from_checkpoint = evaluate_cli("dribble-tracking", [str(last)], tmp_path, smoke=True)
     assert _row(from_checkpoint) == _row(shipped)
@@ -42,7 +43,7 @@ def test_a_finished_jobs_last_checkpoint_evaluates_as_its_exported_policy(tmp_pa
 
 
 def test_an_unfinished_jobs_checkpoint_evaluates_with_its_controller_found_by_hash(tmp_path):
-    earlier = sorted((DRIBBLE / "checkpoints").glob("model_*.pt"))[0]
+    earlier = checkpoints(DRIBBLE / "checkpoints")[-1]
     folder = _unfinished_copy(tmp_path, DRIBBLE, earlier.name)
     store = ArtifactStore(tmp_path)
     with pytest.raises(HilmaUserError, match=r"no completed job .*its latest checkpoint evaluates: .*model_"):

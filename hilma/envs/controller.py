@@ -145,8 +145,7 @@ class ControllerEnv(VecEnv):
         self._joint_qpos_cols, self._joint_dof_cols = columns(self.index.joint_qpos), columns(self.index.joint_dof)
         self.res_low = np.asarray(cfg.residual.lows())
         self.res_high = np.asarray(cfg.residual.highs())
-        self.cmd_low = np.array([cfg.gait.vx_m_s.low, cfg.gait.vy_m_s.low, cfg.gait.yaw_rate_rad_s.low])
-        self.cmd_high = np.array([cfg.gait.vx_m_s.high, cfg.gait.vy_m_s.high, cfg.gait.yaw_rate_rad_s.high])
+        self.cmd_low, self.cmd_high = np.array(cfg.gait.command_lows()), np.array(cfg.gait.command_highs())
 
         self.actor_layout = spaces.controller_actor_layout(robot, cfg.observation)
         self.priv_layout = spaces.controller_privileged_layout(robot)

@@ -21,8 +21,7 @@ class GoalMap:
 
     def __init__(self, residual: ResidualSpec, gait: GaitSpec):
         self.res_low, self.res_high = np.asarray(residual.lows()), np.asarray(residual.highs())
-        ranges = (gait.vx_m_s, gait.vy_m_s, gait.yaw_rate_rad_s)
-        self.cmd_low, self.cmd_high = np.array([r.low for r in ranges]), np.array([r.high for r in ranges])
+        self.cmd_low, self.cmd_high = np.array(gait.command_lows()), np.array(gait.command_highs())
 
     def __call__(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)

@@ -25,7 +25,7 @@ def evaluate_baseline(baseline: JobResult, store: ArtifactStore, suite: NavLoadS
     """Table I's protocol for one baseline in one domain ('train' = its training physics, fixed; else `suite`'s).
     The same attempts, timeout, success and rest rules as a planner's (run_protocol), one policy step per step."""
     spec = read_job_spec(baseline.path)
-    act = load_baseline(baseline.path, spec, ref=name, weights=baseline.checkpoint_file)
+    act = load_baseline(baseline.path, spec, ref=name, weights=baseline.checkpoint)
     task = spec.stage.task
     dom = NavLoadDomain.named(domain, spec, task, suite if domain != TRAIN_DOMAIN else None)
     make_env = partial(make_baseline_protocol_env, spec, dom)

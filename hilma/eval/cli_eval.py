@@ -194,7 +194,7 @@ def _evaluate_planners(suite, policies: list[str], artifacts: Path, video, plots
         out = evaluate(res, store, suite, domain, name, vid)
         out["identity"] = policy_identity(name, res.hash, read_job_spec(res.path, name))
         if res.checkpoint is not None:
-            out["checkpoint"] = res.checkpoint
+            out["checkpoint"] = str(res.checkpoint)
         if plots is not None:
             png = Path(plots) / f"{_file_tag(name)}_{suite.name}.png"
             task.plot_result()(out, png, suite)

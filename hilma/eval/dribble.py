@@ -447,7 +447,7 @@ def evaluate_dribble(planner: JobResult, store: ArtifactStore, suite: DribbleSui
     if not isinstance(task, DribbleTask):
         raise HilmaUserError(f"{name}: a {task.kind} planner, not a dribble one: suite {suite.name} evaluates "
                              "dribble planners")
-    act = load_planner(planner.path, spec, planner.checkpoint_file)
+    act = load_planner(planner.path, spec, planner.checkpoint)
     dom = DribbleDomain.of_suite(suite, spec, task)
     make_env = partial(make_dribble_env, spec, load_controller(controller_of(planner, store)), dom, task,
                        spec.stage.observation)

@@ -291,7 +291,7 @@ def evaluate_planner(planner: JobResult, store: ArtifactStore, suite: NavLoadSui
     """Table I's protocol for one planner in one domain ('train' = its training physics, else `suite`'s).
     sim_threads: the domain's sim.threads in its place (`hilma bench eval`)."""
     spec = read_job_spec(planner.path)
-    act = load_planner(planner.path, spec, planner.checkpoint_file)
+    act = load_planner(planner.path, spec, planner.checkpoint)
     task, observation = spec.stage.task, spec.stage.observation
     dom = NavLoadDomain.named(domain, spec, task, suite if domain != TRAIN_DOMAIN else None, protocol=True)
     make_env = partial(make_navload_env, spec, load_controller(controller_of(planner, store)), dom, task, observation,

@@ -8,7 +8,7 @@ from pathlib import Path
 from hilma.errors import HilmaUserError
 from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
 from hilma.spec.job import JobSpec
-from hilma.store import CHECKPOINT_DIR, RESULT_FILE, SPEC_FILE, ArtifactStore, JobResult, read_job_spec, read_result
+from hilma.store import CHECKPOINT_DIR, RESULT_FILE, ArtifactStore, JobResult, read_job_spec, read_result
 
 
 @dataclass(frozen=True)
@@ -84,9 +84,7 @@ def _checkpoint_result(ref: str, job_dir: Path, checkpoint: Path, kinds: tuple[s
     from hilma.spec.algorithm import PPOSpec
     from hilma.spec.hashing import job_hash
 
-    if not (job_dir / SPEC_FILE).exists():
-        raise HilmaUserError(f"{ref}: {job_dir} is not a job directory ({SPEC_FILE} missing)")
-    spec = read_job_spec(job_dir, ref)
+    spec = read_job_spec(job_dir, ref)  # a missing or unreadable spec.json is one line
     if spec.kind not in kinds:
         raise HilmaUserError(f"{ref}: not {noun} (a checkpoint of a {spec.kind} job)")
     algorithm = spec.stage.algorithm
@@ -98,7 +96,7 @@ def _checkpoint_result(ref: str, job_dir: Path, checkpoint: Path, kinds: tuple[s
         controller = getattr(spec.stage, "controller", None)
         res = JobResult(job=spec.stage.name, kind=spec.kind, hash=job_hash(spec), status="checkpoint",
                         controller_hash=spec.inputs.get(controller) if controller else None, dir=str(job_dir))
-    return res.model_copy(update={"checkpoint": str(checkpoint.resolve())})
+    return res.model_copy(update={"checkpoint": checkpoint.resolve()})
 
 
 def planner_task_of(res: JobResult) -> str | None:

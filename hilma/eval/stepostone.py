@@ -279,7 +279,7 @@ def evaluate_stepostone(planner: JobResult, store: ArtifactStore, suite: StepOSt
     if nominal_gait:
         actor, observation = NominalGait(spec, task), observation.model_copy(update={"depth": None})
     else:
-        actor = load_ppo_planner_actor(planner.path, spec, spec.stage.algorithm, planner.checkpoint_file)
+        actor = load_ppo_planner_actor(planner.path, spec, spec.stage.algorithm, planner.checkpoint)
     make_env = partial(make_stepostone_env, spec, load_controller(controller_of(planner, store)),
                        StepOStoneDomain.of_suite(suite, spec), task, observation)
     out = run_protocol(make_env, actor, suite, name, video, video_optional)

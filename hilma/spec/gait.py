@@ -18,6 +18,13 @@ class GaitSpec(Spec):
     vy_m_s: Range = rng(-0.3, 0.3)
     yaw_rate_rad_s: Range = rng(-1.0, 1.0)
 
+    def command_lows(self) -> tuple[float, float, float]:
+        """(vx, vy, yaw rate): the low ends of the command ranges, in the controller's command order."""
+        return self.vx_m_s.low, self.vy_m_s.low, self.yaw_rate_rad_s.low
+
+    def command_highs(self) -> tuple[float, float, float]:
+        return self.vx_m_s.high, self.vy_m_s.high, self.yaw_rate_rad_s.high
+
     @property
     def swing_period_s(self) -> float:
         return self.period_s / 2

@@ -35,9 +35,7 @@ def run_motion_dataset_job(ctx: JobContext) -> dict[str, Any]:
     stage, spec = ctx.stage, ctx.spec
     rng = np.random.default_rng(ctx.seed + 4242)
     g = spec.gait
-    low = np.array([g.vx_m_s.low, g.vy_m_s.low, g.yaw_rate_rad_s.low])
-    high = np.array([g.vx_m_s.high, g.vy_m_s.high, g.yaw_rate_rad_s.high])
-    commands = rng.uniform(low, high, size=(stage.clips, 3))
+    commands = rng.uniform(np.array(g.command_lows()), np.array(g.command_highs()), size=(stage.clips, 3))
     commands[rng.random(stage.clips) < stage.zero_command_prob] = 0.0
     phase0 = rng.uniform(0.0, g.period_s, size=stage.clips)
     dt = spec.sim.policy_dt_s
