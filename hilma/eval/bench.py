@@ -21,6 +21,7 @@ from mujoco import rollout as mj_rollout
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.errors import HilmaUserError
 from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
+from hilma.learn.threads import torch_threads
 from hilma.tracking import MlflowLogWriter
 from hilma.sim.batch import CTRL, BatchedSim
 from hilma.spec.catalog import PROJECT_ROOT
@@ -577,6 +578,61 @@ def bench_depth_update(num_envs: int = 128, steps: int = 24, num_mini_batches: i
     out.update(speedup=round(out["every_padded_frame_nchw_s"] / out["valid_frames_channels_last_s"], 2),
                same_latents=bool(same), machine=machine_info(), date=_now())
     return out
+
+TABLE1_SPEC = PROJECT_ROOT / "specs" / "table1.yaml"
+
+
+def bench_amp(num_envs: int = 256, iterations: int = 3, update_threads: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
+    """The AMP baseline's iteration as specs/table1.yaml's amp stage trains it (its env, rsl-rl runner and
+    AMPPPO; 40 CPG + IK clips written to a temp dir stand in for the motion_dataset job's 400), once per
+    `update_threads` value: collection and update seconds per iteration from rsl-rl's Perf/* (the first
+    iteration dropped), and the whole run's hours at the stage's budget. The rollout runs on one torch thread."""
+    from hilma.compile import spaces
+    from hilma.compile.compiler import compile_experiment
+    from hilma.envs.baseline_navload import make_baseline_env
+    from hilma.learn.amp import amp_algorithm_cfg, cpg_reference_clips, write_motions
+    from hilma.spec.catalog import load_experiment
+
+    if not TABLE1_SPEC.exists():
+        raise HilmaUserError(f"{TABLE1_SPEC} not found: the AMP bench times that spec's amp stage")
+    exp, suites = load_experiment(TABLE1_SPEC)
+    spec = next(j.spec for j in compile_experiment(exp, suites).jobs
+                if j.kind == "train_baseline" and j.spec.stage.algorithm.kind == "amp")
+    stage, alg = spec.stage, spec.stage.algorithm
+    g = spec.gait
+    rng = np.random.default_rng(0)
+    commands = rng.uniform(np.array(g.command_lows()), np.array(g.command_highs()), size=(40, 3))
+    clips = cpg_reference_clips(commands, rng.uniform(0.0, g.period_s, 40), frames=101, frame_dt_s=spec.sim.policy_dt_s,
+                                period_s=g.period_s, step_height_m=g.step_height_m,
+                                stance_z_m=spec.robot.foot_radius_m, base_height_m=spec.robot.nominal_base_height_m)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, torch_threads(1):
+        motions = Path(tmp) / "motions.npz"
+        write_motions(motions, clips, spec.sim.policy_dt_s, spaces.amp_state_layout(spec.robot).names())
+        for threads in update_threads:
+            env = make_baseline_env(spec, num_envs=num_envs)
+            try:
+                torch.manual_seed(spec.seed)
+                cfg = train_config(alg, 10_000, stage.observation.privileged_critic, seed=spec.seed)
+                cfg["logger"] = {"class_name": _PerfRecorder}
+                samples = alg.num_steps_per_env * num_envs * (iterations + 1)
+                cfg["algorithm"].update(amp_algorithm_cfg(alg, motions, env.amp_layout.size, samples, threads))
+                with contextlib.redirect_stdout(io.StringIO()):
+                    runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(Path(tmp) / f"t{threads}"), device="cpu")
+                    runner.learn(1 + iterations, init_at_random_ep_len=True)
+            finally:
+                env.close()
+            perf = runner.logger.writer.perf
+            timed = sorted(perf)[1:]
+            collect = sum(perf[s]["Perf/collection_time"] for s in timed) / len(timed)
+            learn = sum(perf[s]["Perf/learning_time"] for s in timed) / len(timed)
+            rows.append({"update_threads": threads, "collection_s_per_it": round(collect, 3),
+                         "update_s_per_it": round(learn, 3), "s_per_it": round(collect + learn, 3),
+                         "budget_hours": round((collect + learn) * (stage.budget.iterations or 1) / 3600, 2)})
+    return {"rows": rows, "update_speedup": round(rows[0]["update_s_per_it"] / rows[-1]["update_s_per_it"], 3),
+            "iteration_speedup": round(rows[0]["s_per_it"] / rows[-1]["s_per_it"], 3),
+            "num_envs": num_envs, "iterations_timed": iterations, "budget_iterations": stage.budget.iterations,
+            "machine": machine_info(), "peak_rss_mb": peak_rss_mb(), "date": _now(), "torch": torch.__version__}
 
 
 def bench_eval(suite: str = "gazebo-like-24", policy: str = "pretrained:navload_base",

@@ -8,7 +8,8 @@ from pydantic import Field, model_validator
 
 from hilma.spec.base import (Finite, NonNegFloat, NonNegInt, PositiveFloat, PositiveInt, Probability, Spec,
                               added_field, tagged_union)
-from hilma.spec.limits import (MAX_BATCH, MAX_ENSEMBLE, MAX_ENV_STEPS, MAX_STEPS_PER_ENV, MAX_UPDATES_PER_STEP,
+from hilma.spec.limits import (MAX_BATCH, MAX_ENSEMBLE, MAX_ENV_STEPS, MAX_STEPS_PER_ENV, MAX_THREADS,
+                               MAX_UPDATES_PER_STEP,
                                EnvSteps, Hidden, Transitions)
 from hilma.spec.reward import RewardTerm, WithRewardTerms, term
 
@@ -208,6 +209,10 @@ class AMPSpec(BaselinePPOSpec):
     disc_weight_decay: tuple[NonNegFloat, NonNegFloat] = Field(
         default=(1e-3, 1e-1), description="Adam weight decay of the discriminator's trunk and head (Tworpitz/"
         "AMP_for_hardware amp_ppo.py).")
+    update_threads: PositiveInt = Field(
+        default=2, le=MAX_THREADS, description="[choice] Torch threads of the PPO and discriminator updates (at most the job's "
+        "CPUs): the env is idle then, and the discriminator's steps are most of an AMP iteration. The rollout keeps "
+        "the runner's torch_threads.")
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "tracking_lin_vel": term(1.5, sigma_m2_s2=0.25),

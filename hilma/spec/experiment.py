@@ -83,9 +83,11 @@ class PlannerStage(StageBase):
     prior_data: str | None = Field(default=None, description="A collect stage (RLPD's base-policy data).")
     init_actor: str | None = added_field(
         None,
-        description="[choice] A DroQ/RLPD planner stage whose final actor this planner starts from (RLPD from the "
-        "base it fine-tunes: 1,000 online steps then start from the base's behaviour instead of learning it "
-        "from 10,000 prior transitions). None = a fresh actor, the paper's RLPD ('from scratch').",
+        description="[choice] A planner stage, trained by the same kind of learner, whose final actor this planner "
+        "starts from (RLPD from the base it fine-tunes: 1,000 online steps then start from the base's behaviour "
+        "instead of learning it from 10,000 prior transitions). A PPO planner takes the stage's actor and critic "
+        "from its last checkpoint, with a fresh optimizer: a reward changed on a planner that already does the task. "
+        "None = fresh networks (the paper's RLPD is 'from scratch').",
     )
     planner_interval: Literal["swing_phase", "policy_step"] = Field(
         default="swing_phase",
@@ -99,8 +101,8 @@ class PlannerStage(StageBase):
             raise ValueError("an rlpd planner needs prior_data: the name of a collect stage")
         if not isinstance(self.algorithm, RLPDSpec) and self.prior_data is not None:
             raise ValueError("prior_data is only used by the rlpd algorithm")
-        if self.init_actor is not None and not isinstance(self.algorithm, DroQSpec):
-            raise ValueError("init_actor is built for droq and rlpd planners")
+        if self.init_actor is not None and not isinstance(self.algorithm, (DroQSpec, PPOSpec)):
+            raise ValueError("init_actor is built for droq, rlpd and ppo planners")
         return self
 
     @model_validator(mode="before")
@@ -312,6 +314,13 @@ class Experiment(Spec):
                             ("stages", i, field),
                             f"{ref!r} is a {by_name[ref]} stage, expected {' or '.join(allowed)}",
                         )
+            init = getattr(stage, "init_actor", None)
+            if init is not None:
+                source = self.stage(init).algorithm
+                if isinstance(stage.algorithm, PPOSpec) != isinstance(source, PPOSpec):
+                    raise FieldPathError(("stages", i, "init_actor"),
+                                         f"{init!r} is trained by {source.kind}, this planner by "
+                                         f"{stage.algorithm.kind}: start from a planner of its learner's kind")
             by_name[stage.name] = stage.kind
             rand = getattr(stage, "randomization", None)
             if rand is not None and rand.dynamics.enabled and rand.dynamics.latency_s.high > self.sim.policy_dt_s:

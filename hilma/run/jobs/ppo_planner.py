@@ -12,7 +12,7 @@ from hilma.errors import HilmaUserError
 from hilma.eval.policy_ref import controller_of, identity_of_job_dir, policy_identity
 from hilma.eval.stats import results_csv
 from hilma.eval.video.clip import VideoRequest
-from hilma.learn.ppo import train_config
+from hilma.learn.ppo import load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
 from hilma.run.jobs.ppo_loop import runner_and_checkpoint, train_and_export
 from hilma.spec.experiment import TRAIN_DOMAIN
@@ -57,6 +57,8 @@ def train_ppo_planner(ctx: JobContext, env, controller, contract: dict[str, Any]
                                     tracking_uri=ctx.run.tracking_uri if ctx.run else "",
                                     run_id=ctx.run.run_id if ctx.run else "", seed=ctx.seed))
     runner, found, rsl_log = runner_and_checkpoint(ctx, env, cfg)
+    if found is None and stage.init_actor is not None:  # a checkpoint of this job's own holds what it trained since
+        init_from_planner(ctx, runner, stage.init_actor)
     samples_per_it = alg.num_steps_per_env * env.num_envs
     done = train_and_export(ctx, runner, found, budget.iterations, samples_per_it, budget.max_wall_s, stats,
                             rsl_log, contract)
@@ -72,6 +74,23 @@ def train_ppo_planner(ctx: JobContext, env, controller, contract: dict[str, Any]
                    f"{f' ({model_note})' if model_note else ''}, "
                    f"{done['train_wall_s']:.0f} s",
     }
+
+
+def init_from_planner(ctx: JobContext, runner, stage_name: str) -> None:
+    """Start the runner's actor and critic from PPO planner stage `stage_name`'s last checkpoint (PlannerStage.
+    init_actor); the optimizer, the iteration count and the env start afresh."""
+    source = ctx.inputs[stage_name]
+    found = load_latest_checkpoint(source.path / "checkpoints", ctx.log)
+    where = f"stages.{ctx.stage.name}.init_actor"
+    if found is None or "critic_state_dict" not in found[1]:
+        raise HilmaUserError(f"{where}: {stage_name}'s job ({source.path}) holds no PPO checkpoint to start from")
+    path, state = found
+    try:
+        runner.alg.load(state, {"actor": True, "critic": True}, strict=True)
+    except RuntimeError as exc:  # another observation layout, action size or network
+        raise HilmaUserError(f"{where}: {stage_name}'s networks do not fit this planner's observations, actions and "
+                             f"networks ({exc.args[0].splitlines()[0].rstrip(':.')})") from None
+    ctx.log(f"actor and critic initialised from {stage_name}'s {path.name} ({source.path})")
 
 
 def evaluate_on_suites(ctx: JobContext, suite_type: type, task: str, training_suite: str, evaluate: Callable,

@@ -1,0 +1,98 @@
+"""A PPO planner stage may start from another PPO planner stage's actor and critic (PlannerStage.init_actor): a
+reward changed on a planner that already does the task, without training it again from scratch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from conftest import SPECS
+from hilma.compile import compile_experiment
+from hilma.errors import HilmaUserError
+from hilma.learn.ppo import checkpoints, load_checkpoint
+from hilma.run.context import JobContext
+from hilma.run.jobs.dribble import run_planner_job
+from hilma.spec.catalog import load_experiment
+from hilma.store import ArtifactStore, pretrained_dir
+from hilma.storage import atomic_write_json
+
+FINETUNE = """extends: {base}
+name: dribble_finetune
+stages:
+  - name: finetune
+    kind: train_planner
+    controller: controller
+{init}    task: {{kind: dribble, episode_length_s: 1.5, rewards: {{ball_velocity: {{weight: 2.0, params: {{sigma_m2_s2: 0.1}}}}}}}}
+    observation: {{history_steps: 0, privileged_critic: {privileged}}}
+    algorithm: {{kind: ppo, gamma: 0.95, entropy_coef: 0.001, num_steps_per_env: 6, num_mini_batches: 2}}
+    budget: {{num_envs: 2, iterations: 1, checkpoint_every: 1}}
+"""
+
+
+def _experiment(tmp_path: Path, init: str | None = "dribble_planner", privileged: bool = True):
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    path = tmp_path / "finetune.yaml"
+    path.write_text(FINETUNE.format(base=SPECS / "dribble.yaml", init=f"    init_actor: {init}\n" if init else "",
+                                    privileged=str(privileged).lower()))
+    return load_experiment(path)
+
+
+def _ctx(tmp_path: Path, **kw) -> JobContext:
+    exp, suites = _experiment(tmp_path, **kw)
+    graph = compile_experiment(exp, suites)
+    store = ArtifactStore(tmp_path / "art")
+    source = store.result(graph.job("dribble_planner").hash)  # pretrained:dribble
+    controller = store.result(graph.job("controller").hash)
+    assert source is not None and controller is not None and source.path == pretrained_dir("dribble")
+    job = graph.job("finetune")
+    d = store.job_dir(job.hash)
+    d.mkdir(parents=True)
+    atomic_write_json(d / "spec.json", job.spec.dump())
+    return JobContext(job=job, dir=d, inputs={"controller": controller, "dribble_planner": source}, run=None,
+                      num_cpus=2)
+
+
+def _actor(path: Path) -> dict[str, torch.Tensor]:
+    return load_checkpoint(path)["actor_state_dict"]
+
+
+def _gap(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> float:
+    """The largest change of a weight, a normaliser's mean or std, or the action std (not the normaliser's count)."""
+    return max(float((a[k] - b[k]).abs().max()) for k in b if not k.endswith("count"))
+
+
+def test_a_ppo_planner_starts_from_the_named_stages_actor_and_critic(tmp_path, capsys):
+    source = _actor(checkpoints(pretrained_dir("dribble") / "checkpoints")[0])
+    ctx = _ctx(tmp_path / "init")
+    assert run_planner_job(ctx)["iterations"] == 1
+    assert "actor and critic initialised from dribble_planner's model_" in capsys.readouterr().out
+    # one PPO iteration (10 Adam steps at 1e-3) moves a weight by ~1e-2 at most; a fresh actor is far from the source
+    assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), source) < 0.05
+    fresh = _ctx(tmp_path / "fresh", init=None)  # the same stage with fresh networks
+    run_planner_job(fresh)
+    assert _gap(_actor(checkpoints(fresh.checkpoint_dir)[0]), source) > 0.2
+    # run again, the job finds its own checkpoint and goes on from it: the source is not loaded over it
+    trained = _actor(checkpoints(ctx.checkpoint_dir)[0])
+    capsys.readouterr()
+    run_planner_job(ctx)
+    assert "initialised" not in capsys.readouterr().out
+    assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), trained) == 0.0
+
+
+def test_networks_that_do_not_fit_are_one_line(tmp_path):
+    ctx = _ctx(tmp_path, privileged=False)  # the critic sees fewer observations than the source's
+    with pytest.raises(HilmaUserError) as err:
+        run_planner_job(ctx)
+    assert len(err.value.lines) == 1
+    assert "stages.finetune.init_actor: dribble_planner's networks do not fit" in str(err.value)
+
+
+def test_init_actor_names_a_planner_of_the_same_learner(tmp_path):
+    path = tmp_path / "mixed.yaml"
+    path.write_text(f"extends: {SPECS / 'navload_rlpd.yaml'}\nname: mixed\nstages:\n"
+                    "  - name: ppo_navload\n    kind: train_planner\n    controller: controller\n"
+                    "    init_actor: base_planner\n    algorithm: {kind: ppo}\n")
+    with pytest.raises(HilmaUserError, match=r"init_actor: 'base_planner' is trained by droq, this planner by ppo"):
+        load_experiment(path)
