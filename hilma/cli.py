@@ -445,21 +445,24 @@ def bench_depth_update(num_envs: int = typer.Option(128, min=4, help="Envs of th
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 
-@bench_app.command("amp")
-def bench_amp(num_envs: int = typer.Option(256, min=4), iterations: int = typer.Option(3, min=1),
-              update_threads: str = typer.Option("1,2", help="Comma-separated torch thread counts of the update."),
-              as_json: bool = typer.Option(False, "--json")) -> None:
-    """The AMP baseline's iteration (specs/table1.yaml's amp stage): collection and update seconds at each
-    update thread count, and the stage's whole budget in hours."""
-    from hilma.eval.bench import bench_amp as run
+@bench_app.command("baseline")
+def bench_baseline(method: str = typer.Option("amp", help="reward_shaping, amp or motion_tracking."),
+                   num_envs: int = typer.Option(256, min=4), iterations: int = typer.Option(3, min=1),
+                   update_threads: str = typer.Option("1,2", help="Comma-separated torch thread counts of the update."),
+                   as_json: bool = typer.Option(False, "--json")) -> None:
+    """A Table I baseline's iteration (specs/table1.yaml's stage): collection and update seconds at each update
+    thread count, and the stage's whole budget in hours."""
+    from hilma.eval.bench import BASELINE_METHODS, bench_baseline as run
 
+    if method not in BASELINE_METHODS:
+        raise HilmaUserError(f"--method: must be one of {', '.join(BASELINE_METHODS)}, got {method!r}")
     try:
         threads = tuple(int(t) for t in update_threads.split(","))
     except ValueError:
         raise HilmaUserError(f"--update-threads: comma-separated whole numbers, got {update_threads!r}") from None
     if not threads or min(threads) < 1:
         raise HilmaUserError(f"--update-threads: each count must be at least 1, got {update_threads!r}")
-    out = run(num_envs=num_envs, iterations=iterations, update_threads=threads)
+    out = run(method=method, num_envs=num_envs, iterations=iterations, update_threads=threads)
     typer.echo(json.dumps(out, indent=2) if as_json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 

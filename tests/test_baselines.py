@@ -256,7 +256,7 @@ def test_amp_ppo_trains_and_resumes_its_discriminator(tmp_path):
     try:
         def runner():
             cfg = train_config(alg, 1, True)
-            cfg["algorithm"].update(amp_algorithm_cfg(alg, tmp_path / "m.npz", env.amp_layout.size, 10_000, 2))
+            cfg["algorithm"].update(amp_algorithm_cfg(alg, tmp_path / "m.npz", env.amp_layout.size, 10_000))
             return HilmaOnPolicyRunner(env, cfg, log_dir=str(tmp_path / "ck"), device="cpu")
 
         r = runner()
@@ -266,7 +266,7 @@ def test_amp_ppo_trains_and_resumes_its_discriminator(tmp_path):
         r.alg.discriminator_step = lambda *a: (seen_threads.append(torch.get_num_threads()), step(*a))[1]
         threads_before = torch.get_num_threads()
         r.learn(1)
-        # the update ran on update_threads (AMPSpec's 2, within the 2 CPUs given), the rollout's count is restored
+        # the update ran on update_threads (AMPSpec's 2), and the rollout's count is restored after it
         assert seen_threads == [2] * alg.num_learning_epochs * alg.num_mini_batches
         assert torch.get_num_threads() == threads_before
         assert r.alg.replay.size == 16  # 4 envs x 4 steps of policy transitions
@@ -279,9 +279,6 @@ def test_amp_ppo_trains_and_resumes_its_discriminator(tmp_path):
         for k, v in after.items():
             assert torch.equal(r2.alg.discriminator.state_dict()[k], v)
         assert r2.current_learning_iteration == 1
-        # a job given one CPU updates on one thread, whatever the spec asks
-        assert amp_algorithm_cfg(alg, tmp_path / "m.npz", env.amp_layout.size, 10_000, 1.0)["amp_cfg"][
-            "update_threads"] == 1
     finally:
         env.close()
 

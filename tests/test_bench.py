@@ -67,17 +67,21 @@ def test_bench_planner_reports_positive_rates():
     assert out["droq_critic_steps_per_s"] == pytest.approx(out["droq_updates_per_s"] * out["utd_ratio"])
 
 
-def test_bench_amp_times_each_update_thread_count():
-    from hilma.eval.bench import bench_amp
+@pytest.mark.parametrize("method", ["amp", "motion_tracking"])
+def test_bench_baseline_times_each_update_thread_count(method):
+    from hilma.eval.bench import bench_baseline
 
-    out = bench_amp(num_envs=4, iterations=1, update_threads=(1, 2))
+    out = bench_baseline(method, num_envs=4, iterations=1, update_threads=(1, 2))
+    assert out["method"] == method
     assert [r["update_threads"] for r in out["rows"]] == [1, 2]
     for row in out["rows"]:
         assert row["collection_s_per_it"] > 0 and row["update_s_per_it"] > 0
         assert row["s_per_it"] == pytest.approx(row["collection_s_per_it"] + row["update_s_per_it"], abs=2e-3)
         assert row["budget_hours"] == pytest.approx(row["s_per_it"] * out["budget_iterations"] / 3600, rel=0.05)
-    bad = hilma("bench", "amp", "--update-threads", "1,x", timeout=60)
+    bad = hilma("bench", "baseline", "--update-threads", "1,x", timeout=60)
     assert bad.returncode == 2 and "--update-threads" in bad.stderr and "Traceback" not in bad.stderr
+    bad = hilma("bench", "baseline", "--method", "amps", timeout=60)
+    assert bad.returncode == 2 and "--method: must be one of" in bad.stderr
 
 
 def test_bench_eval_times_both_ways_and_finds_the_same_attempts():

@@ -582,41 +582,52 @@ def bench_depth_update(num_envs: int = 128, steps: int = 24, num_mini_batches: i
 TABLE1_SPEC = PROJECT_ROOT / "specs" / "table1.yaml"
 
 
-def bench_amp(num_envs: int = 256, iterations: int = 3, update_threads: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
-    """The AMP baseline's iteration as specs/table1.yaml's amp stage trains it (its env, rsl-rl runner and
-    AMPPPO; 40 CPG + IK clips written to a temp dir stand in for the motion_dataset job's 400), once per
-    `update_threads` value: collection and update seconds per iteration from rsl-rl's Perf/* (the first
-    iteration dropped), and the whole run's hours at the stage's budget. The rollout runs on one torch thread."""
+BASELINE_METHODS = ("reward_shaping", "amp", "motion_tracking")
+
+
+def bench_baseline(method: str = "amp", num_envs: int = 256, iterations: int = 3,
+                   update_threads: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
+    """A Table I baseline's iteration as specs/table1.yaml's `method` stage trains it (its env, rsl-rl runner and
+    algorithm; for AMP, 40 CPG + IK clips written to a temp dir stand in for the motion_dataset job's 400), once per
+    `update_threads` value (PPOSpec.update_threads): collection and update seconds per iteration from rsl-rl's
+    Perf/* (the first iteration dropped), and the stage's whole budget in hours. The rollout runs on one torch
+    thread."""
     from hilma.compile import spaces
     from hilma.compile.compiler import compile_experiment
     from hilma.envs.baseline_navload import make_baseline_env
     from hilma.learn.amp import amp_algorithm_cfg, cpg_reference_clips, write_motions
     from hilma.spec.catalog import load_experiment
 
+    if method not in BASELINE_METHODS:
+        raise ValueError(f"method must be one of {BASELINE_METHODS}, got {method!r}")
     if not TABLE1_SPEC.exists():
-        raise HilmaUserError(f"{TABLE1_SPEC} not found: the AMP bench times that spec's amp stage")
+        raise HilmaUserError(f"{TABLE1_SPEC} not found: the baseline bench times that spec's stages")
     exp, suites = load_experiment(TABLE1_SPEC)
     spec = next(j.spec for j in compile_experiment(exp, suites).jobs
-                if j.kind == "train_baseline" and j.spec.stage.algorithm.kind == "amp")
-    stage, alg = spec.stage, spec.stage.algorithm
-    g = spec.gait
-    rng = np.random.default_rng(0)
-    commands = rng.uniform(np.array(g.command_lows()), np.array(g.command_highs()), size=(40, 3))
-    clips = cpg_reference_clips(commands, rng.uniform(0.0, g.period_s, 40), frames=101, frame_dt_s=spec.sim.policy_dt_s,
-                                period_s=g.period_s, step_height_m=g.step_height_m,
-                                stance_z_m=spec.robot.foot_radius_m, base_height_m=spec.robot.nominal_base_height_m)
+                if j.kind == "train_baseline" and j.spec.stage.algorithm.kind == method)
+    stage = spec.stage
     rows = []
     with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, torch_threads(1):
         motions = Path(tmp) / "motions.npz"
-        write_motions(motions, clips, spec.sim.policy_dt_s, spaces.amp_state_layout(spec.robot).names())
+        if method == "amp":
+            g = spec.gait
+            rng = np.random.default_rng(0)
+            commands = rng.uniform(np.array(g.command_lows()), np.array(g.command_highs()), size=(40, 3))
+            clips = cpg_reference_clips(commands, rng.uniform(0.0, g.period_s, 40), frames=101,
+                                        frame_dt_s=spec.sim.policy_dt_s, period_s=g.period_s,
+                                        step_height_m=g.step_height_m, stance_z_m=spec.robot.foot_radius_m,
+                                        base_height_m=spec.robot.nominal_base_height_m)
+            write_motions(motions, clips, spec.sim.policy_dt_s, spaces.amp_state_layout(spec.robot).names())
         for threads in update_threads:
+            alg = stage.algorithm.model_copy(update={"update_threads": threads})
             env = make_baseline_env(spec, num_envs=num_envs)
             try:
                 torch.manual_seed(spec.seed)
                 cfg = train_config(alg, 10_000, stage.observation.privileged_critic, seed=spec.seed)
                 cfg["logger"] = {"class_name": _PerfRecorder}
-                samples = alg.num_steps_per_env * num_envs * (iterations + 1)
-                cfg["algorithm"].update(amp_algorithm_cfg(alg, motions, env.amp_layout.size, samples, threads))
+                if method == "amp":
+                    samples = alg.num_steps_per_env * num_envs * (iterations + 1)
+                    cfg["algorithm"].update(amp_algorithm_cfg(alg, motions, env.amp_layout.size, samples))
                 with contextlib.redirect_stdout(io.StringIO()):
                     runner = HilmaOnPolicyRunner(env, cfg, log_dir=str(Path(tmp) / f"t{threads}"), device="cpu")
                     runner.learn(1 + iterations, init_at_random_ep_len=True)
@@ -629,7 +640,8 @@ def bench_amp(num_envs: int = 256, iterations: int = 3, update_threads: tuple[in
             rows.append({"update_threads": threads, "collection_s_per_it": round(collect, 3),
                          "update_s_per_it": round(learn, 3), "s_per_it": round(collect + learn, 3),
                          "budget_hours": round((collect + learn) * (stage.budget.iterations or 1) / 3600, 2)})
-    return {"rows": rows, "update_speedup": round(rows[0]["update_s_per_it"] / rows[-1]["update_s_per_it"], 3),
+    return {"method": method, "rows": rows,
+            "update_speedup": round(rows[0]["update_s_per_it"] / rows[-1]["update_s_per_it"], 3),
             "iteration_speedup": round(rows[0]["s_per_it"] / rows[-1]["s_per_it"], 3),
             "num_envs": num_envs, "iterations_timed": iterations, "budget_iterations": stage.budget.iterations,
             "machine": machine_info(), "peak_rss_mb": peak_rss_mb(), "date": _now(), "torch": torch.__version__}

@@ -10,7 +10,7 @@ checkpoints and logs, so hilma's atomic checkpoints, resume and MLflow writer wo
 are pickled .npy dicts of humanoid motion (root quaternion, joint positions; base angular velocities stored as
 zeros), loaded with allow_pickle. So this module plugs a discriminator into rsl-rl's own PPO instead:
 
-- `AMPPPO(PPO)`: each env step, the style reward of the env's transition (s_t, s_t+1) (`extras["amp"]`) is mixed
+- `AMPPPO` (rsl-rl's PPO as `hilma.learn.ppo.ThreadedUpdatePPO`): each env step, the style reward of the env's transition (s_t, s_t+1) (`extras["amp"]`) is mixed
   with the task reward, r = (1 - lerp) r_style + lerp r_task, and the transition goes into the policy replay
   buffer; after each PPO update, as many discriminator steps as PPO minibatches, each on a PPO-minibatch-sized
   batch of policy transitions and of expert transitions (AMP_for_hardware's sizes). Its state (discriminator,
@@ -28,14 +28,12 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
-from rsl_rl.algorithms import PPO
 from rsl_rl.modules.normalization import EmpiricalNormalization
 
 from hilma.gait.cpg import gait_phase, nominal_foot_targets
 from hilma.gait.go1 import NEUTRAL_FOOT_XY
 from hilma.gait.kinematics import foot_positions_base, footprint_to_base, joint_targets_from_feet
-from hilma.learn.threads import torch_threads
-from hilma.spec.runner import threads_for
+from hilma.learn.ppo import ThreadedUpdatePPO
 from hilma.storage import atomic_write_bytes
 
 MOTIONS_FILE = "motions.npz"
@@ -115,10 +113,10 @@ class TransitionReplay:
 # ---------------------------------------------------------------- rsl-rl PPO with a motion prior
 
 
-class AMPPPO(PPO):
+class AMPPPO(ThreadedUpdatePPO):
     """rsl-rl's PPO with AMP's style reward and discriminator (see the module docstring). `amp_cfg` (from
     amp_algorithm_cfg): state_dim, expert_file, hidden, disc_coef, grad_penalty, amp_reward_coef,
-    task_reward_lerp, replay_size, weight_decay (trunk, head), update_threads. The runner's Train/mean_reward stays the task
+    task_reward_lerp, replay_size, weight_decay (trunk, head). The update runs on update_threads. The runner's Train/mean_reward stays the task
     reward; the style reward is logged as Loss/amp_style_reward."""
 
     def __init__(self, actor, critic, storage, *, amp_cfg: dict, **kwargs):
@@ -163,18 +161,16 @@ class AMPPPO(PPO):
         return {"amp": amp_loss.item(), "amp_grad_pen": grad_pen.item(), "amp_d_policy": d_pol.mean().item(),
                 "amp_d_expert": d_exp.mean().item()}
 
-    def update(self) -> dict[str, float]:
+    def _update(self) -> dict[str, float]:
         batch = self.storage.num_envs * self.storage.num_transitions_per_env // self.num_mini_batches
+        losses = super()._update()
         sums: dict[str, float] = {}
         steps = self.num_learning_epochs * self.num_mini_batches
-        # The env is idle while PPO and the discriminator learn, so they may use its cores (update_threads).
-        with torch_threads(self.amp_cfg["update_threads"]):
-            losses = super().update()
-            for _ in range(steps):
-                idx = torch.randint(0, self.expert_s.shape[0], (batch,))
-                out = self.discriminator_step(self.replay.sample(batch), (self.expert_s[idx], self.expert_next[idx]))
-                for k, v in out.items():
-                    sums[k] = sums.get(k, 0.0) + v / steps
+        for _ in range(steps):
+            idx = torch.randint(0, self.expert_s.shape[0], (batch,))
+            out = self.discriminator_step(self.replay.sample(batch), (self.expert_s[idx], self.expert_next[idx]))
+            for k, v in out.items():
+                sums[k] = sums.get(k, 0.0) + v / steps
         style_sum, task_sum, count = self._style
         self._style = [0.0, 0.0, 0]
         return {**losses, **sums, "amp_style_reward": style_sum / max(count, 1),
@@ -202,14 +198,14 @@ class AMPPPO(PPO):
         return out
 
 
-def amp_algorithm_cfg(alg, expert_file: Path, state_dim: int, samples: int, num_cpus: float) -> dict:
+def amp_algorithm_cfg(alg, expert_file: Path, state_dim: int, samples: int) -> dict:
     """What rsl-rl's train config's "algorithm" entry gets for an AMPSpec `alg` (class and amp_cfg); the policy
-    replay holds at most the samples of the whole run, and the update runs on at most the job's `num_cpus`."""
+    replay holds at most the samples of the whole run."""
     return {"class_name": AMPPPO, "amp_cfg": {
         "state_dim": state_dim, "expert_file": str(expert_file), "hidden": list(alg.discriminator_hidden),
         "disc_coef": alg.disc_coef, "grad_penalty": alg.grad_penalty, "amp_reward_coef": alg.amp_reward_coef,
         "task_reward_lerp": alg.task_reward_lerp, "replay_size": min(alg.replay_size, samples),
-        "weight_decay": list(alg.disc_weight_decay), "update_threads": threads_for(alg.update_threads, num_cpus)}}
+        "weight_decay": list(alg.disc_weight_decay)}}
 
 
 # ---------------------------------------------------------------- reference motions (the motion_dataset job)

@@ -7,12 +7,32 @@ from pathlib import Path
 from typing import Any, Callable
 
 import torch
+from rsl_rl.algorithms import PPO
 from rsl_rl.runners import OnPolicyRunner
 
 from hilma.errors import HilmaUserError
+from hilma.learn.threads import torch_threads
 from hilma.storage import NO_ENV_STATE, atomic_torch_save, load_checkpoint, remove_file, set_aside
 from hilma.tracking import MlflowLogWriter
 from hilma.spec.algorithm import PPOSpec
+
+
+class ThreadedUpdatePPO(PPO):
+    """rsl-rl's PPO whose update runs on `update_threads` torch threads (PPOSpec.update_threads; None: the
+    process's count, as the rollout). A subclass adds to the update in `_update`."""
+
+    def __init__(self, actor, critic, storage, *, update_threads: int | None = None, **kwargs):
+        super().__init__(actor, critic, storage, **kwargs)
+        self.update_threads = update_threads
+
+    def update(self) -> dict[str, float]:
+        if self.update_threads is None:
+            return self._update()
+        with torch_threads(self.update_threads):
+            return self._update()
+
+    def _update(self) -> dict[str, float]:
+        return super().update()
 
 
 def train_config(alg: PPOSpec, checkpoint_every: int, privileged_critic: bool, tracking_uri: str = "",
@@ -29,7 +49,8 @@ def train_config(alg: PPOSpec, checkpoint_every: int, privileged_critic: bool, t
         "critic": {"class_name": "MLPModel", "hidden_dims": list(alg.critic_hidden), "activation": alg.activation,
                    "obs_normalization": alg.obs_normalization},
         "algorithm": {
-            "class_name": "PPO", "num_learning_epochs": alg.num_learning_epochs,
+            "class_name": ThreadedUpdatePPO, "update_threads": alg.update_threads,
+            "num_learning_epochs": alg.num_learning_epochs,
             "num_mini_batches": alg.num_mini_batches, "clip_param": alg.clip_param, "gamma": alg.gamma,
             "lam": alg.lam, "value_loss_coef": alg.value_loss_coef, "entropy_coef": alg.entropy_coef,
             "learning_rate": alg.learning_rate, "max_grad_norm": alg.max_grad_norm, "schedule": alg.schedule,

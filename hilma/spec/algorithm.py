@@ -41,6 +41,9 @@ class PPOSpec(Spec):
     value_loss_coef: PositiveFloat = 1.0
     entropy_coef: NonNegFloat = 0.005
     max_grad_norm: PositiveFloat = 1.0
+    update_threads: Annotated[int, Field(ge=1, le=MAX_THREADS)] | None = added_field(
+        None, description="Torch threads of PPO's update; None: the runner's torch_threads, as the rollout. The env "
+        "does not step during the update, so its cores are free then; results depend on the count.")
 
 
 class DroQSpec(Spec):
@@ -209,10 +212,10 @@ class AMPSpec(BaselinePPOSpec):
     disc_weight_decay: tuple[NonNegFloat, NonNegFloat] = Field(
         default=(1e-3, 1e-1), description="Adam weight decay of the discriminator's trunk and head (Tworpitz/"
         "AMP_for_hardware amp_ppo.py).")
-    update_threads: PositiveInt = Field(
-        default=2, le=MAX_THREADS, description="[choice] Torch threads of the PPO and discriminator updates (at most the job's "
-        "CPUs): the env is idle then, and the discriminator's steps are most of an AMP iteration. The rollout keeps "
-        "the runner's torch_threads.")
+    update_threads: Annotated[int, Field(ge=1, le=MAX_THREADS)] = Field(
+        default=2, description="[choice] Torch threads of the PPO and discriminator updates: the env is idle then, and "
+        "the discriminator's steps are most of an AMP iteration (1.67x faster on 2 threads; BENCHMARKS.md, \"AMP's "
+        "update on two torch threads\"). The rollout keeps the runner's torch_threads.")
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "tracking_lin_vel": term(1.5, sigma_m2_s2=0.25),

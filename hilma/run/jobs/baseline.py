@@ -75,7 +75,7 @@ def baseline_train_config(ctx: JobContext, env) -> dict[str, Any]:
         if abs(dt - env.dt) > 1e-9:
             raise HilmaUserError(f"{path}: clips are {dt:g} s per frame, the baseline steps every {env.dt:g} s")
         samples = alg.num_steps_per_env * env.num_envs * (budget.iterations or 1)
-        cfg["algorithm"].update(amp_algorithm_cfg(alg, path, env.amp_layout.size, samples, ctx.num_cpus))
+        cfg["algorithm"].update(amp_algorithm_cfg(alg, path, env.amp_layout.size, samples))
     return cfg
 
 
