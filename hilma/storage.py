@@ -129,6 +129,12 @@ def load_checkpoint(path: Path) -> Any:
         raise HilmaUserError(f"{path}: not a readable hilma checkpoint ({type(exc).__name__})") from None
 
 
+def state_dict_mismatch(exc: RuntimeError) -> str:
+    """The first line of torch's load_state_dict error that names a tensor (its first line names only the class)."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return (lines[1] if len(lines) > 1 else lines[0]).rstrip(".") if lines else type(exc).__name__
+
+
 # ---------------------------------------------------------------- state of envs and loops, for checkpoints
 # Checkpoints load with weights_only: numpy state goes in as tensors (bit for bit, dtype kept) and numpy
 # generators as their bit generator's state (a dict of ints and strings).

@@ -4,8 +4,9 @@
 # The heading-reward planner (specs/dribble_heading_reward.yaml) faces the command, but its ball rolls ~40 deg
 # clockwise of its heading: ball_velocity at sigma 0.25 charges a 40-deg miss at 0.35 m/s ~20% of its weight,
 # ball_angle ~5%, while robot_ball_yaw pays in full for the robot behind the ball and facing it.
-#   ball_velocity  [choice] weight 2.0, sigma 0.1 m^2/s^2: the same 40-deg miss costs ~70% of the term, a 20-deg one
-#                  ~45%; at 1 m/s a 20-deg miss still leaves ~30% (a gradient at every commanded speed).
+#   ball_velocity  [choice] weight 2.0, sigma 0.1 m^2/s^2: at 0.35 m/s the same 40-deg miss costs ~44% of the term
+#                  (twice the weight: ~0.9 of reward per step against ~0.2), a 20-deg one ~14%; at 1 m/s a 20-deg
+#                  miss still leaves ~30% (a gradient at every commanded speed).
 #   init_actor     the heading-reward planner's actor and critic (its job is cached: the same stage as that spec's);
 #                  the optimizer starts afresh. [choice] 300 iterations (1.8M planner steps, ~50 min here).
 extends: dribble_heading_reward.yaml

@@ -3,6 +3,7 @@ reward changed on a planner that already does the task, without training it agai
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ import torch
 from conftest import SPECS
 from hilma.compile import compile_experiment
 from hilma.errors import HilmaUserError
+from hilma.learn.controller_policy import ACTOR_FILE, CRITIC_FILE
 from hilma.learn.ppo import checkpoints, load_checkpoint
 from hilma.run.context import JobContext
 from hilma.run.jobs.dribble import run_planner_job
@@ -64,6 +66,7 @@ def _gap(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> float:
 
 
 def test_a_ppo_planner_starts_from_the_named_stages_actor_and_critic(tmp_path, capsys):
+    # pretrained:dribble was exported before policy/critic.pt existed: its last checkpoint is the start
     source = _actor(checkpoints(pretrained_dir("dribble") / "checkpoints")[0])
     ctx = _ctx(tmp_path / "init")
     assert run_planner_job(ctx)["iterations"] == 1
@@ -73,12 +76,36 @@ def test_a_ppo_planner_starts_from_the_named_stages_actor_and_critic(tmp_path, c
     fresh = _ctx(tmp_path / "fresh", init=None)  # the same stage with fresh networks
     run_planner_job(fresh)
     assert _gap(_actor(checkpoints(fresh.checkpoint_dir)[0]), source) > 0.2
-    # run again, the job finds its own checkpoint and goes on from it: the source is not loaded over it
-    trained = _actor(checkpoints(ctx.checkpoint_dir)[0])
+    # the job exports its critic beside its actor, equal to its last checkpoint's
+    last = load_checkpoint(checkpoints(ctx.checkpoint_dir)[0])
+    critic = load_checkpoint(ctx.dir / CRITIC_FILE)["critic_state_dict"]
+    assert _gap(critic, last["critic_state_dict"]) == 0.0
+    # run again, the job finds its own checkpoint: the source is not loaded over it
     capsys.readouterr()
     run_planner_job(ctx)
     assert "initialised" not in capsys.readouterr().out
-    assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), trained) == 0.0
+
+
+def test_the_exported_actor_and_critic_are_a_start_without_checkpoints(tmp_path, capsys):
+    """A source pulled from an artifact store comes without its checkpoints: policy/actor.pt and policy/critic.pt
+    are enough."""
+    first = _ctx(tmp_path / "first")
+    run_planner_job(first)
+    exported = tmp_path / "exported"
+    for name in (ACTOR_FILE, CRITIC_FILE):
+        (exported / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(first.dir / name, exported / name)
+    ctx = _ctx(tmp_path / "second")
+    ctx.inputs["dribble_planner"] = ctx.inputs["dribble_planner"].model_copy(update={"dir": str(exported)})
+    run_planner_job(ctx)
+    assert "initialised from dribble_planner's actor.pt, critic.pt" in capsys.readouterr().out
+    assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), _actor(exported / ACTOR_FILE)) < 0.05
+    (exported / CRITIC_FILE).unlink()  # neither critic.pt nor a checkpoint: one line
+    again = _ctx(tmp_path / "third")
+    again.inputs["dribble_planner"] = again.inputs["dribble_planner"].model_copy(update={"dir": str(exported)})
+    with pytest.raises(HilmaUserError) as err:
+        run_planner_job(again)
+    assert len(err.value.lines) == 1 and "holds neither policy/critic.pt nor a PPO checkpoint" in str(err.value)
 
 
 def test_networks_that_do_not_fit_are_one_line(tmp_path):
@@ -86,7 +113,8 @@ def test_networks_that_do_not_fit_are_one_line(tmp_path):
     with pytest.raises(HilmaUserError) as err:
         run_planner_job(ctx)
     assert len(err.value.lines) == 1
-    assert "stages.finetune.init_actor: dribble_planner's networks do not fit" in str(err.value)
+    assert "stages.finetune.init_actor: dribble_planner's critic does not fit this planner's (size mismatch for" \
+        in str(err.value)
 
 
 def test_init_actor_names_a_planner_of_the_same_learner(tmp_path):
@@ -95,4 +123,9 @@ def test_init_actor_names_a_planner_of_the_same_learner(tmp_path):
                     "  - name: ppo_navload\n    kind: train_planner\n    controller: controller\n"
                     "    init_actor: base_planner\n    algorithm: {kind: ppo}\n")
     with pytest.raises(HilmaUserError, match=r"init_actor: 'base_planner' is trained by droq, this planner by ppo"):
+        load_experiment(path)
+    path.write_text(f"extends: {SPECS / 'dribble.yaml'}\nname: mixed\nstages:\n"
+                    "  - name: droq_dribble\n    kind: train_planner\n    controller: controller\n"
+                    "    init_actor: dribble_planner\n    algorithm: {kind: droq}\n")
+    with pytest.raises(HilmaUserError, match=r"init_actor: 'dribble_planner' is trained by ppo, this planner by droq"):
         load_experiment(path)

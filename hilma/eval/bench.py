@@ -595,7 +595,7 @@ def bench_baseline(method: str = "amp", num_envs: int = 256, iterations: int = 3
     from hilma.compile import spaces
     from hilma.compile.compiler import compile_experiment
     from hilma.envs.baseline_navload import make_baseline_env
-    from hilma.learn.amp import amp_algorithm_cfg, cpg_reference_clips, write_motions
+    from hilma.learn.amp import amp_algorithm_cfg, trot_clips, write_motions
     from hilma.spec.catalog import load_experiment
 
     if method not in BASELINE_METHODS:
@@ -603,20 +603,17 @@ def bench_baseline(method: str = "amp", num_envs: int = 256, iterations: int = 3
     if not TABLE1_SPEC.exists():
         raise HilmaUserError(f"{TABLE1_SPEC} not found: the baseline bench times that spec's stages")
     exp, suites = load_experiment(TABLE1_SPEC)
-    spec = next(j.spec for j in compile_experiment(exp, suites).jobs
-                if j.kind == "train_baseline" and j.spec.stage.algorithm.kind == method)
+    spec = next((j.spec for j in compile_experiment(exp, suites).jobs
+                 if j.kind == "train_baseline" and j.spec.stage.algorithm.kind == method), None)
+    if spec is None:
+        raise HilmaUserError(f"{TABLE1_SPEC}: no {method} stage to time")
     stage = spec.stage
     rows = []
     with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, torch_threads(1):
         motions = Path(tmp) / "motions.npz"
         if method == "amp":
-            g = spec.gait
-            rng = np.random.default_rng(0)
-            commands = rng.uniform(np.array(g.command_lows()), np.array(g.command_highs()), size=(40, 3))
-            clips = cpg_reference_clips(commands, rng.uniform(0.0, g.period_s, 40), frames=101,
-                                        frame_dt_s=spec.sim.policy_dt_s, period_s=g.period_s,
-                                        step_height_m=g.step_height_m, stance_z_m=spec.robot.foot_radius_m,
-                                        base_height_m=spec.robot.nominal_base_height_m)
+            clips = trot_clips(spec.gait, spec.robot, spec.sim.policy_dt_s, clips=40, clip_s=2.0,
+                               zero_command_prob=0.0, seed=0)
             write_motions(motions, clips, spec.sim.policy_dt_s, spaces.amp_state_layout(spec.robot).names())
         for threads in update_threads:
             alg = stage.algorithm.model_copy(update={"update_threads": threads})

@@ -10,10 +10,11 @@ checkpoints and logs, so hilma's atomic checkpoints, resume and MLflow writer wo
 are pickled .npy dicts of humanoid motion (root quaternion, joint positions; base angular velocities stored as
 zeros), loaded with allow_pickle. So this module plugs a discriminator into rsl-rl's own PPO instead:
 
-- `AMPPPO` (rsl-rl's PPO as `hilma.learn.ppo.ThreadedUpdatePPO`): each env step, the style reward of the env's transition (s_t, s_t+1) (`extras["amp"]`) is mixed
-  with the task reward, r = (1 - lerp) r_style + lerp r_task, and the transition goes into the policy replay
-  buffer; after each PPO update, as many discriminator steps as PPO minibatches, each on a PPO-minibatch-sized
-  batch of policy transitions and of expert transitions (AMP_for_hardware's sizes). Its state (discriminator,
+- `AMPPPO` (rsl-rl's PPO as `hilma.learn.ppo.ThreadedUpdatePPO`): each env step, the style reward of the env's
+  transition (s_t, s_t+1) (`extras["amp"]`) is mixed with the task reward, r = (1 - lerp) r_style + lerp r_task,
+  and the transition goes into the policy replay buffer; after each PPO update, as many discriminator steps as PPO
+  minibatches, each on a PPO-minibatch-sized batch of policy transitions and of expert transitions
+  (AMP_for_hardware's sizes). Its state (discriminator,
   optimizer, normaliser) is in rsl-rl's checkpoints.
 - The discriminator: an MLP (ReLU) on the normalised (s, s'); one running normaliser for expert and policy data.
   Least-squares loss 0.5 [(D(expert) - 1)^2 + (D(policy) + 1)^2] plus lambda E|grad_x D(expert)|^2, times disc_coef;
@@ -116,8 +117,8 @@ class TransitionReplay:
 class AMPPPO(ThreadedUpdatePPO):
     """rsl-rl's PPO with AMP's style reward and discriminator (see the module docstring). `amp_cfg` (from
     amp_algorithm_cfg): state_dim, expert_file, hidden, disc_coef, grad_penalty, amp_reward_coef,
-    task_reward_lerp, replay_size, weight_decay (trunk, head). The update runs on update_threads. The runner's Train/mean_reward stays the task
-    reward; the style reward is logged as Loss/amp_style_reward."""
+    task_reward_lerp, replay_size, weight_decay (trunk, head). The update runs on update_threads. The runner's
+    Train/mean_reward stays the task reward; the style reward is logged as Loss/amp_style_reward."""
 
     def __init__(self, actor, critic, storage, *, amp_cfg: dict, **kwargs):
         super().__init__(actor, critic, storage, **kwargs)
@@ -238,6 +239,21 @@ def cpg_reference_clips(commands: np.ndarray, phase0_s: np.ndarray, *, frames: i
     states = np.concatenate([q, feet, lin, ang, dq, z], axis=2)
     return {"states": states.astype(np.float32), "joint_pos": q, "foot_pos_base": feet,
             "foot_targets_footprint": feet_fp.reshape(k, frames, 4, 3), "commands": commands, "phase0_s": phase0_s}
+
+
+def trot_clips(gait, robot, frame_dt_s: float, clips: int, clip_s: float, zero_command_prob: float,
+               seed: int) -> dict[str, np.ndarray]:
+    """The motion_dataset job's clips (MotionDatasetStage's [choice]): `clips` trot clips of `clip_s` seconds,
+    commands uniform over the gait's ranges (zero with probability zero_command_prob), clock phases uniform over a
+    period, one frame every frame_dt_s; cpg_reference_clips's output."""
+    rng = np.random.default_rng(seed)
+    commands = rng.uniform(np.array(gait.command_lows()), np.array(gait.command_highs()), size=(clips, 3))
+    commands[rng.random(clips) < zero_command_prob] = 0.0
+    phase0 = rng.uniform(0.0, gait.period_s, size=clips)
+    frames = max(2, int(round(clip_s / frame_dt_s)) + 1)
+    return cpg_reference_clips(commands, phase0, frames=frames, frame_dt_s=frame_dt_s, period_s=gait.period_s,
+                               step_height_m=gait.step_height_m, stance_z_m=robot.foot_radius_m,
+                               base_height_m=robot.nominal_base_height_m)
 
 
 def write_motions(path: Path, clips: dict[str, np.ndarray], frame_dt_s: float, feature_names: list[str]) -> None:

@@ -14,6 +14,7 @@ from hilma.spec.job import JobSpec
 from hilma.storage import load_checkpoint
 
 ACTOR_FILE = "policy/actor.pt"
+CRITIC_FILE = "policy/critic.pt"  # a PPO job's final critic: where a fine-tuning stage starts (init_actor)
 
 
 def controller_stage(spec: JobSpec, ref: str = "policy") -> ControllerStage:

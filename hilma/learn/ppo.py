@@ -15,6 +15,7 @@ from hilma.learn.threads import torch_threads
 from hilma.storage import NO_ENV_STATE, atomic_torch_save, load_checkpoint, remove_file, set_aside
 from hilma.tracking import MlflowLogWriter
 from hilma.spec.algorithm import PPOSpec
+from hilma.spec.runner import threads_for
 
 
 class ThreadedUpdatePPO(PPO):
@@ -36,8 +37,12 @@ class ThreadedUpdatePPO(PPO):
 
 
 def train_config(alg: PPOSpec, checkpoint_every: int, privileged_critic: bool, tracking_uri: str = "",
-                 run_id: str = "", seed: int = 0) -> dict[str, Any]:
-    """The nested dict rsl-rl's OnPolicyRunner reads (rsl-rl 5.x layout)."""
+                 run_id: str = "", seed: int = 0, num_cpus: float | None = None) -> dict[str, Any]:
+    """The nested dict rsl-rl's OnPolicyRunner reads (rsl-rl 5.x layout). `num_cpus`: the job's CPUs, which cap the
+    update's threads as they cap the runner's torch_threads (None: no cap)."""
+    update_threads = alg.update_threads
+    if update_threads is not None and num_cpus is not None:
+        update_threads = threads_for(update_threads, num_cpus)
     dist = {"class_name": "GaussianDistribution", "init_std": alg.init_noise_std, "std_type": "log"}
     return {
         "seed": seed,
@@ -49,7 +54,7 @@ def train_config(alg: PPOSpec, checkpoint_every: int, privileged_critic: bool, t
         "critic": {"class_name": "MLPModel", "hidden_dims": list(alg.critic_hidden), "activation": alg.activation,
                    "obs_normalization": alg.obs_normalization},
         "algorithm": {
-            "class_name": ThreadedUpdatePPO, "update_threads": alg.update_threads,
+            "class_name": ThreadedUpdatePPO, "update_threads": update_threads,
             "num_learning_epochs": alg.num_learning_epochs,
             "num_mini_batches": alg.num_mini_batches, "clip_param": alg.clip_param, "gamma": alg.gamma,
             "lam": alg.lam, "value_loss_coef": alg.value_loss_coef, "entropy_coef": alg.entropy_coef,

@@ -8,7 +8,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, model_validator
 
 from hilma.errors import choices
-from hilma.spec.algorithm import (AMPSpec, BaselineAlgorithm, ControllerAlgorithm, DroQSpec, PlannerAlgorithm,
+from hilma.spec.algorithm import (AMPSpec, BaselineAlgorithm, ControllerAlgorithm, PlannerAlgorithm,
                                   PPOSpec, RLPDSpec)
 from hilma.spec.base import FieldPathError, NonNegFloat, NonNegInt, PositiveFloat, Spec, added_field, tagged_union
 from hilma.spec.budget import Budget
@@ -101,8 +101,6 @@ class PlannerStage(StageBase):
             raise ValueError("an rlpd planner needs prior_data: the name of a collect stage")
         if not isinstance(self.algorithm, RLPDSpec) and self.prior_data is not None:
             raise ValueError("prior_data is only used by the rlpd algorithm")
-        if self.init_actor is not None and not isinstance(self.algorithm, (DroQSpec, PPOSpec)):
-            raise ValueError("init_actor is built for droq, rlpd and ppo planners")
         return self
 
     @model_validator(mode="before")

@@ -8,16 +8,15 @@ import hashlib
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from hilma.compile import spaces
 from hilma.envs.baseline_navload import make_baseline_env
 from hilma.errors import HilmaUserError
-from hilma.learn.amp import MOTIONS_FILE, amp_algorithm_cfg, cpg_reference_clips, load_motions, write_motions
-from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint, train_config
+from hilma.learn.amp import MOTIONS_FILE, amp_algorithm_cfg, load_motions, trot_clips, write_motions
+from hilma.learn.ppo import HilmaOnPolicyRunner, load_latest_checkpoint
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import train_and_export
+from hilma.run.jobs.ppo_loop import job_train_config, train_and_export
 from hilma.tracking import TRAIN_SUCCESS_CURVE
 
 SUCCESS_TAG = "Episode_NavLoad/success"  # the share of a PPO iteration's ended episodes with the load in the disc
@@ -33,16 +32,9 @@ def sha256_file(path: Path) -> str:
 def run_motion_dataset_job(ctx: JobContext) -> dict[str, Any]:
     """Trot clips from the nominal CPG + IK (MotionDatasetStage's [choice]), one frame per policy step."""
     stage, spec = ctx.stage, ctx.spec
-    rng = np.random.default_rng(ctx.seed + 4242)
-    g = spec.gait
-    commands = rng.uniform(np.array(g.command_lows()), np.array(g.command_highs()), size=(stage.clips, 3))
-    commands[rng.random(stage.clips) < stage.zero_command_prob] = 0.0
-    phase0 = rng.uniform(0.0, g.period_s, size=stage.clips)
     dt = spec.sim.policy_dt_s
-    frames = max(2, int(round(stage.clip_s / dt)) + 1)
-    clips = cpg_reference_clips(commands, phase0, frames=frames, frame_dt_s=dt, period_s=g.period_s,
-                                step_height_m=g.step_height_m, stance_z_m=spec.robot.foot_radius_m,
-                                base_height_m=spec.robot.nominal_base_height_m)
+    clips = trot_clips(spec.gait, spec.robot, dt, stage.clips, stage.clip_s, stage.zero_command_prob, ctx.seed + 4242)
+    frames = clips["states"].shape[1]
     path = ctx.dir / MOTIONS_FILE
     write_motions(path, clips, dt, spaces.amp_state_layout(spec.robot).names())
     digest = sha256_file(path)
@@ -60,9 +52,7 @@ def run_motion_dataset_job(ctx: JobContext) -> dict[str, Any]:
 def baseline_train_config(ctx: JobContext, env) -> dict[str, Any]:
     stage = ctx.stage
     alg, budget = stage.algorithm, stage.budget
-    cfg = train_config(alg, budget.checkpoint_every, stage.observation.privileged_critic,
-                       tracking_uri=ctx.run.tracking_uri if ctx.run else "",
-                       run_id=ctx.run.run_id if ctx.run else "", seed=ctx.seed)
+    cfg = job_train_config(ctx)
     cfg["logger"].update(curves={SUCCESS_TAG: TRAIN_SUCCESS_CURVE}, samples_per_it=alg.num_steps_per_env * env.num_envs)
     if alg.kind == "amp":
         motions = ctx.inputs[stage.motion_dataset]

@@ -12,9 +12,8 @@ from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.eval.controller import evaluate_controller, write_report
 from hilma.eval.policy_ref import policy_identity
 from hilma.learn.controller_policy import ACTOR_FILE, ControllerPolicy, load_actor
-from hilma.learn.ppo import train_config
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import runner_and_checkpoint, train_and_export
+from hilma.run.jobs.ppo_loop import job_train_config, runner_and_checkpoint, train_and_export
 from hilma.spec.suite import TrackingSuite
 
 
@@ -45,9 +44,7 @@ def run_controller_job(ctx: JobContext) -> dict[str, Any]:
     budget, alg = stage.budget, stage.algorithm
     torch.manual_seed(ctx.seed)
     env = make_env(ctx)
-    cfg = train_config(alg, budget.checkpoint_every, stage.observation.privileged_critic,
-                       tracking_uri=ctx.run.tracking_uri if ctx.run else "",
-                       run_id=ctx.run.run_id if ctx.run else "", seed=ctx.seed)
+    cfg = job_train_config(ctx)
     runner, found, rsl_log = runner_and_checkpoint(ctx, env, cfg)
     total = budget.iterations or 1
     samples_per_it = alg.num_steps_per_env * env.num_envs

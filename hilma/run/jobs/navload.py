@@ -30,7 +30,8 @@ from hilma.spec.suite import NavLoadSuite
 from hilma.store import read_job_spec
 from hilma.tracking import SAMPLES_KEY, TRAIN_SUCCESS_CURVE
 from hilma.storage import (NO_ENV_STATE, array_state, atomic_torch_save, atomic_write_bytes, atomic_write_json,
-                           load_checkpoint, load_latest_checkpoint, rng_state, set_rng_state, state_array)
+                           load_checkpoint, load_latest_checkpoint, rng_state, set_rng_state, state_array,
+                           state_dict_mismatch)
 
 PRIOR_FILE = "prior_data.pt"
 COLLECT_CHECKPOINT_EVERY = 1000  # transitions between a collection's checkpoints
@@ -226,7 +227,7 @@ def _init_actor(ctx: JobContext, agent: DroQ, stage_name: str, obs_dim: int, act
         agent.actor.load_state_dict(state["actor_state_dict"])
     except RuntimeError as exc:  # another actor_hidden / activations
         raise HilmaUserError(f"stages.{ctx.stage.name}.init_actor: {stage_name}'s actor has another architecture "
-                             f"than this planner's algorithm.actor_hidden ({exc.args[0].splitlines()[0]})") from None
+                             f"than this planner's algorithm.actor_hidden ({state_dict_mismatch(exc)})") from None
     ctx.log(f"actor initialised from {stage_name}'s ({path})")
 
 

@@ -9,12 +9,12 @@ import contextlib
 import sys
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import torch
 
 from hilma.errors import HilmaUserError
-from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, latest_checkpoint, load_latest_checkpoint
+from hilma.learn.ppo import HilmaOnPolicyRunner, StopTraining, latest_checkpoint, load_latest_checkpoint, train_config
 from hilma.run.context import JobContext
 from hilma.spec.hashing import lineage_hash
 from hilma.store import CHECKPOINT_DIR, pretrained_dirs, read_job_spec
@@ -68,6 +68,15 @@ def continue_from_lineage(ctx: JobContext, target_iterations: int) -> str | None
     atomic_write_json(ctx.dir / PROGRESS_FILE, {**progress, "continued_from": d.name, "continued_at": it})
     ctx.log(f"continuing job {d.name} (same spec but its budget) from iteration {it}")
     return d.name
+
+
+def job_train_config(ctx: JobContext) -> dict[str, Any]:
+    """train_config for the job's stage (its PPO algorithm, checkpoint cadence, critic), its MLflow run, seed and
+    CPUs."""
+    stage = ctx.stage
+    return train_config(stage.algorithm, stage.budget.checkpoint_every, stage.observation.privileged_critic,
+                        tracking_uri=ctx.run.tracking_uri if ctx.run else "", run_id=ctx.run.run_id if ctx.run else "",
+                        seed=ctx.seed, num_cpus=ctx.num_cpus)
 
 
 def runner_and_checkpoint(ctx: JobContext, env, cfg: dict) -> tuple[HilmaOnPolicyRunner, tuple[Path, dict] | None,
@@ -152,10 +161,11 @@ def learn_to_budget(ctx: JobContext, runner: HilmaOnPolicyRunner, total: int, sa
 def train_and_export(ctx: JobContext, runner: HilmaOnPolicyRunner, found: tuple[Path, dict] | None, total: int,
                      samples_per_it: int, max_wall_s: float | None, stats_line: Callable[[dict, int], str],
                      rsl_log: Path, contract: dict) -> dict:
-    """Resume (or start), train to the budget, export the actor (TorchScript, ONNX, `contract`) and its weights.
+    """Resume (or start), train to the budget, export the actor (TorchScript, ONNX, `contract`) and its weights, and
+    the critic's weights (a later stage's init_actor starts from both).
     Returns what the job's result reports: iterations, samples, wall time, what stopped it, the exported files,
     the last logged metrics, and the progress record."""
-    from hilma.learn.controller_policy import ACTOR_FILE
+    from hilma.learn.controller_policy import ACTOR_FILE, CRITIC_FILE
     from hilma.learn.export import export_actor
 
     progress_path = ctx.dir / PROGRESS_FILE
@@ -166,6 +176,7 @@ def train_and_export(ctx: JobContext, runner: HilmaOnPolicyRunner, found: tuple[
     actor = runner.alg.get_policy()
     exported = export_actor(actor, ctx.dir / "policy", contract)
     torch.save({"actor_state_dict": actor.state_dict()}, ctx.dir / ACTOR_FILE)
+    torch.save({"critic_state_dict": runner.alg.save()["critic_state_dict"]}, ctx.dir / CRITIC_FILE)
     last = dict(runner.logger.writer.last) if runner.logger.writer is not None else {}
     return {"iterations": it, "samples": it * samples_per_it, "train_wall_s": round(progress["wall_s"], 1),
             "stopped_by": stopped_by, "policy": {k: f"policy/{v}" for k, v in exported.items()},

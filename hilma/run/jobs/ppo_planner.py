@@ -12,12 +12,13 @@ from hilma.errors import HilmaUserError
 from hilma.eval.policy_ref import controller_of, identity_of_job_dir, policy_identity
 from hilma.eval.stats import results_csv
 from hilma.eval.video.clip import VideoRequest
-from hilma.learn.ppo import load_latest_checkpoint, train_config
+from hilma.learn.controller_policy import ACTOR_FILE, CRITIC_FILE
+from hilma.learn.ppo import latest_checkpoint
 from hilma.run.context import JobContext
-from hilma.run.jobs.ppo_loop import runner_and_checkpoint, train_and_export
+from hilma.run.jobs.ppo_loop import job_train_config, runner_and_checkpoint, train_and_export
 from hilma.spec.experiment import TRAIN_DOMAIN
-from hilma.store import read_job_spec
-from hilma.storage import atomic_write_bytes, atomic_write_json
+from hilma.store import CHECKPOINT_DIR, read_job_spec
+from hilma.storage import atomic_write_bytes, atomic_write_json, load_checkpoint, state_dict_mismatch
 
 
 def check_trainable(stage, task: str) -> None:
@@ -47,15 +48,13 @@ def train_ppo_planner(ctx: JobContext, env, controller, contract: dict[str, Any]
                       model_note: str = "") -> dict[str, Any]:
     """rsl-rl PPO on `env` to the stage's iteration budget (resumed from a checkpoint or continued from the
     lineage's), the policy exported with `contract`; the result's common fields. `adapt_config`: the task's change
-    to train_config's dict (StepOStone's depth actor); `episode_prefix`: its rsl-rl episode metrics (kept);
+    to job_train_config's dict (StepOStone's depth actor); `episode_prefix`: its rsl-rl episode metrics (kept);
     `model_note`: what the summary says of the model, if anything."""
     stage = ctx.stage
     budget, alg = stage.budget, stage.algorithm
     if budget.iterations is None:
         raise HilmaUserError(f"stage {stage.name}: a PPO planner's budget is budget.iterations (PPO iterations)")
-    cfg = adapt_config(train_config(alg, budget.checkpoint_every, stage.observation.privileged_critic,
-                                    tracking_uri=ctx.run.tracking_uri if ctx.run else "",
-                                    run_id=ctx.run.run_id if ctx.run else "", seed=ctx.seed))
+    cfg = adapt_config(job_train_config(ctx))
     runner, found, rsl_log = runner_and_checkpoint(ctx, env, cfg)
     if found is None and stage.init_actor is not None:  # a checkpoint of this job's own holds what it trained since
         init_from_planner(ctx, runner, stage.init_actor)
@@ -77,20 +76,29 @@ def train_ppo_planner(ctx: JobContext, env, controller, contract: dict[str, Any]
 
 
 def init_from_planner(ctx: JobContext, runner, stage_name: str) -> None:
-    """Start the runner's actor and critic from PPO planner stage `stage_name`'s last checkpoint (PlannerStage.
-    init_actor); the optimizer, the iteration count and the env start afresh."""
+    """Start the runner's actor and critic from PPO planner stage `stage_name`'s final ones (PlannerStage.
+    init_actor): its exported policy/actor.pt and policy/critic.pt, or for a job exported before critic.pt existed,
+    its last checkpoint. The optimizer, the iteration count and the env start afresh."""
     source = ctx.inputs[stage_name]
-    found = load_latest_checkpoint(source.path / "checkpoints", ctx.log)
     where = f"stages.{ctx.stage.name}.init_actor"
-    if found is None or "critic_state_dict" not in found[1]:
-        raise HilmaUserError(f"{where}: {stage_name}'s job ({source.path}) holds no PPO checkpoint to start from")
-    path, state = found
-    try:
-        runner.alg.load(state, {"actor": True, "critic": True}, strict=True)
-    except RuntimeError as exc:  # another observation layout, action size or network
-        raise HilmaUserError(f"{where}: {stage_name}'s networks do not fit this planner's observations, actions and "
-                             f"networks ({exc.args[0].splitlines()[0].rstrip(':.')})") from None
-    ctx.log(f"actor and critic initialised from {stage_name}'s {path.name} ({source.path})")
+    if (source.path / ACTOR_FILE).exists() and (source.path / CRITIC_FILE).exists():
+        files = [source.path / ACTOR_FILE, source.path / CRITIC_FILE]
+        state = {**load_checkpoint(files[0]), **load_checkpoint(files[1])}
+    else:
+        last = latest_checkpoint(source.path / CHECKPOINT_DIR)
+        if last is None:
+            raise HilmaUserError(f"{where}: {stage_name}'s job ({source.path}) holds neither {CRITIC_FILE} nor a PPO "
+                                 f"checkpoint to start from")
+        files, state = [last], load_checkpoint(last)
+    for part in ("actor", "critic"):
+        if f"{part}_state_dict" not in state:
+            raise HilmaUserError(f"{where}: {files[-1]} holds no {part}_state_dict (not a PPO planner's)")
+        try:
+            runner.alg.load({f"{part}_state_dict": state[f"{part}_state_dict"]}, {part: True}, strict=True)
+        except RuntimeError as exc:  # another observation layout, action size or network
+            raise HilmaUserError(f"{where}: {stage_name}'s {part} does not fit this planner's "
+                                 f"({state_dict_mismatch(exc)})") from None
+    ctx.log(f"actor and critic initialised from {stage_name}'s {', '.join(f.name for f in files)} ({source.path})")
 
 
 def evaluate_on_suites(ctx: JobContext, suite_type: type, task: str, training_suite: str, evaluate: Callable,
