@@ -273,7 +273,20 @@ def test_reward_terms_on_hand_built_states():
     # the velocity vector's error: 0 along the command, |(0.5, 0) - (0, 0.5)|^2 = 0.5 at 90 deg, 1.0 against
     np.testing.assert_allclose(dt.ball_velocity(s, sigma_m2_s2=0.25), np.exp([0.0, -2.0, -4.0]))
     np.testing.assert_allclose(dt.ball_velocity(slow, sigma_m2_s2=0.25), np.exp([-1.0, -0.8, -1.0]))
-    assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards) | {"ball_velocity", "robot_ball_yaw"}
+    assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards) | {"ball_velocity", "robot_ball_yaw", "ball_angle_gauss"}
+
+
+def test_ball_angle_gauss_charges_a_direction_miss_at_any_commanded_speed():
+    """Along the command, 20 deg and 40 deg off at 0.35 m/s, 20 deg off at 1 m/s (the same as at 0.35), the ball
+    still under a moving command, and a command too slow to give a direction."""
+    deg = np.deg2rad([0.0, 20.0, 40.0, 20.0, 0.0, 90.0])
+    speed = np.array([0.35, 0.35, 0.35, 1.0, 0.35, 0.1])
+    vel = speed[:, None] * np.stack([np.cos(deg), np.sin(deg)], axis=1)
+    vel[4] = 0.0
+    s = _state(ball_vel_xy=vel, command_speed=speed, command_angle=np.zeros(6), robot_ball_dist=np.zeros(6))
+    sigma = np.deg2rad(20.0)
+    np.testing.assert_allclose(dt.ball_angle_gauss(s, sigma_rad=sigma, min_speed_m_s=0.15),
+                               [1.0, np.exp(-1.0), np.exp(-4.0), np.exp(-1.0), 0.0, 1.0], atol=1e-12)
 
 
 def test_robot_ball_yaw_pays_a_robot_behind_the_ball_facing_it():

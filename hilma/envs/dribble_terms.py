@@ -53,6 +53,16 @@ def ball_angle(s: DribbleState) -> np.ndarray:
     return 1.0 - np.square(direction_error(s.ball_vel_xy, s.command_angle) / np.pi)
 
 
+def ball_angle_gauss(s: DribbleState, sigma_rad: float, min_speed_m_s: float) -> np.ndarray:
+    """[choice] exp(-(wrap(theta_cmd - angle(v_ball)) / sigma)^2) while the command moves the ball (s_cmd >=
+    min_speed_m_s): a direction term whose cost does not shrink with the commanded speed (ball_velocity's does) and
+    is steep near 0 (ball_angle's is flat there). 0 while the ball stands still under such a command
+    (|v_x| + |v_y| < min_speed_m_s, the evaluation's filter); 1 under a slower command (no direction to track)."""
+    err = direction_error(s.ball_vel_xy, s.command_angle)
+    tracked = np.where(moving(s.ball_vel_xy, min_speed_m_s), np.exp(-np.square(err / sigma_rad)), 0.0)
+    return np.where(s.command_speed >= min_speed_m_s, tracked, 1.0)
+
+
 def close_ball(s: DribbleState, sigma_per_m: float) -> np.ndarray:
     """r_close = exp(-sigma_ball * d_ball): stay near the ball (paper Sec. V-A4)."""
     return np.exp(-sigma_per_m * s.robot_ball_dist)
@@ -69,4 +79,5 @@ def robot_ball_yaw(s: DribbleState, sigma: float) -> np.ndarray:
     return np.exp(-sigma * ((1.0 - behind) + (1.0 - facing)))
 
 
-REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_velocity, ball_angle, close_ball, robot_ball_yaw)}
+REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_velocity, ball_angle, ball_angle_gauss, close_ball,
+                                        robot_ball_yaw)}
