@@ -8,7 +8,7 @@
 #                  (twice the weight: ~0.9 of reward per step against ~0.2), a 20-deg one ~14%; at 1 m/s a 20-deg
 #                  miss still leaves ~30% (a gradient at every commanded speed).
 #   init_actor     the heading-reward planner's actor and critic (its job is cached: the same stage as that spec's);
-#                  the optimizer starts afresh. [choice] 300 iterations (1.8M planner steps, ~50 min here).
+#                  the optimizer starts afresh. [choice] 300 iterations (1.8M planner steps).
 extends: dribble_heading_reward.yaml
 name: dribble_direction_tune
 description: The heading-reward Dribble planner fine-tuned with a sharper ball-direction reward, on the tuning suites

@@ -42,10 +42,13 @@ stages:
     algorithm: {kind: amp}
     motion_dataset: motion_dataset
     budget: {num_envs: 256, iterations: 5100, checkpoint_every: 50}
+  # [choice] update_threads 2 for Motion Tracking and AMP (AMP's default): the env is idle during the update, which
+  # two threads then speed up (BENCHMARKS.md, "Baseline updates on two torch threads"). Reward Shaping keeps the
+  # runner's one thread: its training was under way when this was measured.
   - name: motion_tracking
     kind: train_baseline
     task: *base_task
-    algorithm: {kind: motion_tracking, command_source: toward_load}
+    algorithm: {kind: motion_tracking, command_source: toward_load, update_threads: 2}
     budget: {num_envs: 256, iterations: 10000, checkpoint_every: 50}
   - name: table1
     kind: evaluate

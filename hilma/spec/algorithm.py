@@ -214,8 +214,8 @@ class AMPSpec(BaselinePPOSpec):
         "AMP_for_hardware amp_ppo.py).")
     update_threads: Annotated[int, Field(ge=1, le=MAX_THREADS)] = Field(
         default=2, description="[choice] Torch threads of the PPO and discriminator updates: the env is idle then, and "
-        "the discriminator's steps are most of an AMP iteration (1.67x faster on 2 threads; BENCHMARKS.md, \"AMP's "
-        "update on two torch threads\"). The rollout keeps the runner's torch_threads.")
+        "the discriminator's steps are most of an AMP iteration (BENCHMARKS.md, \"Baseline updates on two torch "
+        "threads\"). The rollout keeps the runner's torch_threads.")
     rewards: dict[str, RewardTerm] = Field(
         default_factory=lambda: {
             "tracking_lin_vel": term(1.5, sigma_m2_s2=0.25),
