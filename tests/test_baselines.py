@@ -244,7 +244,7 @@ def test_amp_ppo_trains_and_resumes_its_discriminator(tmp_path):
     runner loading the checkpoint gets the discriminator and its optimizer back."""
     from hilma.learn.amp import amp_algorithm_cfg
     from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
-    from hilma.learn.threads import torch_threads
+    from hilma.learn.threads import using_torch_threads
 
     torch.manual_seed(0)
     alg = AMPSpec(num_steps_per_env=4, num_mini_batches=2, discriminator_hidden=(32, 16))
@@ -265,7 +265,7 @@ def test_amp_ppo_trains_and_resumes_its_discriminator(tmp_path):
         seen_threads = []
         step = r.alg.discriminator_step
         r.alg.discriminator_step = lambda *a: (seen_threads.append(torch.get_num_threads()), step(*a))[1]
-        with torch_threads(1):  # the rollout's count, so that the update's 2 must come from update_threads
+        with using_torch_threads(1):  # the rollout's count, so that the update's 2 must come from update_threads
             r.learn(1)
             threads_after = torch.get_num_threads()
         # the update ran on update_threads (AMPSpec's 2), and the rollout's count is restored after it

@@ -21,7 +21,7 @@ from mujoco import rollout as mj_rollout
 from hilma.envs.controller import ControllerEnv, ControllerEnvConfig
 from hilma.errors import HilmaUserError
 from hilma.learn.ppo import HilmaOnPolicyRunner, train_config
-from hilma.learn.threads import torch_threads
+from hilma.learn.threads import using_torch_threads
 from hilma.tracking import MlflowLogWriter
 from hilma.sim.batch import CTRL, BatchedSim
 from hilma.spec.catalog import PROJECT_ROOT
@@ -579,9 +579,8 @@ def bench_depth_update(num_envs: int = 128, steps: int = 24, num_mini_batches: i
                same_latents=bool(same), machine=machine_info(), date=_now())
     return out
 
+
 TABLE1_SPEC = PROJECT_ROOT / "specs" / "table1.yaml"
-
-
 BASELINE_METHODS = ("reward_shaping", "amp", "motion_tracking")
 
 
@@ -609,7 +608,7 @@ def bench_baseline(method: str = "amp", num_envs: int = 256, iterations: int = 3
         raise HilmaUserError(f"{TABLE1_SPEC}: no {method} stage to time")
     stage = spec.stage
     rows = []
-    with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, torch_threads(1):
+    with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, using_torch_threads(1):
         motions = Path(tmp) / "motions.npz"
         if method == "amp":
             clips = trot_clips(spec.gait, spec.robot, spec.sim.policy_dt_s, clips=40, clip_s=2.0,

@@ -14,8 +14,7 @@ zeros), loaded with allow_pickle. So this module plugs a discriminator into rsl-
   transition (s_t, s_t+1) (`extras["amp"]`) is mixed with the task reward, r = (1 - lerp) r_style + lerp r_task,
   and the transition goes into the policy replay buffer; after each PPO update, as many discriminator steps as PPO
   minibatches, each on a PPO-minibatch-sized batch of policy transitions and of expert transitions
-  (AMP_for_hardware's sizes). Its state (discriminator,
-  optimizer, normaliser) is in rsl-rl's checkpoints.
+  (AMP_for_hardware's sizes). Its state (discriminator, optimizer, normaliser) is in rsl-rl's checkpoints.
 - The discriminator: an MLP (ReLU) on the normalised (s, s'); one running normaliser for expert and policy data.
   Least-squares loss 0.5 [(D(expert) - 1)^2 + (D(policy) + 1)^2] plus lambda E|grad_x D(expert)|^2, times disc_coef;
   Adam with weight decay on the trunk and the head, at PPO's (adaptive) learning rate.

@@ -11,7 +11,7 @@ from rsl_rl.algorithms import PPO
 from rsl_rl.runners import OnPolicyRunner
 
 from hilma.errors import HilmaUserError
-from hilma.learn.threads import torch_threads
+from hilma.learn.threads import using_torch_threads
 from hilma.storage import NO_ENV_STATE, atomic_torch_save, load_checkpoint, remove_file, set_aside
 from hilma.tracking import MlflowLogWriter
 from hilma.spec.algorithm import PPOSpec
@@ -27,9 +27,7 @@ class ThreadedUpdatePPO(PPO):
         self.update_threads = update_threads
 
     def update(self) -> dict[str, float]:
-        if self.update_threads is None:
-            return self._update()
-        with torch_threads(self.update_threads):
+        with using_torch_threads(self.update_threads):
             return self._update()
 
     def _update(self) -> dict[str, float]:

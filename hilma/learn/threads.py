@@ -9,10 +9,11 @@ import torch
 
 
 @contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """Run the block on `n` torch threads, then restore the count it had."""
+def using_torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block on `n` torch threads, then restore the count it had; None: on the count it has."""
     old = torch.get_num_threads()
-    torch.set_num_threads(max(1, int(n)))
+    if n is not None:
+        torch.set_num_threads(int(n))
     try:
         yield
     finally:
