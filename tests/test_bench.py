@@ -106,3 +106,21 @@ def test_bench_depth_update_finds_the_same_latents_both_ways():
     assert out["same_latents"] is True and out["padded_frames"] > out["valid_frames"] == 2 * 12
     _positive_finite(out, ("every_padded_frame_nchw_s", "valid_frames_channels_last_s", "speedup"))
     _machine(out)
+
+
+def test_bench_calls_leave_torch_threads_as_they_found_them():
+    """In-process benches set torch's thread count for their own work only (`using_torch_threads`): a caller's
+    count survives them."""
+    import torch
+
+    from hilma.eval.bench import bench_depth_update
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        out = bench_depth_update(num_envs=8, steps=6, episode_steps=3, repeats=1, threads=1)
+        assert out["torch_threads"] == 1 and torch.get_num_threads() == 2
+        bench_learner(num_envs=4, iterations=1, threads=1, torch_threads=1)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)

@@ -29,15 +29,16 @@ stages:
 {init}    task: {{kind: dribble, episode_length_s: 1.5, rewards: {{ball_velocity: {{weight: 2.0, params: {{sigma_m2_s2: 0.1}}}}}}}}
     observation: {{history_steps: 0, privileged_critic: {privileged}}}
     algorithm: {{kind: ppo, gamma: 0.95, entropy_coef: 0.001, num_steps_per_env: 6, num_mini_batches: 2}}
-    budget: {{num_envs: 2, iterations: 1, checkpoint_every: 1}}
+    budget: {{num_envs: 2, iterations: {iterations}, checkpoint_every: 1}}
 """
 
 
-def _experiment(tmp_path: Path, init: str | None = "dribble_planner", privileged: bool = True):
+def _experiment(tmp_path: Path, init: str | None = "dribble_planner", privileged: bool = True,
+                iterations: int = 1):
     tmp_path.mkdir(parents=True, exist_ok=True)
     path = tmp_path / "finetune.yaml"
     path.write_text(FINETUNE.format(base=SPECS / "dribble.yaml", init=f"    init_actor: {init}\n" if init else "",
-                                    privileged=str(privileged).lower()))
+                                    privileged=str(privileged).lower(), iterations=iterations))
     return load_experiment(path)
 
 
@@ -84,6 +85,25 @@ def test_a_ppo_planner_starts_from_the_named_stages_actor_and_critic(tmp_path, c
     capsys.readouterr()
     run_planner_job(ctx)
     assert "initialised" not in capsys.readouterr().out
+
+
+def test_a_fine_tune_given_a_longer_budget_continues_itself_not_the_source(tmp_path, capsys):
+    """A fine-tune stage's budget raised after it finished is another job of the same lineage: it continues the
+    shorter job's last checkpoint (what the fine-tune learnt), and the source's actor is not loaded over it."""
+    short = _ctx(tmp_path)
+    run_planner_job(short)
+    trained = _actor(checkpoints(short.checkpoint_dir)[0])
+    capsys.readouterr()
+    longer = _ctx(tmp_path, iterations=2)
+    assert longer.job.hash != short.job.hash
+    assert run_planner_job(longer)["iterations"] == 2
+    out = capsys.readouterr().out
+    assert f"continuing job {short.job.hash} (same spec but its budget) from iteration 1" in out
+    # rsl-rl names a checkpoint by its last iteration, 0-based: model_0.pt holds one iteration
+    assert "initialised" not in out and "resuming from model_0.pt at iteration 1" in out
+    assert out.count("it 2/2 ") == 1  # one progress line per iteration, though the end saves it twice
+    # the longer job's copy of iteration 1 is the shorter job's, weight for weight
+    assert _gap(_actor(longer.checkpoint_dir / "model_0.pt"), trained) == 0.0
 
 
 def test_the_exported_actor_and_critic_are_a_start_without_checkpoints(tmp_path, capsys):

@@ -191,62 +191,60 @@ def bench_env(num_envs: int | None = None, threads: int = 2, seconds: float = 5.
     raw = None
     # Policy inference on one torch thread, as training jobs run it (runners: torch_threads 1): idle OpenMP
     # workers spin for a while after each op and would steal the cores the physics threads need.
-    torch_threads = torch.get_num_threads()
-    torch.set_num_threads(1)
     try:
-        std = stage.algorithm.init_noise_std if action_std is None else action_std
-        next_action = _action_source(env, actions, std, spec.seed)
-        nsub = env.cfg.sim.substeps
-        obs = env.get_observations()
-        for _ in range(max(1, round(WARMUP_S / env.dt))):
-            obs = env.step(next_action(obs))[0]
-        raw = _RawReplay(env)
+        with using_torch_threads(1):
+            std = stage.algorithm.init_noise_std if action_std is None else action_std
+            next_action = _action_source(env, actions, std, spec.seed)
+            nsub = env.cfg.sim.substeps
+            obs = env.get_observations()
+            for _ in range(max(1, round(WARMUP_S / env.dt))):
+                obs = env.step(next_action(obs))[0]
+            raw = _RawReplay(env)
 
-        def env_step() -> tuple[float, np.ndarray, np.ndarray]:
-            nonlocal obs
-            a = next_action(obs)
-            start = env.sim.state.copy()
-            t0 = time.perf_counter()
-            obs = env.step(a)[0]
-            spent = time.perf_counter() - t0
-            return spent, start, env.sim.step_controls.copy()
+            def env_step() -> tuple[float, np.ndarray, np.ndarray]:
+                nonlocal obs
+                a = next_action(obs)
+                start = env.sim.state.copy()
+                t0 = time.perf_counter()
+                obs = env.step(a)[0]
+                spent = time.perf_counter() - t0
+                return spent, start, env.sim.step_controls.copy()
 
-        def raw_step(start: np.ndarray, controls: np.ndarray) -> float:
-            t0 = time.perf_counter()
-            raw.replay(start, controls)
-            return time.perf_counter() - t0
+            def raw_step(start: np.ndarray, controls: np.ndarray) -> float:
+                t0 = time.perf_counter()
+                raw.replay(start, controls)
+                return time.perf_counter() - t0
 
-        _, start, controls = env_step()
-        for _ in range(3):  # warm the rollout's threads and caches
-            raw_step(start, controls)
-        env_times, raw_times = [], []
-        while sum(env_times) < seconds or not env_times:
-            if len(env_times) % 2 == 0:
-                spent, start, controls = env_step()
-                env_times.append(spent)
-                raw_times.append(raw_step(start, controls))
-            else:
-                raw_times.append(raw_step(start, controls))  # the previous round's env step
-                spent, start, controls = env_step()
-                env_times.append(spent)
-        per_call = num_envs * nsub
-        env_phys = per_call / statistics.median(env_times)
-        return {
-            "raw_physics_steps_per_s": round(per_call / statistics.median(raw_times), 1),
-            "env_physics_steps_per_s": round(env_phys, 1),
-            "policy_steps_per_s": round(env_phys / nsub, 1),
-            "env_over_raw": round(statistics.median(r / e for r, e in zip(raw_times, env_times)), 4),
-            "pairs": len(env_times),
-            "num_envs": num_envs,
-            "actions": actions,
-            "threads": env.sim.threads,
-            "substeps": nsub,
-            "machine": machine_info(), "peak_rss_mb": peak_rss_mb(),
-            "date": _now(),
-            "mujoco": mujoco.__version__,
-        }
+            _, start, controls = env_step()
+            for _ in range(3):  # warm the rollout's threads and caches
+                raw_step(start, controls)
+            env_times, raw_times = [], []
+            while sum(env_times) < seconds or not env_times:
+                if len(env_times) % 2 == 0:
+                    spent, start, controls = env_step()
+                    env_times.append(spent)
+                    raw_times.append(raw_step(start, controls))
+                else:
+                    raw_times.append(raw_step(start, controls))  # the previous round's env step
+                    spent, start, controls = env_step()
+                    env_times.append(spent)
+            per_call = num_envs * nsub
+            env_phys = per_call / statistics.median(env_times)
+            return {
+                "raw_physics_steps_per_s": round(per_call / statistics.median(raw_times), 1),
+                "env_physics_steps_per_s": round(env_phys, 1),
+                "policy_steps_per_s": round(env_phys / nsub, 1),
+                "env_over_raw": round(statistics.median(r / e for r, e in zip(raw_times, env_times)), 4),
+                "pairs": len(env_times),
+                "num_envs": num_envs,
+                "actions": actions,
+                "threads": env.sim.threads,
+                "substeps": nsub,
+                "machine": machine_info(), "peak_rss_mb": peak_rss_mb(),
+                "date": _now(),
+                "mujoco": mujoco.__version__,
+            }
     finally:
-        torch.set_num_threads(torch_threads)
         if raw is not None:
             raw.close()
         env.sim.close()
@@ -285,40 +283,37 @@ def bench_learner(num_envs: int = 128, iterations: int = 5, threads: int | None 
     iterations = max(1, int(iterations))
     env, spec = make_controller_env(num_envs, threads)
     stage = spec.stage
-    saved_torch_threads = torch.get_num_threads()
-    if torch_threads is not None:
-        torch.set_num_threads(int(torch_threads))
     try:
-        torch.manual_seed(spec.seed)
-        alg = stage.algorithm
-        cfg = train_config(alg, iterations + 2, stage.observation.privileged_critic, tracking_uri="", run_id="",
-                           seed=spec.seed)
-        cfg["logger"] = {"class_name": _PerfRecorder}
-        with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, \
-                contextlib.redirect_stdout(io.StringIO()):
-            runner = HilmaOnPolicyRunner(env, cfg, log_dir=tmp, device="cpu")
-            runner.learn(1 + iterations, init_at_random_ep_len=True)
-        perf = runner.logger.writer.perf
-        steps = sorted(perf)[1:]
-        collect = sum(perf[s]["Perf/collection_time"] for s in steps)
-        learn = sum(perf[s]["Perf/learning_time"] for s in steps)
-        samples = len(steps) * alg.num_steps_per_env * num_envs
-        return {
-            "collection_samples_per_s": round(samples / collect, 1),
-            "update_samples_per_s": round(samples / learn, 1),
-            "total_samples_per_s": round(samples / (collect + learn), 1),
-            "collection_fraction": round(collect / (collect + learn), 4),
-            "num_envs": num_envs,
-            "num_steps_per_env": alg.num_steps_per_env,
-            "iterations": len(steps),
-            "threads": env.sim.threads,
-            "torch_threads": torch.get_num_threads(),
-            "machine": machine_info(), "peak_rss_mb": peak_rss_mb(),
-            "date": _now(),
-            "torch": torch.__version__,
-        }
+        with using_torch_threads(torch_threads):
+            torch.manual_seed(spec.seed)
+            alg = stage.algorithm
+            cfg = train_config(alg, iterations + 2, stage.observation.privileged_critic, tracking_uri="", run_id="",
+                               seed=spec.seed)
+            cfg["logger"] = {"class_name": _PerfRecorder}
+            with tempfile.TemporaryDirectory(prefix="hilma-bench-") as tmp, \
+                    contextlib.redirect_stdout(io.StringIO()):
+                runner = HilmaOnPolicyRunner(env, cfg, log_dir=tmp, device="cpu")
+                runner.learn(1 + iterations, init_at_random_ep_len=True)
+            perf = runner.logger.writer.perf
+            steps = sorted(perf)[1:]
+            collect = sum(perf[s]["Perf/collection_time"] for s in steps)
+            learn = sum(perf[s]["Perf/learning_time"] for s in steps)
+            samples = len(steps) * alg.num_steps_per_env * num_envs
+            return {
+                "collection_samples_per_s": round(samples / collect, 1),
+                "update_samples_per_s": round(samples / learn, 1),
+                "total_samples_per_s": round(samples / (collect + learn), 1),
+                "collection_fraction": round(collect / (collect + learn), 4),
+                "num_envs": num_envs,
+                "num_steps_per_env": alg.num_steps_per_env,
+                "iterations": len(steps),
+                "threads": env.sim.threads,
+                "torch_threads": torch.get_num_threads(),
+                "machine": machine_info(), "peak_rss_mb": peak_rss_mb(),
+                "date": _now(),
+                "torch": torch.__version__,
+            }
     finally:
-        torch.set_num_threads(saved_torch_threads)
         env.sim.close()
 
 
@@ -378,10 +373,8 @@ def bench_dribble_planner(seconds: float = 10.0, num_envs: int = 16, torch_threa
       iteration, warm-up, dropped), and its collection share."""
     from hilma.spec.algorithm import PPOSpec
 
-    old = torch.get_num_threads()
-    torch.set_num_threads(torch_threads)
     part = seconds / 3
-    try:
+    with using_torch_threads(torch_threads):
         rates = {}
         for name, make in (("dribble", bench_dribble_env), ("navload", bench_navload_env)):
             env = make(num_envs)
@@ -406,8 +399,6 @@ def bench_dribble_planner(seconds: float = 10.0, num_envs: int = 16, torch_threa
         collect = sum(perf[s]["Perf/collection_time"] for s in timed)
         learn = sum(perf[s]["Perf/learning_time"] for s in timed)
         samples = len(timed) * alg.num_steps_per_env * num_envs
-    finally:
-        torch.set_num_threads(old)
     return {"dribble_env_steps_per_s": rates["dribble"], "navload_env_steps_per_s": rates["navload"],
             "dribble_over_navload": rates["dribble"] / rates["navload"],
             "ppo_samples_per_s": samples / (collect + learn), "ppo_collection_fraction": collect / (collect + learn),
@@ -430,10 +421,8 @@ def bench_navload_planner(seconds: float = 10.0, num_envs: int = 16, torch_threa
     from hilma.learn.replay import ReplayBuffer
     from hilma.spec.algorithm import DroQSpec
 
-    old = torch.get_num_threads()
-    torch.set_num_threads(torch_threads)
     part = seconds / 4
-    try:
+    with using_torch_threads(torch_threads):
         spec = DroQSpec()
         env = bench_navload_env(num_envs)
         obs_dim, act_dim = env.obs_dim, env.act_dim
@@ -459,8 +448,6 @@ def bench_navload_planner(seconds: float = 10.0, num_envs: int = 16, torch_threa
                 child.step_wait()
 
             pipe_rounds, pipe_elapsed = _timed_calls(pipelined_round, part)
-    finally:
-        torch.set_num_threads(old)
     updates_per_s = calls / elapsed
     serial = serial_rounds * num_envs / serial_elapsed
     pipelined = pipe_rounds * num_envs / pipe_elapsed
@@ -542,42 +529,41 @@ def bench_depth_update(num_envs: int = 128, steps: int = 24, num_mini_batches: i
 
     from hilma.learn.depth_gru import DepthGRUModel
 
-    if threads is not None:
-        torch.set_num_threads(threads)
-    gen = torch.Generator().manual_seed(0)
-    envs = num_envs // num_mini_batches
-    obs = TensorDict({"policy": torch.randn(steps, envs, 40, generator=gen),
-                      "depth": torch.rand(steps, envs, 1, 29, 43, generator=gen)}, batch_size=[steps, envs])
-    dones = (torch.rand(steps, envs, 1, generator=gen) < 1.0 / episode_steps).float()
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(0)
-        model = DepthGRUModel(obs[0], {"actor": ["policy", "depth"]}, "actor", 12)
-    padded, masks = split_and_pad_trajectories(obs, dones)
-    h0 = torch.zeros(1, masks.shape[1], model.gru_hidden_dim)
-    reference_encoder = copy.deepcopy(model.encoder).to(memory_format=torch.contiguous_format)
+    with using_torch_threads(threads):
+        gen = torch.Generator().manual_seed(0)
+        envs = num_envs // num_mini_batches
+        obs = TensorDict({"policy": torch.randn(steps, envs, 40, generator=gen),
+                          "depth": torch.rand(steps, envs, 1, 29, 43, generator=gen)}, batch_size=[steps, envs])
+        dones = (torch.rand(steps, envs, 1, generator=gen) < 1.0 / episode_steps).float()
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(0)
+            model = DepthGRUModel(obs[0], {"actor": ["policy", "depth"]}, "actor", 12)
+        padded, masks = split_and_pad_trajectories(obs, dones)
+        h0 = torch.zeros(1, masks.shape[1], model.gru_hidden_dim)
+        reference_encoder = copy.deepcopy(model.encoder).to(memory_format=torch.contiguous_format)
 
-    def every_padded_frame():
-        image = padded["depth"]
-        features = reference_encoder(image.reshape(-1, *image.shape[2:])).reshape(*image.shape[:2], -1)
-        memory = model.rnn(features, masks, h0)
-        return torch.cat([unpad_trajectories(MLPModel.get_latent(model, padded), masks), memory], dim=-1)
+        def every_padded_frame():
+            image = padded["depth"]
+            features = reference_encoder(image.reshape(-1, *image.shape[2:])).reshape(*image.shape[:2], -1)
+            memory = model.rnn(features, masks, h0)
+            return torch.cat([unpad_trajectories(MLPModel.get_latent(model, padded), masks), memory], dim=-1)
 
-    def as_the_model_does():
-        return model.get_latent(padded, masks, h0)
+        def as_the_model_does():
+            return model.get_latent(padded, masks, h0)
 
-    out: dict[str, Any] = {"minibatch": f"{envs} envs x {steps} steps", "trajectories": int(masks.shape[1]),
-                           "valid_frames": int(masks.sum()), "padded_frames": int(masks.numel()),
-                           "torch_threads": torch.get_num_threads()}
-    same = torch.allclose(every_padded_frame(), as_the_model_does(), atol=1e-5, rtol=1e-5)
-    for name, fn in (("every_padded_frame_nchw", every_padded_frame), ("valid_frames_channels_last", as_the_model_does)):
-        fn().sum().backward()  # warm-up
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            fn().sum().backward()
-        out[f"{name}_s"] = round((time.perf_counter() - t0) / repeats, 4)
-    out.update(speedup=round(out["every_padded_frame_nchw_s"] / out["valid_frames_channels_last_s"], 2),
-               same_latents=bool(same), machine=machine_info(), date=_now())
-    return out
+        out: dict[str, Any] = {"minibatch": f"{envs} envs x {steps} steps", "trajectories": int(masks.shape[1]),
+                               "valid_frames": int(masks.sum()), "padded_frames": int(masks.numel()),
+                               "torch_threads": torch.get_num_threads()}
+        same = torch.allclose(every_padded_frame(), as_the_model_does(), atol=1e-5, rtol=1e-5)
+        for name, fn in (("every_padded_frame_nchw", every_padded_frame), ("valid_frames_channels_last", as_the_model_does)):
+            fn().sum().backward()  # warm-up
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                fn().sum().backward()
+            out[f"{name}_s"] = round((time.perf_counter() - t0) / repeats, 4)
+        out.update(speedup=round(out["every_padded_frame_nchw_s"] / out["valid_frames_channels_last_s"], 2),
+                   same_latents=bool(same), machine=machine_info(), date=_now())
+        return out
 
 
 TABLE1_SPEC = PROJECT_ROOT / "specs" / "table1.yaml"

@@ -124,12 +124,14 @@ def learn_to_budget(ctx: JobContext, runner: HilmaOnPolicyRunner, total: int, sa
         atomic_write_json(progress_path, progress)
         last = runner.logger.writer.last if runner.logger.writer is not None else {}
         rate = max(done - clock["it"], 0) * samples_per_it / max(now - clock["t"], 1e-9)
-        clock.update(t=now, it=done)
+        repeated = clock.get("logged") == done  # the last save_interval's checkpoint is saved again at the end
+        clock.update(t=now, it=done, logged=done)
         line = (f"it {done}/{total}  {stats_line(last, done)}  "
                 f"{rate:,.0f} samples/s  ETA {(total - done) * samples_per_it / max(rate, 1e-9) / 60:.1f} min")
-        ctx.log(line)  # into rsl_rl.log, beside rsl-rl's iteration it follows
-        with contextlib.redirect_stdout(job_out):
-            ctx.log(line)  # and where `hilma run` shows it
+        if not repeated:
+            ctx.log(line)  # into rsl_rl.log, beside rsl-rl's iteration it follows
+            with contextlib.redirect_stdout(job_out):
+                ctx.log(line)  # and where `hilma run` shows it
         if max_wall_s and progress["wall_s"] >= max_wall_s and done < total:
             raise StopTraining
 
