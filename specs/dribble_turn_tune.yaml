@@ -1,15 +1,15 @@
 # Faster, truer turns for the Dribble planner of specs/dribble_angle_tune.yaml, fine-tuned from it again, chosen on
 # suites that are never reported (dribble-tracking-tune, dribble-uturn-tune).
 #   hilma run specs/dribble_turn_tune.yaml
-# That planner tracks the tracking suite's commands, but on the U-turn its ball rolls ~30 deg right of the robot's
-# heading at 0.35 m/s and the robot turns its heading only ~10 deg left to meet it, so the direction leaves the
-# 20-deg band again and again and no turn settles within 3 s.
+# That planner tracks the tracking suite's commands, but on the U-turn its ball rolls right of the robot's heading
+# and the robot turns its heading too little to meet it, so the direction leaves the 20-deg band again and again and
+# no turn settles within 3 s. Not pursued (BENCHMARKS.md, "The Dribble planner walks right of where it faces").
 #   command_resample_s  [choice] 4 s (DribbleBot's 7): a new command, and so a turn, almost twice as often, so that
 #                       the seconds after a change are a larger share of what PPO learns from.
-#   robot_ball_yaw      [choice] weight 0.5 (from 1.0): facing 30 deg off the command to aim the ball costs the term
-#                       ~24%, and going round the ball in a turn costs half as much as before.
-#   ball_angle_gauss    [choice] weight 2.0, sigma 15 deg (0.262 rad): a 15-deg miss keeps 37% of the term (at 20
-#                       deg: 57%), so the gradient is steep where the band's edge is.
+#   robot_ball_yaw      [choice] weight 0.5 (from 1.0): facing off the command to aim the ball, and going round the
+#                       ball in a turn, cost half as much as before.
+#   ball_angle_gauss    [choice] weight 2.0, sigma 15 deg (0.262 rad): a 15-deg miss keeps exp(-1) of the term, so
+#                       the gradient is steep where the band's edge (20 deg) is.
 #   init_actor          the dribble_angle planner's actor and critic; [choice] 300 iterations, as that stage's.
 extends: dribble_angle_tune.yaml
 name: dribble_turn_tune

@@ -16,7 +16,8 @@ from hilma.compile import compile_experiment, spaces
 from hilma.envs import dribble_terms as dt
 from hilma.envs.dribble import DribbleDomain, DribbleEpisode, make_dribble_env
 from hilma.envs.frames import quat_to_rpy, rotate_yaw
-from hilma.eval.dribble import summarize_tracking, summarize_uturn, tracking_measures, uturn_measures
+from hilma.eval.dribble import (pooled_walk_offset, summarize_tracking, summarize_uturn, tracking_measures,
+                                uturn_measures, walk_offset)
 from hilma.eval.policy_ref import load_controller
 from hilma.registry import planner_task_for_suite, task_entry
 from hilma.sim.batch import BatchedSim
@@ -167,6 +168,32 @@ def test_env_pays_robot_ball_yaw_from_the_step_it_ends(planner_spec, controller)
     env.close()
 
 
+def test_env_pays_robot_walk_angle_on_the_robots_displacement_over_the_step(planner_spec, controller):
+    """The env's robot_walk_angle part is the term on the robot's displacement over the planner step divided by the
+    step's time, times its weight."""
+    from hilma.spec.reward import term
+
+    task = planner_spec.stage.task
+    task = task.model_copy(update={"rewards": {**task.rewards, "robot_walk_angle": term(0.6, sigma_rad=0.5,
+                                                                                         min_speed_m_s=0.05)}})
+    env = make_dribble_env(planner_spec, controller, DribbleDomain.training(planner_spec.sim, task), task,
+                           planner_spec.stage.observation, 2, training=False)
+    a = np.zeros((2, 17))
+    a[:, 14] = 0.5
+    before = env.robot_xy()
+    for _ in range(3):
+        before = env.robot_xy()
+        _, _, _, info = env.advance(a)
+    vel = (info["robot_xy"] - before) / info["step_s"][:, None]
+    state = dt.DribbleState(ball_vel_xy=info["ball_vel"], command_speed=info["command"][:, 0],
+                            command_angle=info["command"][:, 1], robot_ball_dist=info["robot_ball_dist"],
+                            robot_vel_xy=vel)
+    want = 0.6 * dt.robot_walk_angle(state, sigma_rad=0.5, min_speed_m_s=0.05)
+    np.testing.assert_allclose(info["reward_terms"]["robot_walk_angle"], want, rtol=1e-9)
+    assert np.abs(vel).sum(1).min() > 0.05  # walking: the direction counted
+    env.close()
+
+
 def test_env_applies_the_drag_of_each_episode(planner_spec, controller):
     ep = [DribbleEpisode(0.0, (0.5, 0.0), 0.2, 0.3), DribbleEpisode(1.0, (0.5, 0.1), 0.25, 0.7)]
     env = _env(planner_spec, controller, training=False, episodes=ep)
@@ -273,7 +300,8 @@ def test_reward_terms_on_hand_built_states():
     # the velocity vector's error: 0 along the command, |(0.5, 0) - (0, 0.5)|^2 = 0.5 at 90 deg, 1.0 against
     np.testing.assert_allclose(dt.ball_velocity(s, sigma_m2_s2=0.25), np.exp([0.0, -2.0, -4.0]))
     np.testing.assert_allclose(dt.ball_velocity(slow, sigma_m2_s2=0.25), np.exp([-1.0, -0.8, -1.0]))
-    assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards) | {"ball_velocity", "robot_ball_yaw", "ball_angle_gauss"}
+    assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards) | {"ball_velocity", "robot_ball_yaw", "ball_angle_gauss",
+                                                                 "robot_walk_angle"}
 
 
 def test_ball_angle_gauss_charges_a_direction_miss_at_any_commanded_speed():
@@ -287,6 +315,20 @@ def test_ball_angle_gauss_charges_a_direction_miss_at_any_commanded_speed():
     sigma = np.deg2rad(20.0)
     np.testing.assert_allclose(dt.ball_angle_gauss(s, sigma_rad=sigma, min_speed_m_s=0.15),
                                [1.0, np.exp(-1.0), np.exp(-4.0), np.exp(-1.0), 0.0, 1.0], atol=1e-12)
+
+
+def test_robot_walk_angle_charges_the_robots_own_direction_not_the_balls():
+    """The robot walking along the command, 20 deg and 40 deg off it, standing still under a moving command, and
+    under a command too slow to give a direction; the ball's velocity (here against the command) does not count."""
+    deg = np.deg2rad([0.0, 20.0, -40.0, 0.0, 90.0])
+    speed = np.array([0.35, 0.35, 0.35, 0.35, 0.1])
+    vel = speed[:, None] * np.stack([np.cos(deg), np.sin(deg)], axis=1)
+    vel[3] = 0.0
+    s = _state(ball_vel_xy=np.tile([-0.5, 0.0], (5, 1)), command_speed=speed, command_angle=np.zeros(5),
+               robot_ball_dist=np.zeros(5), robot_vel_xy=vel)
+    sigma = np.deg2rad(20.0)
+    np.testing.assert_allclose(dt.robot_walk_angle(s, sigma_rad=sigma, min_speed_m_s=0.15),
+                               [1.0, np.exp(-1.0), np.exp(-4.0), 0.0, 1.0], atol=1e-12)
 
 
 def test_robot_ball_yaw_pays_a_robot_behind_the_ball_facing_it():
@@ -401,6 +443,23 @@ def test_tracking_measures_and_summary():
     assert out["robot_heading_error_deg"] is None  # rows without the robot's heading
     with_heading = summarize_tracking(suite, [{**rows[0], **turned}, {**rows[1], "heading_err_deg_sum": 0.0}])
     assert with_heading["robot_heading_error_deg"] == pytest.approx(45.0)  # pooled over the direction samples
+
+
+def test_walk_offset_is_the_robots_direction_from_its_heading_signed_and_pooled():
+    """Facing +x and walking 30 deg to its right, then straight; samples standing still or under a standing command
+    do not count; pooled over the episodes' samples (None without one)."""
+    from hilma.spec.catalog import load_suite
+
+    suite = load_suite("dribble-tracking")
+    right = 0.4 * np.array([np.cos(np.radians(-30.0)), np.sin(np.radians(-30.0))])
+    robot_vel = np.array([right, right, [0.4, 0.0], [0.0, 0.0], right])
+    command = np.array([[0.5, 1.0], [0.5, 2.0], [0.5, 0.0], [0.5, 0.0], [0.0, 0.0]])  # the last: no command
+    m = walk_offset(suite, robot_vel, command, yaw=np.zeros(5))
+    assert m["walk_samples"] == 3 and m["walk_offset_deg_sum"] == pytest.approx(-60.0)
+    turned = walk_offset(suite, robot_vel[:1], command[:1], yaw=np.full(1, np.radians(-30.0)))
+    assert turned["walk_offset_deg_sum"] == pytest.approx(0.0, abs=1e-9)  # it faces where it walks
+    assert pooled_walk_offset([m, turned]) == pytest.approx(-15.0)
+    assert pooled_walk_offset([{"walk_samples": 0, "walk_offset_deg_sum": 0.0}]) is None
 
 
 # ---------------------------------------------------------------- registry and spec

@@ -359,9 +359,10 @@ class DribbleEnv(PPOPlannerEnv):
         self.ball_vel = (ball - self.step_start_ball) / duration[:, None]
         dist = np.linalg.norm(ball - robot, axis=1)
         yaw = quat_to_rpy(self.ctrl.sim.qpos[:, 3:7])[:, 2]
+        robot_vel = (robot - self.robot_hist[:, 0]) / duration[:, None]  # robot_hist[:, 0]: where this step began
         state = terms.DribbleState(ball_vel_xy=self.ball_vel, command_speed=command[:, 0],
                                    command_angle=command[:, 1], robot_ball_dist=dist, robot_to_ball_xy=ball - robot,
-                                   robot_yaw=yaw)
+                                   robot_yaw=yaw, robot_vel_xy=robot_vel)
         reward = np.zeros(self.num_envs)
         parts = {}
         for k, (name, term) in enumerate(self.task.rewards.items()):

@@ -18,6 +18,7 @@ class DribbleState:
     robot_ball_dist: np.ndarray  # (N,) base to ball centre, planar, m
     robot_to_ball_xy: np.ndarray | None = field(default=None, kw_only=True)  # (N,2) base to ball centre, world, m
     robot_yaw: np.ndarray | None = field(default=None, kw_only=True)  # (N,) the base's heading, world frame, rad
+    robot_vel_xy: np.ndarray | None = field(default=None, kw_only=True)  # (N,2) the base's mean velocity over the step
 
 
 def ball_direction(vel_xy: np.ndarray) -> np.ndarray:
@@ -58,8 +59,21 @@ def ball_angle_gauss(s: DribbleState, sigma_rad: float, min_speed_m_s: float) ->
     min_speed_m_s): a direction term whose cost does not shrink with the commanded speed (ball_velocity's does) and
     is steep near 0 (ball_angle's is flat there). 0 while the ball stands still under such a command
     (|v_x| + |v_y| < min_speed_m_s, the evaluation's filter); 1 under a slower command (no direction to track)."""
-    err = direction_error(s.ball_vel_xy, s.command_angle)
-    tracked = np.where(moving(s.ball_vel_xy, min_speed_m_s), np.exp(-np.square(err / sigma_rad)), 0.0)
+    return _direction_gauss(s.ball_vel_xy, s, sigma_rad, min_speed_m_s)
+
+
+def robot_walk_angle(s: DribbleState, sigma_rad: float, min_speed_m_s: float) -> np.ndarray:
+    """[choice] ball_angle_gauss's form on the robot's own velocity over the planner step: walk where the ball is to
+    go. The ball follows the robot, and the robot's direction answers the planner's CPG command at once, where the
+    ball's answers it only through contacts (planners that faced the command crabbed to one side and sent the ball
+    there; BENCHMARKS.md, "The Dribble planner walks right of where it faces"). 0 for a robot standing still under a
+    moving command; 1 under a slower command."""
+    return _direction_gauss(s.robot_vel_xy, s, sigma_rad, min_speed_m_s)
+
+
+def _direction_gauss(vel_xy: np.ndarray, s: DribbleState, sigma_rad: float, min_speed_m_s: float) -> np.ndarray:
+    err = direction_error(vel_xy, s.command_angle)
+    tracked = np.where(moving(vel_xy, min_speed_m_s), np.exp(-np.square(err / sigma_rad)), 0.0)
     return np.where(s.command_speed >= min_speed_m_s, tracked, 1.0)
 
 
@@ -79,5 +93,5 @@ def robot_ball_yaw(s: DribbleState, sigma: float) -> np.ndarray:
     return np.exp(-sigma * ((1.0 - behind) + (1.0 - facing)))
 
 
-REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_velocity, ball_angle, ball_angle_gauss, close_ball,
-                                        robot_ball_yaw)}
+REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_velocity, ball_angle, ball_angle_gauss, robot_walk_angle,
+                                        close_ball, robot_ball_yaw)}

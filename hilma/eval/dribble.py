@@ -85,12 +85,15 @@ def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray]
     rows: list[dict | None] = [None] * n
     bar = Progress(env.max_episode_length, f"[eval] {policy_name} on {suite.name}", "planner steps")
     while active.any():
+        robot_before = env.robot_xy()
         _, terminated, truncated, info = env.advance(act(obs))
         obs = env.observe()
+        robot_vel = (info["robot_xy"] - robot_before) / info["step_s"][:, None]
         for i in np.nonzero(active)[0]:
             if not info["fell"][i]:  # the step a robot fell on is not measured (the env reset it within it)
                 samples[i].append({"t_s": float(info["elapsed_s"][i]), "step_s": float(info["step_s"][i]),
-                                   "vel": info["ball_vel"][i].tolist(), "command": info["command"][i].tolist(),
+                                   "vel": info["ball_vel"][i].tolist(), "robot_vel": robot_vel[i].tolist(),
+                                   "command": info["command"][i].tolist(),
                                    "command_age_s": float(info["command_age_s"][i]),
                                    "yaw": float(info["robot_yaw"][i]), "dist_m": float(info["robot_ball_dist"][i])})
             if terminated[i] or truncated[i]:
@@ -150,6 +153,8 @@ def _episode_row(suite: DribbleSuiteBase, ep: DribbleEpisode, samples: list[dict
     t_mid = np.array([s["t_s"] - s["step_s"] / 2 for s in samples])
     vel = np.array([s["vel"] for s in samples]).reshape(-1, 2)
     yaw = np.array([s["yaw"] for s in samples])
+    row.update(walk_offset(suite, np.array([s["robot_vel"] for s in samples]).reshape(-1, 2),
+                           np.array([s["command"] for s in samples]).reshape(-1, 2), yaw))
     if isinstance(suite, DribbleUTurnSuite):
         row.update(uturn_measures(suite, t_mid, vel, robot, ball, max_dist, fell, yaw=yaw))
     else:
@@ -167,6 +172,23 @@ def heading_error_deg(yaw: np.ndarray, angle: np.ndarray) -> np.ndarray:
     one that pushes the ball with its side (a way of dribbling the ball's own measures do not see). The heading is
     the one at a planner step's end, the ball's velocity that step's mean: near a turn it lags by half a step."""
     return np.degrees(np.abs(wrap_angle(yaw - angle)))
+
+
+def walk_offset(suite: DribbleSuiteBase, robot_vel: np.ndarray, command: np.ndarray, yaw: np.ndarray) -> dict[str, Any]:
+    """The signed angle of the robot's velocity (its displacement over each planner step) from its heading, in
+    degrees (negative: it walks to the right of where it faces), summed over the samples where the robot and the
+    commanded ball both move (|v_x| + |v_y| >= moving_l1_m_s): a robot that crabs sideways sends the ball that way
+    whatever its heading."""
+    cmd_vel = command[:, :1] * np.stack([np.cos(command[:, 1]), np.sin(command[:, 1])], axis=1)
+    walking = moving(robot_vel, suite.moving_l1_m_s) & moving(cmd_vel, suite.moving_l1_m_s)
+    offset = np.degrees(wrap_angle(np.arctan2(robot_vel[walking, 1], robot_vel[walking, 0]) - yaw[walking]))
+    return {"walk_offset_deg_sum": float(offset.sum()), "walk_samples": int(offset.size)}
+
+
+def pooled_walk_offset(rows: list[dict[str, Any]]) -> float | None:
+    """The mean signed walk offset over every episode's samples (None without a walking sample)."""
+    n = sum(r.get("walk_samples", 0) for r in rows)
+    return sum(r["walk_offset_deg_sum"] for r in rows if "walk_samples" in r) / n if n else None
 
 
 def tracking_measures(suite: DribbleTrackingSuite, command: np.ndarray, command_age_s: np.ndarray, vel: np.ndarray,
@@ -252,6 +274,7 @@ def summarize_tracking(suite: DribbleTrackingSuite, rows: list[dict[str, Any]]) 
         "direction_error_deg": sum(r["direction_err_deg_sum"] for r in rows) / dir_n if dir_n else None,
         "robot_heading_error_deg": (sum(r["heading_err_deg_sum"] for r in rows) / dir_n
                                     if dir_n and all("heading_err_deg_sum" in r for r in rows) else None),
+        "robot_walk_offset_deg": pooled_walk_offset(rows),
         "robot_ball_dist_mean_m": float(np.mean(dists)) if dists else None,
         "robot_ball_dist_max_m": max((r["max_ball_dist_m"] for r in rows), default=None),
         **rate_fields("ball_lost_rate", [r["ball_lost"] for r in rows]),
@@ -283,6 +306,7 @@ def summarize_uturn(suite: DribbleUTurnSuite, rows: list[dict[str, Any]]) -> dic
     heading_n = sum(r.get("heading_samples", 0) for r in rows)  # pooled over the samples, as the tracking summary
     out["robot_heading_error_deg"] = (sum(r["heading_err_deg_sum"] for r in rows if "heading_samples" in r) / heading_n
                                       if heading_n else None)
+    out["robot_walk_offset_deg"] = pooled_walk_offset(rows)
     for j in range(len(suite.segments)):
         errs = [r["segment_direction_err_deg"][j] for r in rows if r["segment_direction_err_deg"][j] is not None]
         out[f"segment{j}_direction_error_deg"] = float(np.mean(errs)) if errs else None
@@ -309,11 +333,12 @@ def report_table(results: list[dict[str, Any]]) -> str:
     tracking = [r for r in results if r["protocol"] == "dribble_tracking"]
     if tracking:
         lines = ["| method | suite | domain | ball velocity RMSE (m/s) | direction error (deg) | robot heading error "
-                 "(deg) | robot-ball distance mean / max (m) | ball lost | falls |", "|" + "---|" * 9]
+                 "(deg) | walk offset (deg) | robot-ball distance mean / max (m) | ball lost | falls |",
+                 "|" + "---|" * 10]
         for r in tracking:
             lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | {_num(r['ball_vel_rmse_m_s'], '.3f')} | "
                          f"{_num(r['direction_error_deg'], '.1f')} | {_num(r.get('robot_heading_error_deg'), '.1f')} | "
-                         f"{_num(r['robot_ball_dist_mean_m'], '.2f')} / "
+                         f"{_num(r.get('robot_walk_offset_deg'), '+.1f')} | {_num(r['robot_ball_dist_mean_m'], '.2f')} / "
                          f"{_num(r['robot_ball_dist_max_m'], '.2f')} | {rate_cell(r, 'ball_lost_rate')} | "
                          f"{rate_cell(r, 'fall_rate')} |")
         out.append("\n".join(lines) + "\n")
@@ -322,7 +347,8 @@ def report_table(results: list[dict[str, Any]]) -> str:
         segs = sorted({k for r in uturn for k in r if k.startswith("segment") and k.endswith("_deg")})
         turns = sorted({k for r in uturn for k in r if k.startswith("turn") and k.endswith("_latency_s")})
         head = (["method", "suite", "domain", "passed", "width <= bar", "ball's width mean / max (m)", "robot + ball width max (m)"]
-                + [f"{k.split('_')[0]} direction error (deg)" for k in segs] + ["robot heading error (deg)"]
+                + [f"{k.split('_')[0]} direction error (deg)" for k in segs]
+                + ["robot heading error (deg)", "walk offset (deg)"]
                 + [f"{k.split('_')[0]} latency (s)" for k in turns]
                 + ["direction", "latency", "ball kept", "falls"])
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -330,7 +356,8 @@ def report_table(results: list[dict[str, Any]]) -> str:
             cells = [r["policy"], r["suite"], r["domain"], rate_cell(r, "uturn_pass_rate"), rate_cell(r, "width_pass_rate"),
                      f"{_num(r['width_mean_m'], '.2f')} / {_num(r['width_max_m'], '.2f')}",
                      _num(r.get("paths_width_max_m"), ".2f")]
-            cells += [_num(r.get(k), ".1f") for k in segs] + [_num(r.get("robot_heading_error_deg"), ".1f")]
+            cells += [_num(r.get(k), ".1f") for k in segs] + [_num(r.get("robot_heading_error_deg"), ".1f"),
+                                                              _num(r.get("robot_walk_offset_deg"), "+.1f")]
             cells += [_num(r.get(k), ".2f") for k in turns]
             cells += [rate_cell(r, "direction_pass_rate"), rate_cell(r, "latency_pass_rate"), rate_cell(r, "ball_kept_rate"),
                       rate_cell(r, "fall_rate")]
