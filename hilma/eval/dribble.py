@@ -438,6 +438,11 @@ def plot_result(result: dict[str, Any], path: Path, suite: DribbleSuiteBase) -> 
         yaw = cmd_dir + (np.degrees([x["yaw"] for x in s]) - cmd_dir + 180.0) % 360.0 - 180.0
         ax_dir.plot(t[go], ball_dir[go], ".", color="tab:blue", ms=3, alpha=0.6, label="ball (moving)")
         ax_dir.plot(t, yaw, color="goldenrod", lw=2, label="robot heading")
+        if all("robot_vel" in x for x in s):  # where the robot walks: apart from its heading when it crabs
+            rv = np.array([x["robot_vel"] for x in s])
+            walks = moving(rv, suite.moving_l1_m_s)
+            walk_dir = cmd_dir + (np.degrees(np.arctan2(rv[:, 1], rv[:, 0])) - cmd_dir + 180.0) % 360.0 - 180.0
+            ax_dir.plot(t[walks], walk_dir[walks], "x", color="tab:red", ms=3, alpha=0.5, label="robot walking")
         ax_dir.step(t, cmd_dir, where="mid", color="tab:purple", ls="--", lw=2, label="command")
         if uturn:
             for t0, _ in suite.segments[1:]:
@@ -445,7 +450,7 @@ def plot_result(result: dict[str, Any], path: Path, suite: DribbleSuiteBase) -> 
         ax_dir.set_xlabel("time (s)")
         ax_dir.set_ylabel("velocity direction (deg)")
         ax_dir.legend(fontsize=7, loc="best")
-        ax_dir.set_title("episode 0: ball direction vs command", fontsize=9)
+        ax_dir.set_title("episode 0: ball and robot directions vs command", fontsize=9)
         if not uturn:
             ax_s = axes[0, 2]
             ax_s.plot(t, np.linalg.norm(vel, axis=1), color="tab:blue", lw=1.2, label="ball speed")
