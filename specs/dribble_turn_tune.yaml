@@ -1,4 +1,4 @@
-# Faster, truer turns for the Dribble planner of specs/dribble_angle_tune.yaml, fine-tuned from it again, chosen on
+# Faster, truer turns for specs/dribble.yaml's dribble_angle planner, fine-tuned from it again, chosen on
 # suites that are never reported (dribble-tracking-tune, dribble-uturn-tune).
 #   hilma run specs/dribble_turn_tune.yaml
 # That planner tracks the tracking suite's commands, but on the U-turn its ball rolls right of the robot's heading
@@ -11,7 +11,7 @@
 #   ball_angle_gauss    [choice] weight 2.0, sigma 15 deg (0.262 rad): a 15-deg miss keeps exp(-1) of the term, so
 #                       the gradient is steep where the band's edge (20 deg) is.
 #   init_actor          the dribble_angle planner's actor and critic; [choice] 300 iterations, as that stage's.
-extends: dribble_angle_tune.yaml
+extends: dribble_tune.yaml
 name: dribble_turn_tune
 description: The Dribble planner fine-tuned for sharper turns and a truer ball direction, on the tuning suites
 stages:

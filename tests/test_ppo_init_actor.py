@@ -33,7 +33,7 @@ stages:
 """
 
 
-def _experiment(tmp_path: Path, init: str | None = "dribble_planner", privileged: bool = True,
+def _experiment(tmp_path: Path, init: str | None = "dribble_walk", privileged: bool = True,
                 iterations: int = 1):
     tmp_path.mkdir(parents=True, exist_ok=True)
     path = tmp_path / "finetune.yaml"
@@ -46,14 +46,14 @@ def _ctx(tmp_path: Path, **kw) -> JobContext:
     exp, suites = _experiment(tmp_path, **kw)
     graph = compile_experiment(exp, suites)
     store = ArtifactStore(tmp_path / "art")
-    source = store.result(graph.job("dribble_planner").hash)  # pretrained:dribble
+    source = store.result(graph.job("dribble_walk").hash)  # pretrained:dribble
     controller = store.result(graph.job("controller").hash)
     assert source is not None and controller is not None and source.path == pretrained_dir("dribble")
     job = graph.job("finetune")
     d = store.job_dir(job.hash)
     d.mkdir(parents=True)
     atomic_write_json(d / "spec.json", job.spec.dump())
-    return JobContext(job=job, dir=d, inputs={"controller": controller, "dribble_planner": source}, run=None,
+    return JobContext(job=job, dir=d, inputs={"controller": controller, "dribble_walk": source}, run=None,
                       num_cpus=2)
 
 
@@ -67,11 +67,10 @@ def _gap(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> float:
 
 
 def test_a_ppo_planner_starts_from_the_named_stages_actor_and_critic(tmp_path, capsys):
-    # pretrained:dribble was exported before policy/critic.pt existed: its last checkpoint is the start
-    source = _actor(checkpoints(pretrained_dir("dribble") / "checkpoints")[0])
+    source = _actor(pretrained_dir("dribble") / ACTOR_FILE)
     ctx = _ctx(tmp_path / "init")
     assert run_planner_job(ctx)["iterations"] == 1
-    assert "actor and critic initialised from dribble_planner's model_" in capsys.readouterr().out
+    assert "actor and critic initialised from dribble_walk's actor.pt, critic.pt" in capsys.readouterr().out
     # one PPO iteration (10 Adam steps at 1e-3) moves a weight by ~1e-2 at most; a fresh actor is far from the source
     assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), source) < 0.05
     fresh = _ctx(tmp_path / "fresh", init=None)  # the same stage with fresh networks
@@ -116,16 +115,32 @@ def test_the_exported_actor_and_critic_are_a_start_without_checkpoints(tmp_path,
         (exported / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(first.dir / name, exported / name)
     ctx = _ctx(tmp_path / "second")
-    ctx.inputs["dribble_planner"] = ctx.inputs["dribble_planner"].model_copy(update={"dir": str(exported)})
+    ctx.inputs["dribble_walk"] = ctx.inputs["dribble_walk"].model_copy(update={"dir": str(exported)})
     run_planner_job(ctx)
-    assert "initialised from dribble_planner's actor.pt, critic.pt" in capsys.readouterr().out
+    assert "initialised from dribble_walk's actor.pt, critic.pt" in capsys.readouterr().out
     assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), _actor(exported / ACTOR_FILE)) < 0.05
     (exported / CRITIC_FILE).unlink()  # neither critic.pt nor a checkpoint: one line
     again = _ctx(tmp_path / "third")
-    again.inputs["dribble_planner"] = again.inputs["dribble_planner"].model_copy(update={"dir": str(exported)})
+    again.inputs["dribble_walk"] = again.inputs["dribble_walk"].model_copy(update={"dir": str(exported)})
     with pytest.raises(HilmaUserError) as err:
         run_planner_job(again)
     assert len(err.value.lines) == 1 and "holds neither policy/critic.pt nor a PPO checkpoint" in str(err.value)
+
+
+def test_a_source_exported_before_critic_pt_starts_from_its_last_checkpoint(tmp_path, capsys):
+    """A PPO job exported before policy/critic.pt existed (its actor.pt and checkpoints only): its last checkpoint,
+    read where it lies, is the start."""
+    old = tmp_path / "old_source"
+    shutil.copytree(pretrained_dir("dribble"), old, ignore=shutil.ignore_patterns("critic.pt"))
+    assert not (old / CRITIC_FILE).exists()
+    last = checkpoints(old / "checkpoints")[0]
+    ctx = _ctx(tmp_path / "ckpt")
+    ctx.inputs["dribble_walk"] = ctx.inputs["dribble_walk"].model_copy(update={"dir": str(old)})
+    run_planner_job(ctx)
+    assert f"initialised from dribble_walk's {last.name} ({old})" in capsys.readouterr().out
+    assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), _actor(last)) < 0.05
+    assert sorted(p.name for p in (old / "checkpoints").iterdir()) == sorted(
+        p.name for p in (pretrained_dir("dribble") / "checkpoints").iterdir())  # nothing renamed in the source
 
 
 def test_networks_that_do_not_fit_are_one_line(tmp_path):
@@ -133,7 +148,7 @@ def test_networks_that_do_not_fit_are_one_line(tmp_path):
     with pytest.raises(HilmaUserError) as err:
         run_planner_job(ctx)
     assert len(err.value.lines) == 1
-    assert "stages.finetune.init_actor: dribble_planner's critic does not fit this planner's (size mismatch for" \
+    assert "stages.finetune.init_actor: dribble_walk's critic does not fit this planner's (size mismatch for" \
         in str(err.value)
 
 
