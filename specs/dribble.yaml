@@ -36,7 +36,8 @@ stages:
                  push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
     # [choice] gamma 0.95 per planner step (~0.25 s): a 5 s horizon, past the ~3 s a 180-degree turn of the ball
     # takes (DribbleBot's 0.99 at 50 Hz is 2 s); the rest is legged_gym's PPO as the controller's, but for
-    # [choice] entropy_coef 0.001 (legged_gym: 0.005): at 0.005 the Bezier dims' action std grew from 0.5 to ~1.
+    # [choice] entropy_coef 0.001 (legged_gym: 0.005): at 0.005 the Bezier dims' action noise grew instead of
+    # shrinking (BENCHMARKS.md, "`pretrained:dribble`'s direction offset").
     algorithm: &algorithm {kind: ppo, gamma: 0.95, entropy_coef: 0.001}
     # [choice] 256 envs x 24 planner steps x 1,000 iterations = 6.1M planner steps (BENCHMARKS.md, "Dribble planner
     # throughput"). A longer budget continues this job's last checkpoint, as a controller's does.

@@ -1,9 +1,9 @@
-# Faster, truer turns for specs/dribble.yaml's dribble_angle planner, fine-tuned from it again, chosen on
-# suites that are never reported (dribble-tracking-tune, dribble-uturn-tune).
-#   hilma run specs/dribble_turn_tune.yaml
-# That planner tracks the tracking suite's commands, but on the U-turn its ball rolls right of the robot's heading
-# and the robot turns its heading too little to meet it, so the direction leaves the 20-deg band again and again and
-# no turn settles within 3 s. Not pursued (BENCHMARKS.md, "The Dribble planner walks right of where it faces").
+# Faster, truer turns for specs/dribble.yaml's dribble_angle planner, fine-tuned from it again, chosen on suites that
+# are never reported (dribble-tracking-tune, dribble-uturn-tune). Not adopted: stopped at 150 of its 300 iterations,
+# worse on both tuning suites (BENCHMARKS.md, "The Dribble planner walks right of where it faces").
+#   hilma run specs/dribble_turn_tune.yaml   (it extends specs/dribble_tune.yaml, so it also evaluates, and if they
+#                                             are not cached trains, specs/dribble.yaml's stages)
+# That planner's ball rolled right of the robot's heading on the U-turn, and its turns were slow.
 #   command_resample_s  [choice] 4 s (DribbleBot's 7): a new command, and so a turn, almost twice as often, so that
 #                       the seconds after a change are a larger share of what PPO learns from.
 #   robot_ball_yaw      [choice] weight 0.5 (from 1.0): facing off the command to aim the ball, and going round the

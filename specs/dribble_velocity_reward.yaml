@@ -23,9 +23,7 @@ stages:
     # (speed 0-1 m/s, any direction) every 7 s, 40 s episodes; the reward 1.0 ball_speed + 1.0 ball_angle + 0.5
     # exp(-2 d_ball); observations egocentric with a 4-step history of robot and ball positions (no velocity).
     # [choice] Plus DribbleBot's ball_vel term, exp(-|v_cmd - v_ball|^2 / 0.25): without it the planner learnt a
-    # one-sided push with the ball 20-30 deg off the command (ball_angle charges a 30 deg miss 3%, this term a
-    # quarter). Chosen on the tuning suites (specs/dribble_velocity_reward.yaml; BENCHMARKS.md, "The Dribble
-    # planner's ball-velocity reward").
+    # one-sided push with the ball off the command (BENCHMARKS.md, "The Dribble planner's ball-velocity reward").
     task: {kind: dribble, rewards: {ball_velocity: {weight: 1.0, params: {sigma_m2_s2: 0.25}}}}
     # The planner acts once per swing phase, as NavLoad's (planner_interval: swing_phase; a Bezier curve is one
     # swing's). The critic also sees the privileged blocks of DribbleTask.critic_blocks: the drag coefficient, the
@@ -39,14 +37,12 @@ stages:
                  push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
     # [choice] gamma 0.95 per planner step (~0.25 s): a 5 s horizon, past the ~3 s a 180-degree turn of the ball
     # takes (DribbleBot's 0.99 at 50 Hz is 2 s); the rest is legged_gym's PPO as the controller's, but for
-    # [choice] entropy_coef 0.001 (legged_gym: 0.005): at 0.005 the Bezier dims' action std grew from 0.5 to ~1.
+    # [choice] entropy_coef 0.001 (legged_gym: 0.005): at 0.005 the Bezier dims' action noise grew instead of
+    # shrinking (BENCHMARKS.md, "`pretrained:dribble`'s direction offset").
     algorithm: {kind: ppo, gamma: 0.95, entropy_coef: 0.001}
-    # [choice] 256 envs x 24 planner steps x 1,000 iterations = 6.1M planner steps (77M controller steps, 40 s
-    # episodes: ~42,000 of them), about 14x the NavLoad base planner's 448k transitions (PPO is the less
-    # sample-efficient learner). Measured beside other trainings (load average 9-13 on the 2 cores): 426 planner
-    # steps/s for the real job; on a quiet machine ~800-1,300/s is expected, so ~1.3-2.1 h (~4 h at that load;
-    # BENCHMARKS.md, "Dribble planner throughput"). A longer budget continues this job's last checkpoint
-    # (--set stages.dribble_planner.budget.iterations=1500), as a controller's does.
+    # [choice] 256 envs x 24 planner steps x 1,000 iterations = 6.1M planner steps, about 14x the NavLoad base
+    # planner's 448k transitions (PPO is the less sample-efficient learner; BENCHMARKS.md, "Dribble planner
+    # throughput").
     budget: {num_envs: 256, iterations: 1000, checkpoint_every: 50}
   - name: evaluate
     kind: evaluate

@@ -95,10 +95,10 @@ def test_a_protocol_version_bump_misses_only_the_evaluations_of_that_suite_kind(
     navload_exp, navload_suites = load_experiment(SPECS / "navload_rlpd.yaml")
     evaluate = compile_experiment(dribble_exp, dribble_suites).job("evaluate")
     planner = compile_experiment(dribble_exp, dribble_suites).job("dribble_planner").hash
-    assert evaluate.spec.protocol_versions == {"dribble_tracking": 3, "dribble_uturn": 3}
+    assert evaluate.spec.protocol_versions == {"dribble_tracking": 4, "dribble_uturn": 4}
     navload = {j.name: j.hash for j in compile_experiment(navload_exp, navload_suites).jobs}
     assert "protocol_versions" not in compile_experiment(navload_exp, navload_suites).job("evaluate").spec.dump()
-    monkeypatch.setitem(hashing.PROTOCOL_VERSIONS, "dribble_uturn", 4)
+    monkeypatch.setitem(hashing.PROTOCOL_VERSIONS, "dribble_uturn", 5)
     bumped = compile_experiment(dribble_exp, dribble_suites)
     assert bumped.job("evaluate").hash != evaluate.hash
     assert bumped.job("dribble_planner").hash == planner

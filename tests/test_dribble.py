@@ -180,7 +180,6 @@ def test_env_pays_robot_walk_angle_on_the_robots_displacement_over_the_step(plan
                            planner_spec.stage.observation, 2, training=False)
     a = np.zeros((2, 17))
     a[:, 14] = 0.5
-    before = env.robot_xy()
     for _ in range(3):
         before = env.robot_xy()
         _, _, _, info = env.advance(a)
@@ -190,6 +189,7 @@ def test_env_pays_robot_walk_angle_on_the_robots_displacement_over_the_step(plan
                             robot_vel_xy=vel)
     want = 0.6 * dt.robot_walk_angle(state, sigma_rad=0.5, min_speed_m_s=0.05)
     np.testing.assert_allclose(info["reward_terms"]["robot_walk_angle"], want, rtol=1e-9)
+    np.testing.assert_allclose(info["robot_vel"], vel, rtol=1e-12)
     assert np.abs(vel).sum(1).min() > 0.05  # walking: the direction counted
     env.close()
 
@@ -446,20 +446,31 @@ def test_tracking_measures_and_summary():
 
 
 def test_walk_offset_is_the_robots_direction_from_its_heading_signed_and_pooled():
-    """Facing +x and walking 30 deg to its right, then straight; samples standing still or under a standing command
-    do not count; pooled over the episodes' samples (None without one)."""
+    """Facing +x and walking 30 deg to its right, then straight; samples standing still, under a standing command or
+    not steady (an unsettled command) do not count; pooled over the episodes' samples (None without one)."""
     from hilma.spec.catalog import load_suite
 
     suite = load_suite("dribble-tracking")
     right = 0.4 * np.array([np.cos(np.radians(-30.0)), np.sin(np.radians(-30.0))])
-    robot_vel = np.array([right, right, [0.4, 0.0], [0.0, 0.0], right])
-    command = np.array([[0.5, 1.0], [0.5, 2.0], [0.5, 0.0], [0.5, 0.0], [0.0, 0.0]])  # the last: no command
-    m = walk_offset(suite, robot_vel, command, yaw=np.zeros(5))
+    robot_vel = np.array([right, right, [0.4, 0.0], [0.0, 0.0], right, right])
+    command = np.array([[0.5, 1.0], [0.5, 2.0], [0.5, 0.0], [0.5, 0.0], [0.0, 0.0], [0.5, 0.0]])  # [4]: no command
+    steady = np.array([True] * 5 + [False])
+    m = walk_offset(suite, robot_vel, command, np.zeros(6), steady)
     assert m["walk_samples"] == 3 and m["walk_offset_deg_sum"] == pytest.approx(-60.0)
-    turned = walk_offset(suite, robot_vel[:1], command[:1], yaw=np.full(1, np.radians(-30.0)))
+    turned = walk_offset(suite, robot_vel[:1], command[:1], np.full(1, np.radians(-30.0)), steady[:1])
     assert turned["walk_offset_deg_sum"] == pytest.approx(0.0, abs=1e-9)  # it faces where it walks
     assert pooled_walk_offset([m, turned]) == pytest.approx(-15.0)
     assert pooled_walk_offset([{"walk_samples": 0, "walk_offset_deg_sum": 0.0}]) is None
+
+
+def test_a_uturns_steady_samples_are_its_segments_second_halves():
+    from hilma.eval.dribble import segment_second_halves
+    from hilma.spec.catalog import load_suite
+
+    suite = load_suite("dribble-uturn")  # segments from 0, 9.6 and 18.1 s to 31.5 s
+    t = np.array([1.0, 4.7, 5.0, 9.5, 9.7, 14.0, 17.0, 24.0, 31.0, 31.6])
+    np.testing.assert_array_equal(segment_second_halves(suite, t),
+                                  [False, False, True, True, False, True, True, False, True, False])
 
 
 # ---------------------------------------------------------------- registry and spec

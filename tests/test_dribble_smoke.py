@@ -1,6 +1,7 @@
 """The Dribble graph end to end with smoke budgets: a real controller PPO, the PPO Dribble planner and its three
-fine-tuned stages (each from the one before), the last one's evaluation on the four Dribble suites (tables, Fig. 5-style plots, one MLflow child run per (policy, suite)), and `hilma eval` of
-the planner on dribble-uturn with plots and a video."""
+fine-tuned stages (each from the one before), the last one's evaluation on the four Dribble suites (tables, Fig.
+5-style plots, one MLflow child run per (policy, suite)), and `hilma eval` of the planner on dribble-uturn with plots
+and a video."""
 
 from __future__ import annotations
 

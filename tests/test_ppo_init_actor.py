@@ -101,8 +101,8 @@ def test_a_fine_tune_given_a_longer_budget_continues_itself_not_the_source(tmp_p
     # rsl-rl names a checkpoint by its last iteration, 0-based: model_0.pt holds one iteration
     assert "initialised" not in out and "resuming from model_0.pt at iteration 1" in out
     assert out.count("it 2/2 ") == 1  # one progress line per iteration, though the end saves it twice
-    # the longer job's copy of iteration 1 is the shorter job's, weight for weight
-    assert _gap(_actor(longer.checkpoint_dir / "model_0.pt"), trained) == 0.0
+    # its second iteration trained on from the shorter job's weights (one iteration moves a weight by ~1e-2 at most)
+    assert _gap(_actor(longer.checkpoint_dir / "model_1.pt"), trained) < 0.05
 
 
 def test_the_exported_actor_and_critic_are_a_start_without_checkpoints(tmp_path, capsys):

@@ -379,7 +379,7 @@ class DribbleEnv(PPOPlannerEnv):
         self.robot_hist = np.concatenate([robot[:, None], self.robot_hist[:, :-1]], axis=1)
         info = {"fell": fell, "lost": lost, "ball_vel": self.ball_vel.copy(), "command": command, "step_s": duration,
                 "command_age_s": self.command_age_s.copy(), "elapsed_s": self.elapsed_s.copy(),
-                "robot_xy": robot, "ball_xy": ball, "robot_yaw": yaw, "robot_ball_dist": dist,
+                "robot_xy": robot, "ball_xy": ball, "robot_yaw": yaw, "robot_vel": robot_vel, "robot_ball_dist": dist,
                 "max_ball_dist": self.max_ball_dist.copy(), "reward_terms": parts,
                 "episode_ids": self.episode_ids.copy(), "log": self._episode_log(done, fell, lost, dist)}
         self._update_commands_and_drag(~done)

@@ -89,17 +89,12 @@ def _per_policy(path: Path | None, index: int, res, many: bool, folder: bool) ->
 def evaluate_cli(suite: str, policies: list[str], artifacts: Path, video: Path | None = None,
                  plots: Path | None = None, smoke: bool = False, video_attempt: int | None = None) -> dict[str, Any]:
     """`video_attempt`: the one attempt (1-based) a NavLoad suite's video shows; None = every attempt in order."""
-    import torch
-
+    from hilma.learn.threads import using_torch_threads
     from hilma.spec.catalog import load_runner
 
     # The torch threads of an evaluate job on the local runner: the same numbers as the job's table.
-    saved = torch.get_num_threads()
-    torch.set_num_threads(load_runner(None).torch_threads_for("evaluate"))
-    try:
+    with using_torch_threads(load_runner(None).torch_threads_for("evaluate")):
         return _evaluate(suite, policies, artifacts, video, plots, smoke, video_attempt)
-    finally:
-        torch.set_num_threads(saved)
 
 
 def _evaluate(suite: str, policies: list[str], artifacts: Path, video: Path | None, plots: Path | None,

@@ -13,7 +13,7 @@ import numpy as np
 
 from hilma.envs.dribble import DribbleDomain, DribbleEnv, DribbleEpisode, Schedule, make_dribble_env
 from hilma.envs.dribble_terms import direction_error, moving
-from hilma.envs.frames import wrap_angle
+from hilma.envs.frames import quat_to_rpy, wrap_angle
 from hilma.envs.recording import AttemptRecorder
 from hilma.errors import HilmaUserError
 from hilma.eval.plots import save_figure
@@ -85,14 +85,17 @@ def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray]
     rows: list[dict | None] = [None] * n
     bar = Progress(env.max_episode_length, f"[eval] {policy_name} on {suite.name}", "planner steps")
     while active.any():
-        robot_before = env.robot_xy()
+        yaw_before = quat_to_rpy(env.ctrl.sim.qpos[:, 3:7])[:, 2]
         _, terminated, truncated, info = env.advance(act(obs))
         obs = env.observe()
-        robot_vel = (info["robot_xy"] - robot_before) / info["step_s"][:, None]
+        # the heading halfway through the step, which the step's mean velocity is compared with (in a turn the
+        # heading at the step's end runs ahead of it)
+        yaw_mid = wrap_angle(yaw_before + wrap_angle(info["robot_yaw"] - yaw_before) / 2)
         for i in np.nonzero(active)[0]:
             if not info["fell"][i]:  # the step a robot fell on is not measured (the env reset it within it)
                 samples[i].append({"t_s": float(info["elapsed_s"][i]), "step_s": float(info["step_s"][i]),
-                                   "vel": info["ball_vel"][i].tolist(), "robot_vel": robot_vel[i].tolist(),
+                                   "vel": info["ball_vel"][i].tolist(), "robot_vel": info["robot_vel"][i].tolist(),
+                                   "yaw_mid": float(yaw_mid[i]),
                                    "command": info["command"][i].tolist(),
                                    "command_age_s": float(info["command_age_s"][i]),
                                    "yaw": float(info["robot_yaw"][i]), "dist_m": float(info["robot_ball_dist"][i])})
@@ -153,8 +156,13 @@ def _episode_row(suite: DribbleSuiteBase, ep: DribbleEpisode, samples: list[dict
     t_mid = np.array([s["t_s"] - s["step_s"] / 2 for s in samples])
     vel = np.array([s["vel"] for s in samples]).reshape(-1, 2)
     yaw = np.array([s["yaw"] for s in samples])
-    row.update(walk_offset(suite, np.array([s["robot_vel"] for s in samples]).reshape(-1, 2),
-                           np.array([s["command"] for s in samples]).reshape(-1, 2), yaw))
+    command = np.array([s["command"] for s in samples]).reshape(-1, 2)
+    if isinstance(suite, DribbleUTurnSuite):
+        steady = segment_second_halves(suite, t_mid)
+    else:
+        steady = np.array([s["command_age_s"] for s in samples]) >= suite.settle_s
+    row.update(walk_offset(suite, np.array([s["robot_vel"] for s in samples]).reshape(-1, 2), command,
+                           np.array([s["yaw_mid"] for s in samples]), steady))
     if isinstance(suite, DribbleUTurnSuite):
         row.update(uturn_measures(suite, t_mid, vel, robot, ball, max_dist, fell, yaw=yaw))
     else:
@@ -174,14 +182,27 @@ def heading_error_deg(yaw: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.degrees(np.abs(wrap_angle(yaw - angle)))
 
 
-def walk_offset(suite: DribbleSuiteBase, robot_vel: np.ndarray, command: np.ndarray, yaw: np.ndarray) -> dict[str, Any]:
-    """The signed angle of the robot's velocity (its displacement over each planner step) from its heading, in
-    degrees (negative: it walks to the right of where it faces), summed over the samples where the robot and the
-    commanded ball both move (|v_x| + |v_y| >= moving_l1_m_s): a robot that crabs sideways sends the ball that way
-    whatever its heading."""
-    cmd_vel = command[:, :1] * np.stack([np.cos(command[:, 1]), np.sin(command[:, 1])], axis=1)
-    walking = moving(robot_vel, suite.moving_l1_m_s) & moving(cmd_vel, suite.moving_l1_m_s)
-    offset = np.degrees(wrap_angle(np.arctan2(robot_vel[walking, 1], robot_vel[walking, 0]) - yaw[walking]))
+def command_velocity(command: np.ndarray) -> np.ndarray:
+    """(N, 2) the commanded ball velocity of (speed, world direction) commands (N, 2)."""
+    return command[:, :1] * np.stack([np.cos(command[:, 1]), np.sin(command[:, 1])], axis=1)
+
+
+def segment_second_halves(suite: DribbleUTurnSuite, t_mid: np.ndarray) -> np.ndarray:
+    """Which samples lie in the second half of a U-turn segment (where its direction error is measured)."""
+    starts = [t for t, _ in suite.segments]
+    ends = starts[1:] + [suite.end_s]
+    return np.any([(t_mid >= (a + b) / 2) & (t_mid < b) for a, b in zip(starts, ends)], axis=0)
+
+
+def walk_offset(suite: DribbleSuiteBase, robot_vel: np.ndarray, command: np.ndarray, yaw_mid: np.ndarray,
+                steady: np.ndarray) -> dict[str, Any]:
+    """The signed angle of the robot's velocity (its displacement over each planner step) from its heading halfway
+    through the step, in degrees (negative: it walks to the right of where it faces), summed over the `steady`
+    samples (those whose direction errors count: a settled command, a U-turn segment's second half) where the robot
+    and the commanded ball both move (|v_x| + |v_y| >= moving_l1_m_s): a robot that crabs sideways sends the ball
+    that way whatever its heading."""
+    walking = steady & moving(robot_vel, suite.moving_l1_m_s) & moving(command_velocity(command), suite.moving_l1_m_s)
+    offset = np.degrees(wrap_angle(np.arctan2(robot_vel[walking, 1], robot_vel[walking, 0]) - yaw_mid[walking]))
     return {"walk_offset_deg_sum": float(offset.sum()), "walk_samples": int(offset.size)}
 
 
@@ -196,7 +217,7 @@ def tracking_measures(suite: DribbleTrackingSuite, command: np.ndarray, command_
     """One tracking episode's sums: squared ball-velocity errors from settle_s after each command on, direction
     errors where both the ball and the commanded velocity move (|v_x| + |v_y| >= moving_l1_m_s), ball lost; with
     the robot's heading `yaw` (per sample), its error from the command over the direction's samples."""
-    cmd_vel = command[:, :1] * np.stack([np.cos(command[:, 1]), np.sin(command[:, 1])], axis=1)
+    cmd_vel = command_velocity(command)
     settled = command_age_s >= suite.settle_s
     sq = np.sum(np.square(vel - cmd_vel), axis=1)[settled]
     dirs = settled & moving(vel, suite.moving_l1_m_s) & moving(cmd_vel, suite.moving_l1_m_s)
@@ -338,7 +359,8 @@ def report_table(results: list[dict[str, Any]]) -> str:
         for r in tracking:
             lines.append(f"| {r['policy']} | {r['suite']} | {r['domain']} | {_num(r['ball_vel_rmse_m_s'], '.3f')} | "
                          f"{_num(r['direction_error_deg'], '.1f')} | {_num(r.get('robot_heading_error_deg'), '.1f')} | "
-                         f"{_num(r.get('robot_walk_offset_deg'), '+.1f')} | {_num(r['robot_ball_dist_mean_m'], '.2f')} / "
+                         f"{_num(r.get('robot_walk_offset_deg'), '+.1f')} | "
+                         f"{_num(r['robot_ball_dist_mean_m'], '.2f')} / "
                          f"{_num(r['robot_ball_dist_max_m'], '.2f')} | {rate_cell(r, 'ball_lost_rate')} | "
                          f"{rate_cell(r, 'fall_rate')} |")
         out.append("\n".join(lines) + "\n")

@@ -33,9 +33,10 @@ CODE_VERSIONS: dict[str, int] = {
 # carries these (JobSpec.protocol_versions), so changing one task's evaluation leaves the other tasks' evaluate
 # hashes (and caches) as they are. 2: each episode (Dribble) or trial (StepOStone) draws its random numbers from
 # streams of its own (hilma.envs.streams). 3 (Dribble): the robot's heading error from the command is reported.
+# 4 (Dribble): the robot's walk offset from its heading is reported.
 PROTOCOL_VERSIONS: dict[str, int] = {
-    "dribble_tracking": 3,
-    "dribble_uturn": 3,
+    "dribble_tracking": 4,
+    "dribble_uturn": 4,
     "stepostone": 2,
 }
 
