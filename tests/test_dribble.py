@@ -170,16 +170,18 @@ def test_env_pays_robot_ball_yaw_from_the_step_it_ends(planner_spec, controller)
 
 def test_env_pays_robot_walk_angle_on_the_robots_displacement_over_the_step(planner_spec, controller):
     """The env's robot_walk_angle part is the term on the robot's displacement over the planner step divided by the
-    step's time, times its weight."""
+    step's time, times its weight; residual_lateral_offset's is the term on the step's Bezier points."""
     from hilma.spec.reward import term
 
     task = planner_spec.stage.task
     task = task.model_copy(update={"rewards": {**task.rewards, "robot_walk_angle": term(0.6, sigma_rad=0.5,
-                                                                                         min_speed_m_s=0.05)}})
+                                                                                         min_speed_m_s=0.05),
+                                               "residual_lateral_offset": term(0.4, sigma_m=0.03)}})
     env = make_dribble_env(planner_spec, controller, DribbleDomain.training(planner_spec.sim, task), task,
                            planner_spec.stage.observation, 2, training=False)
     a = np.zeros((2, 17))
     a[:, 14] = 0.5
+    a[0, 3] = -0.8  # pair 0's p1_y to the right in env 0
     for _ in range(3):
         before = env.robot_xy()
         _, _, _, info = env.advance(a)
@@ -190,6 +192,9 @@ def test_env_pays_robot_walk_angle_on_the_robots_displacement_over_the_step(plan
     want = 0.6 * dt.robot_walk_angle(state, sigma_rad=0.5, min_speed_m_s=0.05)
     np.testing.assert_allclose(info["reward_terms"]["robot_walk_angle"], want, rtol=1e-9)
     np.testing.assert_allclose(info["robot_vel"], vel, rtol=1e-12)
+    lateral = env.action_to_goal(a)[0][:, :, [1, 3, 6]].mean(axis=(1, 2))  # the step's Bezier points
+    np.testing.assert_allclose(info["reward_terms"]["residual_lateral_offset"], 0.4 * np.exp(-(lateral / 0.03) ** 2))
+    assert lateral[0] < lateral[1]
     assert np.abs(vel).sum(1).min() > 0.05  # walking: the direction counted
     env.close()
 
@@ -301,7 +306,7 @@ def test_reward_terms_on_hand_built_states():
     np.testing.assert_allclose(dt.ball_velocity(s, sigma_m2_s2=0.25), np.exp([0.0, -2.0, -4.0]))
     np.testing.assert_allclose(dt.ball_velocity(slow, sigma_m2_s2=0.25), np.exp([-1.0, -0.8, -1.0]))
     assert set(dt.REWARD_TERMS) == set(DribbleTask().rewards) | {"ball_velocity", "robot_ball_yaw", "ball_angle_gauss",
-                                                                 "robot_walk_angle"}
+                                                                 "robot_walk_angle", "residual_lateral_offset"}
 
 
 def test_ball_angle_gauss_charges_a_direction_miss_at_any_commanded_speed():
@@ -329,6 +334,20 @@ def test_robot_walk_angle_charges_the_robots_own_direction_not_the_balls():
     sigma = np.deg2rad(20.0)
     np.testing.assert_allclose(dt.robot_walk_angle(s, sigma_rad=sigma, min_speed_m_s=0.15),
                                [1.0, np.exp(-1.0), np.exp(-4.0), 0.0, 1.0], atol=1e-12)
+
+
+def test_residual_lateral_offset_pays_curves_centred_beside_the_trot():
+    """The mean of both pairs' lateral points (p0_y, p1_y, p2_y), not each point: zero everywhere, one point of one
+    pair off (its share of the six), everything 3 cm right, and right and left cancelling out."""
+    res = np.zeros((4, 2, 7))
+    res[1, 0, 3] = 0.06  # p1_y of pair 0: the mean is 0.01
+    res[2, :, [1, 3, 6]] = -0.03
+    res[3, 0, [1, 3, 6]], res[3, 1, [1, 3, 6]] = -0.05, 0.05
+    res[:, :, [0, 2, 4, 5]] = 0.02  # the other points do not count
+    s = _state(ball_vel_xy=np.zeros((4, 2)), command_speed=np.zeros(4), command_angle=np.zeros(4),
+               robot_ball_dist=np.zeros(4), residual=res)
+    np.testing.assert_allclose(dt.residual_lateral_offset(s, sigma_m=0.03), np.exp([0.0, -1 / 9, -1.0, 0.0]),
+                               atol=1e-12)
 
 
 def test_robot_ball_yaw_pays_a_robot_behind_the_ball_facing_it():

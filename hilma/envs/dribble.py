@@ -362,7 +362,7 @@ class DribbleEnv(PPOPlannerEnv):
         robot_vel = (robot - self.robot_hist[:, 0]) / duration[:, None]  # robot_hist[:, 0]: where this step began
         state = terms.DribbleState(ball_vel_xy=self.ball_vel, command_speed=command[:, 0],
                                    command_angle=command[:, 1], robot_ball_dist=dist, robot_to_ball_xy=ball - robot,
-                                   robot_yaw=yaw, robot_vel_xy=robot_vel)
+                                   robot_yaw=yaw, robot_vel_xy=robot_vel, residual=pairs)
         reward = np.zeros(self.num_envs)
         parts = {}
         for k, (name, term) in enumerate(self.task.rewards.items()):

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hilma.envs.frames import wrap_angle
+from hilma.spec.residual import BEZIER_PARAM_NAMES
 
 
 @dataclass
@@ -19,6 +20,7 @@ class DribbleState:
     robot_to_ball_xy: np.ndarray | None = field(default=None, kw_only=True)  # (N,2) base to ball centre, world, m
     robot_yaw: np.ndarray | None = field(default=None, kw_only=True)  # (N,) the base's heading, world frame, rad
     robot_vel_xy: np.ndarray | None = field(default=None, kw_only=True)  # (N,2) the base's mean velocity over the step
+    residual: np.ndarray | None = field(default=None, kw_only=True)  # (N,2,7) the step's Bezier points, both pairs
 
 
 def ball_direction(vel_xy: np.ndarray) -> np.ndarray:
@@ -77,6 +79,18 @@ def _direction_gauss(vel_xy: np.ndarray, s: DribbleState, sigma_rad: float, min_
     return np.where(s.command_speed >= min_speed_m_s, tracked, 1.0)
 
 
+LATERAL_POINTS = [i for i, name in enumerate(BEZIER_PARAM_NAMES) if name.endswith("_y")]
+
+
+def residual_lateral_offset(s: DribbleState, sigma_m: float) -> np.ndarray:
+    """[choice] exp(-(mean lateral Bezier point / sigma)^2), the mean over both diagonal pairs' lateral points (p0_y,
+    p1_y, p2_y): 1 for swing curves that land the feet beside the nominal trot on average, whatever each curve does on
+    its own. A planner that set every lateral point to one side walked sideways at slow speeds and sent the ball that
+    way (BENCHMARKS.md, "The Dribble planner walks right of where it faces")."""
+    mean = s.residual[:, :, LATERAL_POINTS].mean(axis=(1, 2))
+    return np.exp(-np.square(mean / sigma_m))
+
+
 def close_ball(s: DribbleState, sigma_per_m: float) -> np.ndarray:
     """r_close = exp(-sigma_ball * d_ball): stay near the ball (paper Sec. V-A4)."""
     return np.exp(-sigma_per_m * s.robot_ball_dist)
@@ -94,4 +108,4 @@ def robot_ball_yaw(s: DribbleState, sigma: float) -> np.ndarray:
 
 
 REWARD_TERMS = {f.__name__: f for f in (ball_speed, ball_velocity, ball_angle, ball_angle_gauss, robot_walk_angle,
-                                        close_ball, robot_ball_yaw)}
+                                        residual_lateral_offset, close_ball, robot_ball_yaw)}
