@@ -555,7 +555,8 @@ def bench_depth_update(num_envs: int = 128, steps: int = 24, num_mini_batches: i
                                "valid_frames": int(masks.sum()), "padded_frames": int(masks.numel()),
                                "torch_threads": torch.get_num_threads()}
         same = torch.allclose(every_padded_frame(), as_the_model_does(), atol=1e-5, rtol=1e-5)
-        for name, fn in (("every_padded_frame_nchw", every_padded_frame), ("valid_frames_channels_last", as_the_model_does)):
+        for name, fn in (("every_padded_frame_nchw", every_padded_frame),
+                         ("valid_frames_channels_last", as_the_model_does)):
             fn().sum().backward()  # warm-up
             t0 = time.perf_counter()
             for _ in range(repeats):

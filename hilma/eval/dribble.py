@@ -84,13 +84,14 @@ def run_protocol(make_env: Callable[..., DribbleEnv], act: Callable[[np.ndarray]
     samples: list[list[dict]] = [[] for _ in range(n)]
     rows: list[dict | None] = [None] * n
     bar = Progress(env.max_episode_length, f"[eval] {policy_name} on {suite.name}", "planner steps")
+    yaw_before = quat_to_rpy(env.ctrl.sim.qpos[:, 3:7])[:, 2]  # then each step's end heading, the next one's start
     while active.any():
-        yaw_before = quat_to_rpy(env.ctrl.sim.qpos[:, 3:7])[:, 2]
         _, terminated, truncated, info = env.advance(act(obs))
         obs = env.observe()
         # the heading halfway through the step, which the step's mean velocity is compared with (in a turn the
         # heading at the step's end runs ahead of it)
         yaw_mid = wrap_angle(yaw_before + wrap_angle(info["robot_yaw"] - yaw_before) / 2)
+        yaw_before = info["robot_yaw"]
         for i in np.nonzero(active)[0]:
             if not info["fell"][i]:  # the step a robot fell on is not measured (the env reset it within it)
                 samples[i].append({"t_s": float(info["elapsed_s"][i]), "step_s": float(info["step_s"][i]),
