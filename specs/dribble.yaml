@@ -2,7 +2,7 @@
 # planner (rsl-rl-lib, MLP [128, 64, 32] ELU as the paper's) dribbling a ball at a commanded speed and direction in
 # the training sim with DribbleBot's ball, drag (F = -c v|v| on x, y at every physics step) and perturbations ->
 # evaluation on command tracking and Fig. 5's U-turn, in the training sim and in Dribble's gazebo-like domain.
-# The planner is trained in four stages, each starting from the one before (init_actor: its actor and critic, a
+# The planner is trained in six stages, each starting from the one before (init_actor: its actor and critic, a
 # fresh optimizer), each adding what the one before lacked on the tuning suites (dribble-tracking-tune,
 # dribble-uturn-tune; never reported): specs/dribble_tune.yaml evaluates every stage there, BENCHMARKS.md has why.
 #   hilma run specs/dribble.yaml
@@ -72,7 +72,7 @@ stages:
   # [choice] robot_walk_angle, the same form on the robot's own velocity: the planner above faced the command but
   # walked to the right of where it faced, its Bezier residual carrying the body, and the ball went where it walked
   # (BENCHMARKS.md, "The Dribble planner walks right of where it faces"). Weight 1.0, 300 iterations from
-  # dribble_angle. This is pretrained:dribble.
+  # dribble_angle.
   - name: dribble_walk
     kind: train_planner
     controller: controller
@@ -85,9 +85,46 @@ stages:
     randomization: *randomization
     algorithm: *algorithm
     budget: {num_envs: 256, iterations: 300, checkpoint_every: 50}
+  # [choice] residual_lateral_offset, exp(-(mean lateral point of both pairs' Bezier curves / 3 cm)^2): the planner
+  # above still landed every lateral point of both pairs' swing curves to the right of the nominal trot, so that it
+  # walked sideways at slow speeds (BENCHMARKS.md, "A cost on the residual's mean lateral offset"); each curve may
+  # still reach out to the ball, so long as the pairs' curves balance. Weight 1.0, 300 iterations from dribble_walk.
+  - name: dribble_lateral
+    kind: train_planner
+    controller: controller
+    init_actor: dribble_walk
+    task: {kind: dribble, rewards: {ball_velocity: {weight: 2.0, params: {sigma_m2_s2: 0.1}},
+                                    robot_ball_yaw: {weight: 1.0, params: {sigma: 2.0}},
+                                    ball_angle_gauss: {weight: 1.0, params: {sigma_rad: 0.349, min_speed_m_s: 0.15}},
+                                    robot_walk_angle: {weight: 1.0, params: {sigma_rad: 0.349, min_speed_m_s: 0.15}},
+                                    residual_lateral_offset: {weight: 1.0, params: {sigma_m: 0.03}}}}
+    observation: *observation
+    randomization: *randomization
+    algorithm: *algorithm
+    budget: {num_envs: 256, iterations: 300, checkpoint_every: 50}
+  # [choice] Left-right symmetry in PPO's update (algorithm.symmetry: rsl-rl-lib's Symmetry extension, Mittal et
+  # al., ICRA 2024, over hilma's planner mirror): data augmentation, each minibatch with its mirror, and a mirror
+  # loss of weight 1.0, the actor's mean on a mirrored observation against the mirror of its mean, so that the
+  # asymmetric start is pulled toward the mirror, not only trained on it. The task is mirror-symmetric (commands in
+  # every direction, symmetric rewards); the planner above still walked sideways at the U-turn's speed, and the
+  # mirror pulls the policy toward walking where it faces in a symmetric situation (BENCHMARKS.md, "A left-right
+  # symmetric Dribble planner"). The same reward, 300 iterations from dribble_lateral. This is pretrained:dribble.
+  - name: dribble_symmetric
+    kind: train_planner
+    controller: controller
+    init_actor: dribble_lateral
+    task: {kind: dribble, rewards: {ball_velocity: {weight: 2.0, params: {sigma_m2_s2: 0.1}},
+                                    robot_ball_yaw: {weight: 1.0, params: {sigma: 2.0}},
+                                    ball_angle_gauss: {weight: 1.0, params: {sigma_rad: 0.349, min_speed_m_s: 0.15}},
+                                    robot_walk_angle: {weight: 1.0, params: {sigma_rad: 0.349, min_speed_m_s: 0.15}},
+                                    residual_lateral_offset: {weight: 1.0, params: {sigma_m: 0.03}}}}
+    observation: *observation
+    randomization: *randomization
+    algorithm: {kind: ppo, gamma: 0.95, entropy_coef: 0.001, symmetry: {data_augmentation: true, mirror_loss_coef: 1.0}}
+    budget: {num_envs: 256, iterations: 300, checkpoint_every: 50}
   - name: evaluate
     kind: evaluate
-    policies: [dribble_walk]
+    policies: [dribble_symmetric]
     # Each suite names its physics: dribble-tracking / dribble-uturn run in the planner's training sim,
     # the -gazebo-like ones in Dribble's gazebo-like domain (specs/suites/dribble-*.yaml).
     domains: [dribble-tracking, dribble-uturn, dribble-tracking-gazebo-like, dribble-uturn-gazebo-like]

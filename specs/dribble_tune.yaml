@@ -8,5 +8,6 @@ name: dribble_tune
 description: Every stage of the Dribble planner on the tuning suites
 stages:
   - name: evaluate
-    policies: [dribble_planner, dribble_direction, dribble_angle, dribble_walk]
+    policies: [dribble_planner, dribble_direction, dribble_angle, dribble_walk, dribble_lateral,
+               dribble_symmetric]
     domains: [dribble-tracking-tune, dribble-uturn-tune]

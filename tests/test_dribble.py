@@ -506,11 +506,14 @@ def test_registry_entry_and_suites():
 def test_spec_compiles_with_a_ppo_planner_and_its_critic():
     exp, suites = load_experiment(SPECS / "dribble.yaml")
     graph = compile_experiment(exp, suites)
-    assert [j.kind for j in graph.jobs] == ["train_controller"] + ["train_planner"] * 4 + ["evaluate"]
+    assert [j.kind for j in graph.jobs] == ["train_controller"] + ["train_planner"] * 6 + ["evaluate"]
     # each fine-tuning stage starts from the one before; the evaluation takes the last
-    assert [graph.job(n).needs for n in ("dribble_direction", "dribble_angle", "dribble_walk", "evaluate")] == [
-        ("controller", "dribble_planner"), ("controller", "dribble_direction"), ("controller", "dribble_angle"),
-        ("dribble_walk",)]
+    chain = ["dribble_planner", "dribble_direction", "dribble_angle", "dribble_walk", "dribble_lateral",
+             "dribble_symmetric"]
+    assert [graph.job(n).needs for n in chain[1:]] == [("controller", source) for source in chain[:-1]]
+    assert graph.job("evaluate").needs == ("dribble_symmetric",)
+    assert graph.job("dribble_symmetric").learner.hyperparameters["symmetry"] == {"data_augmentation": True,
+                                                                                  "mirror_loss_coef": 1.0}
     planner = graph.job("dribble_planner")
     assert planner.env.observation["actor"]["size"] == 31 and planner.env.observation["privileged"]["size"] == 8
     assert planner.learner.networks["critic"]["layers"][0] == 39 and planner.learner.algorithm == "ppo"

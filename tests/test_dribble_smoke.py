@@ -1,5 +1,5 @@
-"""The Dribble graph end to end with smoke budgets: a real controller PPO, the PPO Dribble planner and its three
-fine-tuned stages (each from the one before), the last one's evaluation on the four Dribble suites (tables, Fig.
+"""The Dribble graph end to end with smoke budgets: a real controller PPO, the PPO Dribble planner and its five
+fine-tuned stages (each from the one before, the last with PPO's left-right symmetry), the last one's evaluation on the four Dribble suites (tables, Fig.
 5-style plots, one MLflow child run per (policy, suite)), and `hilma eval` of the planner on dribble-uturn with plots
 and a video."""
 
@@ -23,13 +23,16 @@ def test_dribble_smoke_run(tmp_path):
     art = tmp_path / "art"
     out = hilma("run", SPECS / "dribble.yaml", "--smoke", "--artifacts", art, timeout=900)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "| dribble_walk | dribble-uturn-gazebo-like | gazebo-like |" in out.stdout
+    assert "| dribble_symmetric | dribble-uturn-gazebo-like | gazebo-like |" in out.stdout
     for stage, source in (("dribble_direction", "dribble_planner"), ("dribble_angle", "dribble_direction"),
-                          ("dribble_walk", "dribble_angle")):
+                          ("dribble_walk", "dribble_angle"), ("dribble_lateral", "dribble_walk"),
+                          ("dribble_symmetric", "dribble_lateral")):
         assert f"[{stage}] actor and critic initialised from {source}'s actor.pt, critic.pt" in out.stdout + out.stderr
+    assert "[dribble_symmetric] left-right symmetry in the update: data augmentation True, mirror loss weight 1.0" \
+        in out.stdout + out.stderr
     graph = json.loads((art / "experiments" / "dribble" / "graph.json").read_text())
     jobs = {j["name"]: j["hash"] for j in graph["jobs"]}
-    planner = art / "jobs" / jobs["dribble_walk"]
+    planner = art / "jobs" / jobs["dribble_symmetric"]
     res = json.loads((planner / "result.json").read_text())
     assert res["iterations"] == 2 and res["samples"] == 2 * 8 * 4 and res["domain"] == "train"
     assert (planner / "policy" / "policy.onnx").exists() and (planner / "policy" / "actor.pt").exists()
@@ -38,7 +41,7 @@ def test_dribble_smoke_run(tmp_path):
     table = (evaluate / "table.md").read_text()
     assert "| ball velocity RMSE (m/s) |" in table and "| passed |" in table
     for suite in SUITES:
-        assert (evaluate / "plots" / f"dribble_walk_{suite}.png").stat().st_size > 10_000
+        assert (evaluate / "plots" / f"dribble_symmetric_{suite}.png").stat().st_size > 10_000
     results = json.loads((evaluate / "results.json").read_text())["results"]
     assert [(r["suite"], r["domain"]) for r in results] == [
         ("dribble-tracking", "train"), ("dribble-uturn", "train"), ("dribble-tracking-gazebo-like", "gazebo-like"),
@@ -52,12 +55,12 @@ def test_dribble_smoke_run(tmp_path):
     exp = client.get_experiment_by_name("dribble")
     runs = client.search_runs([exp.experiment_id])
     kinds = sorted(r.data.tags["hilma.job_kind"] for r in runs if r.data.tags["hilma.kind"] != "evaluation")
-    assert kinds == ["evaluate", "experiment", "train_controller"] + ["train_planner"] * 4
+    assert kinds == ["evaluate", "experiment", "train_controller"] + ["train_planner"] * 6
     ev_job = [r for r in runs if r.data.tags.get("hilma.job_kind") == "evaluate"][0]
     evals = [r for r in runs if r.data.tags["hilma.kind"] == "evaluation"
              and r.data.tags["mlflow.parentRunId"] == ev_job.info.run_id]
     assert sorted((r.data.params["method"], r.data.params["suite"], r.data.params["domain"]) for r in evals) == sorted(
-        ("dribble_walk", s, "gazebo-like" if s.endswith("gazebo-like") else "train") for s in SUITES)
+        ("dribble_symmetric", s, "gazebo-like" if s.endswith("gazebo-like") else "train") for s in SUITES)
     uturns = [r for r in evals if "uturn" in r.data.params["suite"]]
     assert len({frozenset(r.data.metrics) for r in uturns}) == 1 and "uturn_pass_rate_ci_low" in uturns[0].data.metrics
     tracking = [r for r in evals if "tracking" in r.data.params["suite"]]

@@ -28,17 +28,18 @@ stages:
     controller: controller
 {init}    task: {{kind: dribble, episode_length_s: 1.5, rewards: {{ball_velocity: {{weight: 2.0, params: {{sigma_m2_s2: 0.1}}}}}}}}
     observation: {{history_steps: 0, privileged_critic: {privileged}}}
-    algorithm: {{kind: ppo, gamma: 0.95, entropy_coef: 0.001, num_steps_per_env: 6, num_mini_batches: 2}}
+    algorithm: {{kind: ppo, gamma: 0.95, entropy_coef: 0.001, num_steps_per_env: 6, num_mini_batches: 2{algorithm}}}
     budget: {{num_envs: 2, iterations: {iterations}, checkpoint_every: 1}}
 """
 
 
-def _experiment(tmp_path: Path, init: str | None = "dribble_walk", privileged: bool = True,
-                iterations: int = 1):
+def _experiment(tmp_path: Path, init: str | None = "dribble_symmetric", privileged: bool = True,
+                iterations: int = 1, algorithm: str = ""):
     tmp_path.mkdir(parents=True, exist_ok=True)
     path = tmp_path / "finetune.yaml"
     path.write_text(FINETUNE.format(base=SPECS / "dribble.yaml", init=f"    init_actor: {init}\n" if init else "",
-                                    privileged=str(privileged).lower(), iterations=iterations))
+                                    privileged=str(privileged).lower(), iterations=iterations,
+                                    algorithm=f", {algorithm}" if algorithm else ""))
     return load_experiment(path)
 
 
@@ -46,14 +47,14 @@ def _ctx(tmp_path: Path, **kw) -> JobContext:
     exp, suites = _experiment(tmp_path, **kw)
     graph = compile_experiment(exp, suites)
     store = ArtifactStore(tmp_path / "art")
-    source = store.result(graph.job("dribble_walk").hash)  # pretrained:dribble
+    source = store.result(graph.job("dribble_symmetric").hash)  # pretrained:dribble
     controller = store.result(graph.job("controller").hash)
     assert source is not None and controller is not None and source.path == pretrained_dir("dribble")
     job = graph.job("finetune")
     d = store.job_dir(job.hash)
     d.mkdir(parents=True)
     atomic_write_json(d / "spec.json", job.spec.dump())
-    return JobContext(job=job, dir=d, inputs={"controller": controller, "dribble_walk": source}, run=None,
+    return JobContext(job=job, dir=d, inputs={"controller": controller, "dribble_symmetric": source}, run=None,
                       num_cpus=2)
 
 
@@ -70,7 +71,7 @@ def test_a_ppo_planner_starts_from_the_named_stages_actor_and_critic(tmp_path, c
     source = _actor(pretrained_dir("dribble") / ACTOR_FILE)
     ctx = _ctx(tmp_path / "init")
     assert run_planner_job(ctx)["iterations"] == 1
-    assert "actor and critic initialised from dribble_walk's actor.pt, critic.pt" in capsys.readouterr().out
+    assert "actor and critic initialised from dribble_symmetric's actor.pt, critic.pt" in capsys.readouterr().out
     # one PPO iteration (10 Adam steps at 1e-3) moves a weight by ~1e-2 at most; a fresh actor is far from the source
     assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), source) < 0.05
     fresh = _ctx(tmp_path / "fresh", init=None)  # the same stage with fresh networks
@@ -115,13 +116,13 @@ def test_the_exported_actor_and_critic_are_a_start_without_checkpoints(tmp_path,
         (exported / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(first.dir / name, exported / name)
     ctx = _ctx(tmp_path / "second")
-    ctx.inputs["dribble_walk"] = ctx.inputs["dribble_walk"].model_copy(update={"dir": str(exported)})
+    ctx.inputs["dribble_symmetric"] = ctx.inputs["dribble_symmetric"].model_copy(update={"dir": str(exported)})
     run_planner_job(ctx)
-    assert "initialised from dribble_walk's actor.pt, critic.pt" in capsys.readouterr().out
+    assert "initialised from dribble_symmetric's actor.pt, critic.pt" in capsys.readouterr().out
     assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), _actor(exported / ACTOR_FILE)) < 0.05
     (exported / CRITIC_FILE).unlink()  # neither critic.pt nor a checkpoint: one line
     again = _ctx(tmp_path / "third")
-    again.inputs["dribble_walk"] = again.inputs["dribble_walk"].model_copy(update={"dir": str(exported)})
+    again.inputs["dribble_symmetric"] = again.inputs["dribble_symmetric"].model_copy(update={"dir": str(exported)})
     with pytest.raises(HilmaUserError) as err:
         run_planner_job(again)
     assert len(err.value.lines) == 1 and "holds neither policy/critic.pt nor a PPO checkpoint" in str(err.value)
@@ -135,9 +136,9 @@ def test_a_source_exported_before_critic_pt_starts_from_its_last_checkpoint(tmp_
     assert not (old / CRITIC_FILE).exists()
     last = checkpoints(old / "checkpoints")[0]
     ctx = _ctx(tmp_path / "ckpt")
-    ctx.inputs["dribble_walk"] = ctx.inputs["dribble_walk"].model_copy(update={"dir": str(old)})
+    ctx.inputs["dribble_symmetric"] = ctx.inputs["dribble_symmetric"].model_copy(update={"dir": str(old)})
     run_planner_job(ctx)
-    assert f"initialised from dribble_walk's {last.name} ({old})" in capsys.readouterr().out
+    assert f"initialised from dribble_symmetric's {last.name} ({old})" in capsys.readouterr().out
     assert _gap(_actor(checkpoints(ctx.checkpoint_dir)[0]), _actor(last)) < 0.05
     assert sorted(p.name for p in (old / "checkpoints").iterdir()) == sorted(
         p.name for p in (pretrained_dir("dribble") / "checkpoints").iterdir())  # nothing renamed in the source
@@ -148,7 +149,7 @@ def test_networks_that_do_not_fit_are_one_line(tmp_path):
     with pytest.raises(HilmaUserError) as err:
         run_planner_job(ctx)
     assert len(err.value.lines) == 1
-    assert "stages.finetune.init_actor: dribble_walk's critic does not fit this planner's (size mismatch for" \
+    assert "stages.finetune.init_actor: dribble_symmetric's critic does not fit this planner's (size mismatch for" \
         in str(err.value)
 
 
@@ -164,3 +165,49 @@ def test_init_actor_names_a_planner_of_the_same_learner(tmp_path):
                     "    init_actor: dribble_planner\n    algorithm: {kind: droq}\n")
     with pytest.raises(HilmaUserError, match=r"init_actor: 'dribble_planner' is trained by ppo, this planner by droq"):
         load_experiment(path)
+
+
+def _asymmetry(actor_state: dict[str, torch.Tensor], ctx: JobContext) -> float:
+    """Mean squared gap between the actor's mean action on mirrored observations and the mirror of its mean action
+    (rsl-rl's mirror loss), over observations drawn from the actor's own normaliser statistics."""
+    from tensordict import TensorDict
+
+    from hilma.compile.symmetry import planner_action_mirror, planner_obs_mirror
+    from hilma.learn.ppo import build_ppo_actor
+
+    stage, spec = ctx.stage, ctx.job.spec
+    mean, std = actor_state["obs_normalizer._mean"], actor_state["obs_normalizer._std"]
+    actor = build_ppo_actor(stage.algorithm, mean.shape[-1], 17)
+    actor.load_state_dict(actor_state)
+    gen = torch.Generator().manual_seed(0)
+    obs = mean + std * torch.randn(1024, mean.shape[-1], generator=gen)
+    om, am = planner_obs_mirror(stage.task, stage.observation), planner_action_mirror(spec.residual, spec.gait)
+    with torch.no_grad():
+        a = actor(TensorDict({"policy": obs}, batch_size=[len(obs)]))
+        b = actor(TensorDict({"policy": om(obs)}, batch_size=[len(obs)]))
+    return float(((b - am(a)) ** 2).mean())
+
+
+def test_symmetry_s_mirror_loss_makes_a_planner_more_symmetric(tmp_path, capsys):
+    """rsl-rl's Symmetry extension over the Dribble mirror (PPOSpec.symmetry): from the same fresh networks (which
+    are not mirror-symmetric), two iterations with a heavy mirror loss leave the actor clearly more symmetric than two
+    without it."""
+    plain = _ctx(tmp_path / "plain", init=None, iterations=2)
+    sym = _ctx(tmp_path / "sym", init=None, iterations=2,
+               algorithm="symmetry: {data_augmentation: true, mirror_loss_coef: 100}")
+    run_planner_job(plain)
+    assert "symmetry" not in capsys.readouterr().out
+    run_planner_job(sym)
+    assert "left-right symmetry in the update: data augmentation True, mirror loss weight 100.0" in \
+        capsys.readouterr().out
+    after_plain = _asymmetry(_actor(checkpoints(plain.checkpoint_dir)[0]), plain)
+    after_sym = _asymmetry(_actor(checkpoints(sym.checkpoint_dir)[0]), sym)
+    assert after_sym < 0.7 * after_plain, (after_sym, after_plain)
+
+
+def test_symmetry_without_a_privileged_critic_and_with_the_mirror_loss_alone(tmp_path, capsys):
+    """The batch then holds the "policy" group only, and rsl-rl mirrors observations and actions apart."""
+    ctx = _ctx(tmp_path, init=None, privileged=False, algorithm="symmetry: {mirror_loss_coef: 1.0}")
+    assert run_planner_job(ctx)["iterations"] == 1
+    assert "data augmentation False, mirror loss weight 1.0" in capsys.readouterr().out
+    assert "Mean symmetry loss" in (ctx.dir / "rsl_rl.log").read_text()

@@ -154,3 +154,127 @@ def test_mirrored_sampler_mirrors_about_half_of_the_rows_and_keeps_rewards():
     torch.testing.assert_close(b["action"][flipped], act_m(act).expand(int(flipped.sum()), -1))
     torch.testing.assert_close(b["action"][~flipped], act.expand(int((~flipped).sum()), -1))
     assert (b["reward"] == 0.7).all()
+
+
+# ---------------------------------------------------------------- Dribble, and PPO's symmetry
+
+
+@pytest.fixture(scope="module")
+def dribble_spec():
+    from conftest import SPECS
+    from hilma.compile import compile_experiment
+    from hilma.spec.catalog import load_experiment
+
+    exp, suites = load_experiment(SPECS / "dribble.yaml")
+    return compile_experiment(exp, suites).job("dribble_planner").spec
+
+
+def _mirrored_dribble_pair(spec):
+    """Two Dribble envs on one clock, the second the first's mirror: yaw, ball offset, command, the observed ball
+    and robot histories (hand-set sightings), the ball's velocity."""
+    from hilma.envs.dribble import DribbleDomain, DribbleEpisode, make_dribble_env
+    from hilma.eval.policy_ref import load_controller
+    from hilma.store import pretrained_dir
+
+    task = spec.stage.task
+    eps = [DribbleEpisode(robot_yaw=0.4, ball_offset_m=(0.5, 0.15), ball_mass_kg=0.2, drag_coefficient=0.4),
+           DribbleEpisode(robot_yaw=-0.4, ball_offset_m=(0.5, -0.15), ball_mass_kg=0.2, drag_coefficient=0.4)]
+    env = make_dribble_env(spec, load_controller(pretrained_dir("go1_trot")), DribbleDomain.training(spec.sim, task),
+                           task, spec.stage.observation, 2, training=False, episodes=eps, seed=0)
+    env.reset()
+    env.command[0], env.command[1] = (0.6, 0.9), (0.6, -0.9)
+    rng_ = np.random.default_rng(1)
+    ball = rng_.uniform(-1, 1, size=env.ball_hist.shape[1:])
+    robot = rng_.uniform(-1, 1, size=env.robot_hist.shape[1:])
+    env.ball_hist[0], env.ball_hist[1] = ball, ball * (1, -1)
+    env.robot_hist[0], env.robot_hist[1] = robot, robot * (1, -1)
+    env.ball_vel[0], env.ball_vel[1] = (0.3, 0.2), (0.3, -0.2)
+    # a tilted robot moving and spinning, and its mirror (free joint: world linear, body-frame angular velocity)
+    sim = env.ctrl.sim
+    qpos, qvel = sim.qpos.copy(), np.zeros((2, sim.nv))
+    qpos[0, 3:7], qpos[1, 3:7] = _quat_from_rpy(0.1, -0.05, 0.4), _quat_from_rpy(-0.1, -0.05, -0.4)
+    qvel[0, :3], qvel[1, :3] = (0.3, 0.25, 0.0), (0.3, -0.25, 0.0)
+    qvel[0, 3:6], qvel[1, 3:6] = (0.4, -0.3, 0.6), (-0.4, -0.3, -0.6)
+    sim.reset(None, qpos, qvel)
+    env.ctrl._read()
+    return env
+
+
+def test_dribble_observation_and_critic_mirrors_match_the_mirrored_episode(dribble_spec):
+    from hilma.compile.symmetry import planner_critic_mirror
+
+    env = _mirrored_dribble_pair(dribble_spec)
+    task, obs_spec = dribble_spec.stage.task, dribble_spec.stage.observation
+    obs, critic = env.observe(), env.critic_observation()
+    env.close()
+    mirror, critic_mirror = planner_obs_mirror(task, obs_spec), planner_critic_mirror(task, obs_spec)
+    np.testing.assert_allclose(mirror(mirror(obs)), obs)
+    sl = env.obs_layout.slices()
+    rest = np.ones(obs.shape[1], dtype=bool)
+    rest[sl["phase_sin_cos"]] = False
+    np.testing.assert_allclose(mirror(obs[0])[rest], obs[1][rest], atol=2e-3)
+    np.testing.assert_allclose(mirror(obs[0])[sl["phase_sin_cos"]], -obs[1][sl["phase_sin_cos"]], atol=1e-6)
+    np.testing.assert_allclose(critic_mirror(critic[0]), critic[1], atol=2e-3)
+    # the pair is not its own mirror in any of the blocks that flip
+    for block in ("ball_pos_history", "robot_pos_history", "heading_sin_cos", "ball_command",
+                  "ball_command_heading_frame"):
+        assert np.abs(obs[0, sl[block]] - obs[1, sl[block]]).max() > 0.1, block
+    for block in ("attitude_rpy", "base_ang_vel"):
+        assert np.abs(obs[0, sl[block]] - obs[1, sl[block]]).max() > 0.1, block
+    csl = env.critic_layout.slices()
+    for block in ("ball_vel_heading_frame", "base_vel_heading_frame", "ball_true_pos_heading_frame"):
+        assert np.abs(critic[0, csl[block]] - critic[1, csl[block]]).max() > 0.1, block
+
+
+def test_dribble_mirror_refuses_asymmetric_command_angles(dribble_spec):
+    task = dribble_spec.stage.task.model_copy(update={"angle_rad": rng(-1.0, 2.0)})
+    with pytest.raises(NotImplementedInHilma, match="angles symmetric"):
+        planner_obs_mirror(task, dribble_spec.stage.observation)
+
+
+def test_ppo_mirror_augmentation_appends_each_groups_mirror_after_the_originals():
+    from tensordict import TensorDict
+
+    from hilma.learn.augment import ppo_mirror_augmentation
+
+    negate_y = lambda x: x * torch.tensor([1.0, -1.0])  # noqa: E731
+    swap = lambda a: a.flip(-1)  # noqa: E731
+    augment = ppo_mirror_augmentation({"policy": negate_y, "privileged": lambda x: -x}, swap)
+    obs = TensorDict({"policy": torch.tensor([[1.0, 2.0], [3.0, 4.0]]), "privileged": torch.tensor([[5.0], [6.0]])},
+                     batch_size=[2])
+    actions = torch.tensor([[1.0, 0.0, 2.0], [0.0, 3.0, 4.0]])
+    out_obs, out_actions = augment(env=None, obs=obs, actions=actions)
+    assert out_obs.batch_size[0] == 4
+    torch.testing.assert_close(out_obs["policy"], torch.tensor([[1.0, 2.0], [3.0, 4.0], [1.0, -2.0], [3.0, -4.0]]))
+    torch.testing.assert_close(out_obs["privileged"], torch.tensor([[5.0], [6.0], [-5.0], [-6.0]]))
+    torch.testing.assert_close(out_actions, torch.cat([actions, actions.flip(-1)]))
+    assert augment(obs=None, actions=actions)[0] is None and augment(obs=obs, actions=None)[1] is None
+    with pytest.raises(ValueError, match="no mirror for observation group"):
+        ppo_mirror_augmentation({"policy": negate_y}, swap)(obs=obs, actions=None)
+
+
+def test_symmetry_spec_fields_and_where_they_are_refused():
+    from conftest import SPECS
+    from hilma.compile import compile_experiment
+    from hilma.errors import HilmaUserError
+    from hilma.spec.algorithm import PPOSpec, SymmetrySpec
+    from hilma.spec.catalog import load_experiment
+
+    assert "symmetry" not in PPOSpec().model_dump()  # None: earlier hashes hold
+    with pytest.raises(ValueError, match="neither"):
+        SymmetrySpec()
+    exp, suites = load_experiment(SPECS / "dribble.yaml", [
+        "stages.dribble_planner.algorithm.symmetry={mirror_loss_coef: 1.0}", "gait.vy_m_s={low: -0.2, high: 0.3}"])
+    with pytest.raises(HilmaUserError, match="dribble_planner.algorithm.symmetry: .*symmetric"):
+        compile_experiment(exp, suites)
+    with pytest.raises(HilmaUserError, match="algorithm.symmetry.*PPO planners"):
+        load_experiment(SPECS / "controller" / "go1_trot.yaml",
+                        ["stages.controller.algorithm.symmetry={data_augmentation: true}"])
+    with pytest.raises(HilmaUserError, match="algorithm.symmetry.*PPO planners"):
+        load_experiment(SPECS / "table1.yaml",
+                        ["stages.reward_shaping.algorithm.symmetry={data_augmentation: true}"])
+    exp, suites = load_experiment(SPECS / "stepostone.yaml",
+                                  ["stages.stepostone_planner.algorithm.symmetry={data_augmentation: true}"])
+    with pytest.raises(HilmaUserError, match="stepostone_planner.algorithm.symmetry: no left-right mirror of "
+                                             "stepostone observations"):
+        compile_experiment(exp, suites)

@@ -6,7 +6,7 @@ from typing import Any, Mapping
 
 from hilma.compile import spaces
 from hilma.compile.graph import EnvGraph, Job, JobGraph, LearnerGraph
-from hilma.compile.symmetry import planner_action_mirror, planner_obs_mirror
+from hilma.compile.symmetry import planner_action_mirror, planner_critic_mirror, planner_obs_mirror
 from hilma.errors import HilmaUserError
 from hilma.spec.experiment import STAGE_REFERENCES, TRAIN_DOMAIN, Experiment, referenced_suites
 from hilma.spec.hashing import CODE_SCHEMA, CODE_VERSIONS, PROTOCOL_VERSIONS, graph_hash, job_hash
@@ -121,14 +121,19 @@ def _controller_graphs(exp: Experiment, stage) -> tuple[EnvGraph, LearnerGraph]:
 
 
 def _check_mirror(exp: Experiment, stage) -> None:
-    """Mirror augmentation needs a task and ranges with a mirror: say so before any job runs."""
-    if not getattr(stage.algorithm, "mirror_augmentation", False):
+    """Mirror augmentation (DroQ's) and symmetry (PPO's) need a task and ranges with a mirror: say so before any
+    job runs."""
+    field = ("mirror_augmentation" if getattr(stage.algorithm, "mirror_augmentation", False)
+             else "symmetry" if getattr(stage.algorithm, "symmetry", None) is not None else None)
+    if field is None:
         return
     try:
         planner_obs_mirror(stage.task, stage.observation)
+        if field == "symmetry" and stage.observation.privileged_critic:
+            planner_critic_mirror(stage.task, stage.observation)
         planner_action_mirror(exp.residual, exp.gait)
     except HilmaUserError as exc:
-        raise HilmaUserError(f"stages.{stage.name}.algorithm.mirror_augmentation: {exc}") from None
+        raise HilmaUserError(f"stages.{stage.name}.algorithm.{field}: {exc}") from None
 
 
 def _planner_graphs(exp: Experiment, stage, suites: Mapping[str, Suite]) -> tuple[EnvGraph, LearnerGraph]:

@@ -40,7 +40,14 @@ class LearnerGraph:
     hyperparameters: dict[str, Any]
 
     def describe(self) -> list[str]:
-        lines = [f"algorithm: {self.algorithm}"]
+        hp = self.hyperparameters
+        extra = ["mirror augmentation"] if hp.get("mirror_augmentation") else []
+        if hp.get("symmetry"):
+            sym = hp["symmetry"]
+            parts = (["data augmentation"] if sym.get("data_augmentation") else []) + (
+                [f"mirror loss {sym['mirror_loss_coef']}"] if sym.get("mirror_loss_coef") else [])
+            extra.append(f"symmetry: {', '.join(parts)}")
+        lines = [f"algorithm: {self.algorithm}" + (f" ({'; '.join(extra)})" if extra else "")]
         for name, net in self.networks.items():
             if "shows" in net:  # not an MLP: its own line (the depth encoder)
                 lines.append(f"{name}: {net['shows']}")

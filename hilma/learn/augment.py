@@ -25,3 +25,25 @@ def mirrored_sampler(sample: BatchSampler, obs_mirror: Mirror, action_mirror: Mi
         return b
 
     return mirrored
+
+
+def ppo_mirror_augmentation(group_mirrors: dict[str, Mirror], action_mirror: Mirror) -> Callable:
+    """rsl-rl-lib's Symmetry `data_augmentation_func`: (obs, actions) -> each with its mirror appended along the
+    batch (originals first, then mirrors); obs is a TensorDict of observation groups, each mirrored by its own map
+    in `group_mirrors`. Either may be None (rsl-rl mirrors only the actions, or only the observations, at times)."""
+
+    def augment(env=None, obs=None, actions=None):
+        out_obs = out_actions = None
+        if obs is not None:
+            missing = sorted(set(obs.keys()) - set(group_mirrors))
+            if missing:
+                raise ValueError(f"no mirror for observation group(s) {', '.join(missing)}")
+            mirrored = obs.clone()
+            for key in obs.keys():
+                mirrored[key] = group_mirrors[key](obs[key])
+            out_obs = torch.cat([obs, mirrored], dim=0)
+        if actions is not None:
+            out_actions = torch.cat([actions, action_mirror(actions)], dim=0)
+        return out_obs, out_actions
+
+    return augment

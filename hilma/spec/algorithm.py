@@ -16,6 +16,24 @@ from hilma.spec.reward import RewardTerm, WithRewardTerms, term
 Activation = Literal["elu", "relu", "tanh", "selu", "gelu"]
 
 
+class SymmetrySpec(Spec):
+    """Left-right symmetry in PPO's update, by rsl-rl-lib's Symmetry extension (Mittal et al., ICRA 2024) with the
+    planner's mirror (hilma.compile.symmetry): the world reflected across x-z, the diagonal pairs swapped."""
+
+    data_augmentation: bool = Field(
+        default=False, description="Every minibatch also holds its mirrored samples (the mirror's observation and "
+        "action with the original's advantage and log-probability).")
+    mirror_loss_coef: NonNegFloat = Field(
+        default=0.0, description="Weight of the mean squared difference between the actor's mean action on a "
+        "mirrored observation and the mirror of its mean action on the original. 0: no such loss.")
+
+    @model_validator(mode="after")
+    def _does_something(self):
+        if not self.data_augmentation and self.mirror_loss_coef == 0:
+            raise ValueError("asks for neither data_augmentation nor a mirror_loss_coef above 0; leave symmetry out")
+        return self
+
+
 class PPOSpec(Spec):
     """rsl-rl-lib PPO (legged_gym defaults), network of the paper's controller."""
 
@@ -44,6 +62,10 @@ class PPOSpec(Spec):
     update_threads: Annotated[int, Field(ge=1, le=MAX_THREADS)] | None = added_field(
         None, description="Torch threads of PPO's update; None: the runner's torch_threads, as the rollout. The env "
         "does not step during the update, so its cores are free then; results depend on the count.")
+    symmetry: SymmetrySpec | None = added_field(
+        None, description="[choice] Left-right symmetry in the update (PPO planners of tasks with a mirror, "
+        "hilma.compile.symmetry): a policy that sets both diagonal pairs' swing curves to one side walks sideways, "
+        "which a mirror-symmetric policy does not do in a symmetric situation. None: rsl-rl's PPO as it is.")
 
 
 class DroQSpec(Spec):
@@ -85,9 +107,8 @@ class DroQSpec(Spec):
         False,
         description="[choice] Replace each sampled transition by its left-right mirror with probability 1/2 "
         "(hilma.compile.symmetry; exact for observations and actions, approximate for the frozen controller's "
-        "dynamics). Off = the paper's DroQ. "
-        "Measured once on NavLoad at the shipped budget: 25% training-sim success vs 75% without "
-        "(BENCHMARKS.md, \"NavLoad trials\"), so the shipped spec leaves it off.",
+        "dynamics). Off = the paper's DroQ; the shipped spec leaves it off (BENCHMARKS.md, \"NavLoad trials\", has "
+        "why).",
     )
 
     @model_validator(mode="after")

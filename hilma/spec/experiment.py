@@ -58,6 +58,17 @@ class ControllerStage(StageBase):
     budget: Budget = Budget(num_envs=256, iterations=3000, checkpoint_every=50)
     eval_suite: str | None = Field(default="controller-tracking", description="Suite run after training.")
 
+    @model_validator(mode="after")
+    def _no_symmetry(self):
+        _symmetry_is_for_planners(self.algorithm)
+        return self
+
+
+def _symmetry_is_for_planners(algorithm) -> None:
+    if getattr(algorithm, "symmetry", None) is not None:
+        raise FieldPathError(("algorithm", "symmetry"), "built for PPO planners (train_planner stages) only: the "
+                             "mirror of a joint-level observation and action is not")
+
 
 # A planner stage's default, and the fixed physics of evaluation, collection and target domains.
 PLANNER_RANDOMIZATION = RandomizationSpec(dynamics=DynamicsRandomization(enabled=False))
@@ -195,6 +206,7 @@ class BaselineStage(StageBase):
             raise ValueError("an amp baseline needs motion_dataset: the name of a motion_dataset stage")
         if not isinstance(self.algorithm, AMPSpec) and self.motion_dataset is not None:
             raise ValueError("motion_dataset is only used by the amp baseline")
+        _symmetry_is_for_planners(self.algorithm)
         if getattr(self.task, "load_history_steps", 0):
             raise FieldPathError(("task", "load_history_steps"), "a planner observation; the baselines do not take it")
         if getattr(self.task, "load_floor_friction", None) is not None:

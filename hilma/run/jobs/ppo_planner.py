@@ -8,10 +8,12 @@ import math
 from pathlib import Path
 from typing import Any, Callable
 
+from hilma.compile.symmetry import planner_action_mirror, planner_critic_mirror, planner_obs_mirror
 from hilma.errors import HilmaUserError
 from hilma.eval.policy_ref import controller_of, identity_of_job_dir, policy_identity
 from hilma.eval.stats import results_csv
 from hilma.eval.video.clip import VideoRequest
+from hilma.learn.augment import ppo_mirror_augmentation
 from hilma.learn.controller_policy import ACTOR_FILE, CRITIC_FILE
 from hilma.learn.ppo import latest_checkpoint
 from hilma.run.context import JobContext
@@ -55,6 +57,10 @@ def train_ppo_planner(ctx: JobContext, env, controller, contract: dict[str, Any]
     if budget.iterations is None:
         raise HilmaUserError(f"stage {stage.name}: a PPO planner's budget is budget.iterations (PPO iterations)")
     cfg = adapt_config(job_train_config(ctx))
+    if alg.symmetry is not None:
+        cfg = with_symmetry(cfg, ctx)
+        ctx.log(f"left-right symmetry in the update: data augmentation {alg.symmetry.data_augmentation}, "
+                f"mirror loss weight {alg.symmetry.mirror_loss_coef}")
     runner, found, rsl_log = runner_and_checkpoint(ctx, env, cfg)
     if found is None and stage.init_actor is not None:  # a checkpoint of this job's own holds what it trained since
         init_from_planner(ctx, runner, stage.init_actor)
@@ -73,6 +79,20 @@ def train_ppo_planner(ctx: JobContext, env, controller, contract: dict[str, Any]
                    f"{f' ({model_note})' if model_note else ''}, "
                    f"{done['train_wall_s']:.0f} s",
     }
+
+
+def with_symmetry(cfg: dict[str, Any], ctx: JobContext) -> dict[str, Any]:
+    """train_config's dict with rsl-rl's Symmetry extension (PPOSpec.symmetry) over the planner's mirror: its
+    observation ("policy"), its critic's privileged blocks ("privileged") and its action."""
+    stage = ctx.stage
+    sym = stage.algorithm.symmetry
+    groups = {"policy": planner_obs_mirror(stage.task, stage.observation)}
+    if stage.observation.privileged_critic:
+        groups["privileged"] = planner_critic_mirror(stage.task, stage.observation)
+    augment = ppo_mirror_augmentation(groups, planner_action_mirror(ctx.spec.residual, ctx.spec.gait))
+    symmetry_cfg = {"data_augmentation_func": augment, "use_data_augmentation": sym.data_augmentation,
+                    "use_mirror_loss": sym.mirror_loss_coef > 0, "mirror_loss_coeff": sym.mirror_loss_coef}
+    return {**cfg, "algorithm": {**cfg["algorithm"], "symmetry_cfg": symmetry_cfg}}
 
 
 def init_from_planner(ctx: JobContext, runner, stage_name: str) -> None:
