@@ -16,6 +16,7 @@ PRETRAINED = ROOT / "artifacts" / "pretrained"
 SHIPPED = {"go1_trot": ("controller/go1_trot.yaml", "controller"),
            "navload_base": ("navload_rlpd.yaml", "base_planner"),
            "navload_rlpd": ("navload_rlpd.yaml", "rlpd_planner"),
+           "navload_rs": ("table1.yaml", "reward_shaping"),
            "dribble": ("dribble.yaml", "dribble_symmetric"),
            "stepostone": ("stepostone.yaml", "stepostone_planner"),
            "stepostone_state_only": ("stepostone.yaml", "stepostone_state_only")}
