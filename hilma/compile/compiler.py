@@ -123,9 +123,11 @@ def _controller_graphs(exp: Experiment, stage) -> tuple[EnvGraph, LearnerGraph]:
 def _check_mirror(exp: Experiment, stage) -> None:
     """Mirror augmentation (DroQ's) and symmetry (PPO's) need a task and ranges with a mirror: say so before any
     job runs."""
-    field = ("mirror_augmentation" if getattr(stage.algorithm, "mirror_augmentation", False)
-             else "symmetry" if getattr(stage.algorithm, "symmetry", None) is not None else None)
-    if field is None:
+    if getattr(stage.algorithm, "mirror_augmentation", False):
+        field = "mirror_augmentation"
+    elif getattr(stage.algorithm, "symmetry", None) is not None:
+        field = "symmetry"
+    else:
         return
     try:
         planner_obs_mirror(stage.task, stage.observation)

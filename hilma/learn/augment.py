@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Callable
 
 import torch
+from tensordict import TensorDict
 
 from hilma.learn.droq import BatchSampler
 
@@ -38,9 +39,7 @@ def ppo_mirror_augmentation(group_mirrors: dict[str, Mirror], action_mirror: Mir
             missing = sorted(set(obs.keys()) - set(group_mirrors))
             if missing:
                 raise ValueError(f"no mirror for observation group(s) {', '.join(missing)}")
-            mirrored = obs.clone()
-            for key in obs.keys():
-                mirrored[key] = group_mirrors[key](obs[key])
+            mirrored = TensorDict({key: group_mirrors[key](obs[key]) for key in obs.keys()}, batch_size=obs.batch_size)
             out_obs = torch.cat([obs, mirrored], dim=0)
         if actions is not None:
             out_actions = torch.cat([actions, action_mirror(actions)], dim=0)
