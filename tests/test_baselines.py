@@ -24,7 +24,7 @@ from hilma.eval.baseline import evaluate_navload_policy
 from hilma.gait.cpg import gait_phase, nominal_foot_targets
 from hilma.gait.go1 import NEUTRAL_FOOT_XY
 from hilma.gait.kinematics import foot_positions_base, footprint_to_base, joint_targets_from_feet
-from hilma.learn.amp import (AMPDiscriminator, cpg_reference_clips, gradient_penalty, lerp_reward,
+from hilma.learn.amp import (AMPDiscriminator, cpg_reference_clips, expert_input, gradient_penalty, lerp_reward,
                              load_expert_transitions, load_motions, lsgan_loss, style_reward, write_motions)
 from hilma.registry import BASELINES, PlannerTask, baseline_entry
 from hilma.spec.algorithm import AMPSpec, MotionTrackingSpec, RewardShapingSpec, TowardLoadCommand
@@ -216,9 +216,11 @@ def test_lsgan_loss_and_style_reward_hand_computed():
 def test_gradient_penalty_hand_computed():
     w = torch.tensor([1.0, 2.0])
     x = torch.tensor([[0.5, -1.0], [3.0, 0.0]])
-    assert gradient_penalty(lambda v: v @ w, x, 10.0).item() == pytest.approx(10 * 5.0)  # |w|^2 = 5
+    xe = expert_input(x)
+    assert gradient_penalty(xe @ w, xe, 10.0).item() == pytest.approx(10 * 5.0)  # |w|^2 = 5
     # D = sum(x^2): grad 2x, E|2x|^2 = 4 * mean(1.25, 9) = 20.5
-    assert gradient_penalty(lambda v: (v ** 2).sum(1), x, 1.0).item() == pytest.approx(20.5)
+    xe = expert_input(x)
+    assert gradient_penalty((xe ** 2).sum(1), xe, 1.0).item() == pytest.approx(20.5)
 
 
 def test_discriminator_learns_expert_from_policy():
@@ -229,9 +231,9 @@ def test_discriminator_learns_expert_from_policy():
     policy = (torch.ones(64, 3), torch.full((64, 3), -1.0))
     disc.normalizer.update(torch.cat([expert[0], policy[0]]))
     for _ in range(200):
-        x_e, x_p = disc.normalized_input(*expert), disc.normalized_input(*policy)
-        loss = lsgan_loss(disc.from_normalized(x_e), disc.from_normalized(x_p)) + gradient_penalty(
-            disc.from_normalized, x_e, 0.1)
+        x_e, x_p = expert_input(disc.normalized_input(*expert)), disc.normalized_input(*policy)
+        d_e = disc.from_normalized(x_e)
+        loss = lsgan_loss(d_e, disc.from_normalized(x_p)) + gradient_penalty(d_e, x_e, 0.1)
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -47,12 +47,16 @@ def lsgan_loss(d_expert: torch.Tensor, d_policy: torch.Tensor) -> torch.Tensor:
     return 0.5 * (torch.mean((d_expert - 1.0) ** 2) + torch.mean((d_policy + 1.0) ** 2))
 
 
-def gradient_penalty(d_of: "callable", x_expert: torch.Tensor, coef: float) -> torch.Tensor:
-    """coef * E |grad_x D(x)|^2 on the (normalised) expert inputs only."""
-    x = x_expert.detach().clone().requires_grad_(True)
-    d = d_of(x)
-    grad = torch.autograd.grad(d.sum(), x, create_graph=True)[0]
+def gradient_penalty(d_expert: torch.Tensor, x_expert: torch.Tensor, coef: float) -> torch.Tensor:
+    """coef * E |grad_x D(x)|^2 on the (normalised) expert inputs only: d_expert = D(x_expert), x_expert a tensor
+    that requires grad (`expert_input`), so the loss and the penalty share one forward of the expert batch."""
+    grad = torch.autograd.grad(d_expert.sum(), x_expert, create_graph=True)[0]
     return coef * grad.pow(2).sum(dim=1).mean()
+
+
+def expert_input(x: torch.Tensor) -> torch.Tensor:
+    """The expert batch as the penalty's leaf: cut from the normaliser's graph, requiring grad."""
+    return x.detach().requires_grad_(True)
 
 
 def style_reward(d: torch.Tensor, coef: float) -> torch.Tensor:
@@ -146,10 +150,10 @@ class AMPPPO(ThreadedUpdatePPO):
                            exp: tuple[torch.Tensor, torch.Tensor]) -> dict[str, float]:
         """One discriminator step on a batch of policy and of expert transitions; then the normaliser learns both."""
         disc = self.discriminator
-        x_pol, x_exp = disc.normalized_input(*pol), disc.normalized_input(*exp)
+        x_pol, x_exp = disc.normalized_input(*pol), expert_input(disc.normalized_input(*exp))
         d_pol, d_exp = disc.from_normalized(x_pol), disc.from_normalized(x_exp)
         amp_loss = lsgan_loss(d_exp, d_pol)
-        grad_pen = gradient_penalty(disc.from_normalized, x_exp, self.amp_cfg["grad_penalty"])
+        grad_pen = gradient_penalty(d_exp, x_exp, self.amp_cfg["grad_penalty"])
         loss = self.amp_cfg["disc_coef"] * (amp_loss + grad_pen)
         for group in self.disc_optimizer.param_groups:
             group["lr"] = self.learning_rate  # PPO's adaptive rate: one Adam over both, as in AMP_for_hardware
