@@ -1,5 +1,7 @@
 # A steadier ball direction for specs/dribble.yaml's last planner (dribble_symmetric), fine-tuned from it, chosen on
 # suites that are never reported (dribble-tracking-tune, dribble-uturn-tune).
+# Run and not adopted (BENCHMARKS.md, "Dribble: a sharper direction term for a steadier ball"):
+#   hilma run specs/dribble_steady_tune.yaml --only dribble_steady --only evaluate_steady
 #   hilma run specs/dribble_steady_tune.yaml   (it extends specs/dribble_tune.yaml, so it also evaluates, and if they
 #                                               are not cached trains, specs/dribble.yaml's stages)
 # That planner keeps each U-turn segment's mean direction error within 20 deg, but its ball's direction over single
