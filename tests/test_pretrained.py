@@ -18,6 +18,7 @@ SHIPPED = {"go1_trot": ("controller/go1_trot.yaml", "controller"),
            "navload_rlpd": ("navload_rlpd.yaml", "rlpd_planner"),
            "navload_rs": ("table1.yaml", "reward_shaping"),
            "dribble": ("dribble.yaml", "dribble_symmetric"),
+           "dribble_steady": ("dribble_steady_tune.yaml", "dribble_steady"),
            "stepostone": ("stepostone.yaml", "stepostone_planner"),
            "stepostone_state_only": ("stepostone.yaml", "stepostone_state_only")}
 
