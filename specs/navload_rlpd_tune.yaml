@@ -21,6 +21,11 @@
 # Fourth round, after real-like's load-floor friction was made to act (load_floor_friction; before, MuJoCo's
 # larger-of-the-pair rule gave the load the floor's 0.8): the base, a fresh actor and init_actor on both seeds again.
 # Rounds 1-3 ran on the earlier real-like: their figures in BENCHMARKS.md are not what this file now reruns.
+# Fifth round, on what RLPD sees of the load at rest: rlpd_init with its online episodes as long as an evaluation
+# attempt (60 s, from the base's 20 s), so that more of them run until the sliding load comes to rest and
+# rest_at_goal pays, on both tuning seeds (hilma run specs/navload_rlpd_tune.yaml --only tune5):
+#   rlpd_long[_s11]   rlpd_init with task.episode_length_s 60; not adopted (BENCHMARKS.md, "RLPD with online
+#                     episodes as long as an attempt")
 extends: navload_rlpd.yaml
 name: navload_rlpd_tune
 description: What RLPD starts from in the real-like target domain, chosen on an unreported seed and suite
@@ -158,4 +163,31 @@ stages:
   - name: tune4
     kind: evaluate
     policies: [base_planner, rlpd_fresh, rlpd_init, rlpd_init_s11]
+    domains: [real-like-tune]
+  - name: rlpd_long
+    kind: train_planner
+    controller: controller
+    seed: 10
+    task: &long_task
+      {kind: navload, robot_frame_obs: true, episode_length_s: 60.0, end_at_rest: true,
+       rewards: {rest_at_goal: {weight: 10.0, params: {sigma_m: 0.2}}, close_load: {weight: 0.0},
+                 approach_load: {weight: 5.0, params: {sigma_per_m: 1.0}}}}
+    algorithm: *rlpd
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: rlpd_long_s11
+    kind: train_planner
+    controller: controller
+    seed: 11
+    task: *long_task
+    algorithm: *rlpd
+    domain: real-like
+    prior_data: collect
+    init_actor: base_planner
+    budget: *rlpd_budget
+  - name: tune5
+    kind: evaluate
+    policies: [rlpd_long, rlpd_long_s11]
     domains: [real-like-tune]
