@@ -23,9 +23,10 @@ stages:
     clip_s: 2.0
   # Budgets: at least what HiLMa-Res spent, in samples (controller 256 x 24 x 5,000 = 30.7M + base planner 448k
   # transitions = 31.2M) and in wall time on this machine (controller 4,718 s + base planner 1,489 s = 6,207 s).
-  # Reward Shaping and Motion Tracking: 256 envs x 24 steps x 10,000 iterations = 61.4M samples, more than
-  # HiLMa-Res's wall time on the machine the budget was sized on. AMP's discriminator makes each of its iterations
-  # several times slower, so it gets HiLMa-Res's samples: 5,100 iterations (31.3M). Rates: BENCHMARKS.md.
+  # Reward Shaping and Motion Tracking: 256 envs x 24 steps x 10,000 iterations = 61.4M samples, about twice
+  # HiLMa-Res's, and at the rate of the machine the budget was sized on more than its wall time. AMP's discriminator
+  # makes each iteration several times slower, so AMP gets HiLMa-Res's samples: 5,100 iterations (31.3M). The
+  # rates are in BENCHMARKS.md.
   # The task is the base planner's (navload_rlpd.yaml: 20 s episodes that end with the load at rest, rest_at_goal,
   # approach_load), so every method is rewarded for the same thing (tests/test_baselines.py checks it).
   - name: reward_shaping
