@@ -13,7 +13,7 @@
 #                     the term (37% before), so that the steps beyond the band cost more than the mean error does.
 #   init_actor        the dribble_symmetric planner's actor and critic, with its symmetry; [choice] 300 iterations,
 #                     as each stage's.
-# dribble_steady_walk, from dribble_steady:
+# dribble_steady_walk, from dribble_steady (run, not adopted: BENCHMARKS.md, same section):
 #   robot_walk_angle  [choice] weight 2.0, sigma 10 deg (0.175 rad), from 1.0 and 20 deg: the robot's own walking
 #                     direction strays from the command far more often than the ball's does, and far more than the
 #                     controller's alone (BENCHMARKS.md, same section), so a steadier walk should steady the ball.
