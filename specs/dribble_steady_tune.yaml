@@ -33,12 +33,13 @@ stages:
                                     ball_angle_gauss: {weight: 2.0, params: {sigma_rad: 0.262, min_speed_m_s: 0.15}},
                                     robot_walk_angle: {weight: 1.0, params: {sigma_rad: 0.349, min_speed_m_s: 0.15}},
                                     residual_lateral_offset: {weight: 1.0, params: {sigma_m: 0.03}}}}
-    observation: {history_steps: 0, privileged_critic: true}
-    randomization:
+    observation: &observation {history_steps: 0, privileged_critic: true}
+    randomization: &randomization
       dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
                  push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
-    algorithm: {kind: ppo, gamma: 0.95, entropy_coef: 0.001, symmetry: {data_augmentation: true, mirror_loss_coef: 1.0}}
-    budget: {num_envs: 256, iterations: 300, checkpoint_every: 50}
+    algorithm: &algorithm
+      {kind: ppo, gamma: 0.95, entropy_coef: 0.001, symmetry: {data_augmentation: true, mirror_loss_coef: 1.0}}
+    budget: &budget {num_envs: 256, iterations: 300, checkpoint_every: 50}
   - name: dribble_steady_walk
     kind: train_planner
     controller: controller
@@ -48,12 +49,10 @@ stages:
                                     ball_angle_gauss: {weight: 2.0, params: {sigma_rad: 0.262, min_speed_m_s: 0.15}},
                                     robot_walk_angle: {weight: 2.0, params: {sigma_rad: 0.175, min_speed_m_s: 0.15}},
                                     residual_lateral_offset: {weight: 1.0, params: {sigma_m: 0.03}}}}
-    observation: {history_steps: 0, privileged_critic: true}
-    randomization:
-      dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
-                 push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
-    algorithm: {kind: ppo, gamma: 0.95, entropy_coef: 0.001, symmetry: {data_augmentation: true, mirror_loss_coef: 1.0}}
-    budget: {num_envs: 256, iterations: 300, checkpoint_every: 50}
+    observation: *observation
+    randomization: *randomization
+    algorithm: *algorithm
+    budget: *budget
   - name: dribble_steadier
     kind: train_planner
     controller: controller
@@ -63,12 +62,10 @@ stages:
                                     ball_angle_gauss: {weight: 3.0, params: {sigma_rad: 0.175, min_speed_m_s: 0.15}},
                                     robot_walk_angle: {weight: 1.0, params: {sigma_rad: 0.349, min_speed_m_s: 0.15}},
                                     residual_lateral_offset: {weight: 1.0, params: {sigma_m: 0.03}}}}
-    observation: {history_steps: 0, privileged_critic: true}
-    randomization:
-      dynamics: {enabled: true, kp_scale: [1, 1], kd_scale: [1, 1], friction: [1, 1], base_mass_add_kg: [0, 0],
-                 push_max_vel_m_s: 0.0, latency_s: [0.0, 0.01]}
-    algorithm: {kind: ppo, gamma: 0.95, entropy_coef: 0.001, symmetry: {data_augmentation: true, mirror_loss_coef: 1.0}}
-    budget: {num_envs: 256, iterations: 300, checkpoint_every: 50}
+    observation: *observation
+    randomization: *randomization
+    algorithm: *algorithm
+    budget: *budget
   - name: evaluate_steady
     kind: evaluate
     policies: [dribble_steady]

@@ -17,6 +17,10 @@ CASES = {
     "unknown_kind": ("name: x\nstages:\n  - name: s\n    kind: walk\n", ":4: stages.s.kind: unknown kind 'walk' "
                      "(kinds: stand, train_controller, train_planner, collect, motion_dataset, train_baseline, evaluate)"),
     "duplicate_key": ("name: x\nname: y\nstages: [{name: s, kind: stand}]\n", ":2: name: duplicate key"),
+    "merge_key": ("name: x\nbase: &b {kind: stand}\nstages: [{<<: *b, name: s}]\n",
+                  ":3: <yaml>: merge keys (`<<:`) are not supported"),
+    "python_tag": ("name: !!python/object:os.system x\nstages: [{name: s, kind: stand}]\n",
+                   ":1: <yaml>: could not determine a constructor for the tag"),
 }
 
 

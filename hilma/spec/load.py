@@ -77,7 +77,11 @@ def _construct(node, at: tuple, file: str, locations: Located, loader) -> Any:
     if isinstance(node, yaml.MappingNode):
         out: dict = {}
         for key_node, value_node in node.value:
-            key = loader.construct_object(key_node, deep=True)
+            if key_node.tag == MERGE_TAG:
+                raise HilmaUserError(f"{file}:{key_node.start_mark.line + 1}: <yaml>: merge keys (`<<:`) are not "
+                                     "supported: repeat the fields, or share them with an anchor per field or "
+                                     "with `extends:`")
+            key = _scalar(key_node, file, loader)
             if not isinstance(key, (str, int)):
                 raise HilmaUserError(f"{file}:{key_node.start_mark.line + 1}: <yaml>: keys must be names")
             if key in out:
@@ -88,7 +92,18 @@ def _construct(node, at: tuple, file: str, locations: Located, loader) -> Any:
         return out
     if isinstance(node, yaml.SequenceNode):
         return [_construct(v, at + (i,), file, locations, loader) for i, v in enumerate(node.value)]
-    return loader.construct_object(node, deep=True)
+    return _scalar(node, file, loader)
+
+
+MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+def _scalar(node, file: str, loader) -> Any:
+    """A scalar node's value; a tag the safe loader has no constructor for is the user's line, not a traceback."""
+    try:
+        return loader.construct_object(node, deep=True)
+    except yaml.constructor.ConstructorError as exc:
+        raise HilmaUserError(f"{file}:{node.start_mark.line + 1}: <yaml>: {exc.problem}") from None
 
 
 # ---------------------------------------------------------------- extends + merge
